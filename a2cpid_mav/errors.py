@@ -1,0 +1,63 @@
+"""Typed exceptions of a2cpid_mav, all in one place.
+
+Every error the CLI can report derives from :class:`A2cpidError`; the CLI prints ``str(err)`` as one
+line and exits with the error's ``exit_code``. Each subclass also derives from the builtin that fits,
+so callers that only know the builtin can still catch it.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "A2cpidError",
+    "CommandError",
+    "ConfigError",
+    "LinkError",
+    "ParamError",
+    "ProtocolError",
+    "StateFileError",
+    "TransportError",
+]
+
+
+class A2cpidError(Exception):
+    """Base of every error this package raises on purpose."""
+
+    exit_code = 1
+
+
+class ConfigError(A2cpidError, ValueError):
+    """A configuration file is unreadable, has an unknown key, a wrong type or an out-of-range value."""
+
+    exit_code = 2
+
+
+class StateFileError(A2cpidError, ValueError):
+    """A learner state file is missing, corrupt, truncated or was made with an incompatible config."""
+
+    exit_code = 3
+
+
+class TransportError(A2cpidError, OSError):
+    """A connection URL is malformed or its socket / serial port cannot be opened."""
+
+    exit_code = 4
+
+
+class LinkError(A2cpidError, TimeoutError):
+    """The vehicle did not answer in time (no heartbeat, no telemetry, link lost)."""
+
+    exit_code = 5
+
+
+class ProtocolError(A2cpidError, ValueError):
+    """A MAVLink exchange went wrong: unexpected reply, refused value, malformed message."""
+
+    exit_code = 6
+
+
+class ParamError(ProtocolError):
+    """A parameter could not be read or set, or its echo did not confirm the value."""
+
+
+class CommandError(ProtocolError):
+    """A COMMAND_LONG was refused (COMMAND_ACK result other than ACCEPTED) or never acknowledged."""

@@ -1,0 +1,1 @@
+"""Bundled SITL quadrotor: the paper plant and an ArduPilot-like flight controller over MAVLink."""
