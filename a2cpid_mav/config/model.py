@@ -1,0 +1,221 @@
+"""The configuration tree of a2cpid_mav: frozen dataclasses whose defaults are the documented defaults.
+
+Units. Each control axis has an *axis unit* (rad for roll, pitch and yaw; m for z) and a *command unit*
+(N for roll and pitch, the paper's u2 and u3 as differential rotor thrust; N m for yaw, the paper's u4;
+m/s^2 for z, the vertical acceleration asked of the collective thrust on top of gravity). Gains are
+command units per axis unit (kp), per axis unit second (ki) and per axis unit per second (kd).
+
+Defaults come from the authors' reference implementation (REFERENCE §1): static gains, a dynamic
+domain of half the static gains (0.1 for the attitude I terms), hidden layers of 5 units, weights
+drawn from U(-1e-3, 1e-3), gamma 0.99, learning rates 0.01 (z), 1e-4 (roll, pitch), 1e-3 (yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from a2cpid_mav.config.schema import section, setting
+
+__all__ = ["AXIS_NAMES", "AxesConfig", "AxisConfig", "Config", "ControlConfig", "LearnerConfig", "PidGains"]
+
+AXIS_NAMES = ("roll", "pitch", "yaw", "z")
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Proportional, integral and derivative gains of one axis."""
+
+    kp: float = setting(0.0, unit="command unit / axis unit", doc="proportional gain", min=0.0)
+    ki: float = setting(0.0, unit="command unit / (axis unit s)", doc="integral gain", min=0.0)
+    kd: float = setting(0.0, unit="command unit / (axis unit / s)", doc="derivative gain", min=0.0)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.kp, self.ki, self.kd)
+
+
+@dataclass(frozen=True)
+class AxisConfig:
+    """PID limits and A2CPID hyper-parameters of one axis (see the module docstring for units)."""
+
+    static: PidGains = section(PidGains, doc="static gains K_s, fixed for the whole flight")
+    dynamic_domain: PidGains = section(
+        PidGains, doc="K_dom: the dynamic increments K_d lie in [-K_dom, K_dom] by construction"
+    )
+    integral_limit: float = setting(
+        1.0,
+        unit="axis unit s",
+        doc="anti-windup clamp on the error integral e_i",
+        min=0.0,
+        min_exclusive=True,
+    )
+    output_limit: float = setting(
+        1.0,
+        unit="command unit",
+        doc="the command is saturated to [-limit, limit]",
+        min=0.0,
+        min_exclusive=True,
+    )
+    derivative_filter_s: float = setting(
+        0.02,
+        unit="s",
+        doc="time constant of the low-pass on the error difference, used when no measured rate is given",
+        min=0.0,
+    )
+    state_scale: float = setting(
+        1.0,
+        unit="axis unit",
+        doc="network inputs are states and errors divided by this, so radians and metres share one design",
+        min=0.0,
+        min_exclusive=True,
+    )
+    command_scale: float = setting(
+        1.0,
+        unit="command unit",
+        doc="network inputs are commands divided by this",
+        min=0.0,
+        min_exclusive=True,
+    )
+    learning_rate: float = setting(1e-4, unit="1", doc="Adam step size of this axis", min=0.0, max=1.0)
+    gamma: float = setting(0.99, unit="1", doc="discount factor of the TD error", min=0.0, max=1.0)
+    eta: float = setting(
+        0.1, unit="1", doc="keeps the actor loss alive when the TD error vanishes: (eta + |delta|)", min=0.0
+    )
+    sigma_domain: float = setting(
+        math.pi / 36,
+        unit="axis unit",
+        doc="identifier spread bound: sigma = sigma_domain (1 + tanh(.)), so 0 < sigma < 2 sigma_domain",
+        min=0.0,
+        min_exclusive=True,
+    )
+    w_estimate: float = setting(1.0, unit="1", doc="w1: weight of (s_m - s)^2 (eta + |delta|)", min=0.0)
+    w_spread: float = setting(1.0, unit="1", doc="w2: weight of sqrt(2 pi e sigma^2)", min=0.0)
+    w_critic: float = setting(1.0, unit="1", doc="w3: weight of the critic loss delta^2", min=0.0)
+    r_estimate: float = setting(1.0, unit="1", doc="r1: reward weight of (s_m - s)^2", min=0.0)
+    r_estimate_rate: float = setting(
+        0.0, unit="1", doc="r2: reward weight of (ds_m - ds)^2, differences per control period", min=0.0
+    )
+    r_effort: float = setting(0.0, unit="1", doc="r3: reward weight of u^2 (scaled command)", min=0.0)
+    r_tracking: float = setting(
+        1.0,
+        unit="1",
+        doc="reward weight of (s_m - s_ref)^2, the tracking term of the authors' code (0 = the paper's text)",
+        min=0.0,
+    )
+
+
+def _axis(
+    static: tuple[float, float, float],
+    domain: tuple[float, float, float],
+    *,
+    learning_rate: float,
+    sigma_domain: float,
+    integral_limit: float,
+    output_limit: float,
+    state_scale: float,
+    command_scale: float,
+) -> AxisConfig:
+    return AxisConfig(
+        static=PidGains(*static),
+        dynamic_domain=PidGains(*domain),
+        integral_limit=integral_limit,
+        output_limit=output_limit,
+        state_scale=state_scale,
+        command_scale=command_scale,
+        learning_rate=learning_rate,
+        sigma_domain=sigma_domain,
+    )
+
+
+def _roll_pitch() -> AxisConfig:
+    return _axis(
+        (0.5, 0.0, 0.2),
+        (0.25, 0.1, 0.1),
+        learning_rate=1e-4,
+        sigma_domain=math.pi / 36,
+        integral_limit=1.0,
+        output_limit=3.0,
+        state_scale=0.1,
+        command_scale=1.0,
+    )
+
+
+def _yaw() -> AxisConfig:
+    return _axis(
+        (3.0, 0.0, 0.3),
+        (1.5, 0.1, 0.15),
+        learning_rate=1e-3,
+        sigma_domain=math.pi / 36,
+        integral_limit=1.0,
+        output_limit=0.15,
+        state_scale=0.1,
+        command_scale=0.1,
+    )
+
+
+def _z() -> AxisConfig:
+    return _axis(
+        (15.0, 2.0, 15.0),
+        (7.5, 1.0, 7.5),
+        learning_rate=1e-2,
+        sigma_domain=0.5,
+        integral_limit=2.0,
+        output_limit=9.0,
+        state_scale=1.0,
+        command_scale=10.0,
+    )
+
+
+@dataclass(frozen=True)
+class AxesConfig:
+    """The four SISO channels of the paper."""
+
+    roll: AxisConfig = section(_roll_pitch, doc="roll phi (axis unit rad, command unit N)")
+    pitch: AxisConfig = section(_roll_pitch, doc="pitch theta (axis unit rad, command unit N)")
+    yaw: AxisConfig = section(_yaw, doc="yaw psi (axis unit rad, command unit N m)")
+    z: AxisConfig = section(_z, doc="altitude z, up (axis unit m, command unit m/s^2)")
+
+    def in_order(self) -> tuple[AxisConfig, AxisConfig, AxisConfig, AxisConfig]:
+        """The axes in AXIS_NAMES order, the order of every per-axis array."""
+        return (self.roll, self.pitch, self.yaw, self.z)
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Shape and optimiser of the A2CPID networks (shared by the four axes, which are batched)."""
+
+    dynamic_gains: bool = setting(
+        True, unit="1", doc="false gives the static-only PID baseline (K_d = 0, nothing learned)"
+    )
+    learn: bool = setting(True, unit="1", doc="false keeps the current networks frozen (no updates)")
+    seed: int = setting(0, unit="1", doc="seed of weight initialisation and identifier sampling", min=0)
+    tuner_hidden: int = setting(
+        5, unit="units", doc="width of each of the two self-tuning hidden layers", min=1
+    )
+    identifier_hidden: int = setting(
+        5, unit="units", doc="width of each of the two actor and critic hidden layers", min=1
+    )
+    init_range: float = setting(
+        1e-3, unit="1", doc="weights and biases start uniform in [-init_range, init_range]", min=0.0
+    )
+    adam_beta1: float = setting(0.9, unit="1", doc="Adam first-moment decay", min=0.0, max=0.999999)
+    adam_beta2: float = setting(0.999, unit="1", doc="Adam second-moment decay", min=0.0, max=0.999999)
+    adam_epsilon: float = setting(1e-8, unit="1", doc="Adam denominator guard", min=0.0, min_exclusive=True)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The control loop."""
+
+    rate_hz: float = setting(
+        100.0, unit="Hz", doc="control loop rate (one learner step per period)", min=1.0, max=400.0
+    )
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration of a2cpid_mav."""
+
+    control: ControlConfig = section(ControlConfig, doc="control loop")
+    learner: LearnerConfig = section(LearnerConfig, doc="A2CPID networks and optimiser")
+    axes: AxesConfig = section(AxesConfig, doc="per-axis PID and learner settings")

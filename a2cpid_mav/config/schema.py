@@ -1,0 +1,208 @@
+"""Generic loader: a YAML mapping into a tree of frozen dataclasses, validated once.
+
+Each leaf field is declared with :func:`setting`, which records its unit, its documentation and its
+bounds in the dataclass field metadata; the loader checks types, bounds and choices and rejects keys it
+does not know. Errors name the file, the dotted key and what was expected, and all of a file's errors are
+reported together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin
+
+import yaml
+
+from a2cpid_mav.errors import ConfigError
+
+__all__ = ["FieldDoc", "from_mapping", "iter_field_docs", "load_yaml_mapping", "setting", "to_mapping"]
+
+T = TypeVar("T")
+
+
+def setting(
+    default: Any,
+    *,
+    unit: str,
+    doc: str,
+    min: float | None = None,
+    max: float | None = None,
+    min_exclusive: bool = False,
+) -> Any:
+    """Declare a leaf config field with its unit ("1" for dimensionless), documentation and bounds."""
+    meta = {"unit": unit, "doc": doc, "min": min, "max": max, "min_exclusive": min_exclusive}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def section(factory: Any, *, doc: str) -> Any:
+    """Declare a nested section (a dataclass) with its documentation."""
+    return dataclasses.field(default_factory=factory, metadata={"doc": doc})
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldDoc:
+    """One documented leaf key: dotted path, unit, documentation, default and bounds."""
+
+    key: str
+    unit: str
+    doc: str
+    default: Any
+    bounds: str
+
+
+def load_yaml_mapping(path: Path) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping (an empty file is an empty mapping)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read: {err.strerror or err}") from err
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{where}: {getattr(err, 'problem', err)}") from err
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping of keys, got {type(data).__name__}")
+    return data
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str) -> T:
+    """Build ``cls`` from ``data``; missing keys keep their defaults; one ConfigError lists all faults."""
+    errors: list[str] = []
+    value = _build(cls, data, "", errors)
+    if errors:
+        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+    return typing.cast(T, value)
+
+
+def to_mapping(obj: Any) -> Any:
+    """Plain-data form of a config tree (dicts, lists, scalars), suitable for YAML or JSON."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    return obj
+
+
+def iter_field_docs(tree: Any, prefix: str = "") -> Iterator[FieldDoc]:
+    """Every leaf key of the config ``tree`` (an instance) with its documentation, in declaration order."""
+    hints = typing.get_type_hints(type(tree))
+    for f in dataclasses.fields(tree):
+        key = f"{prefix}{f.name}"
+        hint = hints[f.name]
+        value = getattr(tree, f.name)
+        if _is_dataclass_type(hint):
+            yield from iter_field_docs(value, key + ".")
+            continue
+        meta = f.metadata
+        yield FieldDoc(key, meta.get("unit", "?"), meta.get("doc", ""), value, _bounds(f, hint))
+
+
+def _is_dataclass_type(hint: Any) -> bool:
+    return isinstance(hint, type) and dataclasses.is_dataclass(hint)
+
+
+def _bounds(f: dataclasses.Field[Any], hint: Any) -> str:
+    if get_origin(hint) is Literal:
+        return "one of " + ", ".join(repr(c) for c in get_args(hint))
+    lo, hi = f.metadata.get("min"), f.metadata.get("max")
+    if lo is None and hi is None:
+        return ""
+    left = "(" if f.metadata.get("min_exclusive") else "["
+    return f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+
+
+def _build(cls: type[Any], data: Any, path: str, errors: list[str]) -> Any:
+    where = path.rstrip(".") or "top level"
+    if not isinstance(data, Mapping):
+        errors.append(f"{where}: expected a mapping of keys, got {_describe(data)}")
+        return cls()
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            known = ", ".join(fields)
+            errors.append(f"{path}{key}: unknown key (known keys here: {known})")
+    values: dict[str, Any] = {}
+    for name, f in fields.items():
+        if name not in data:
+            continue
+        hint = hints[name]
+        key = f"{path}{name}"
+        if _is_dataclass_type(hint):
+            values[name] = _build(hint, data[name], key + ".", errors)
+        else:
+            checked = _check_leaf(f, hint, data[name], key, errors)
+            if checked is not _INVALID:
+                values[name] = checked
+    return cls(**values)
+
+
+_INVALID = object()
+
+
+def _check_leaf(f: dataclasses.Field[Any], hint: Any, raw: Any, key: str, errors: list[str]) -> Any:
+    if get_origin(hint) is Literal:
+        choices = get_args(hint)
+        if raw not in choices:
+            errors.append(
+                f"{key}: expected one of {', '.join(repr(c) for c in choices)}, got {_describe(raw)}"
+            )
+            return _INVALID
+        return raw
+    if get_origin(hint) in (types.UnionType, typing.Union) and type(None) in get_args(hint):
+        if raw is None:
+            return None
+        hint = next(a for a in get_args(hint) if a is not type(None))
+    if hint is bool:
+        if not isinstance(raw, bool):
+            errors.append(f"{key}: expected true or false, got {_describe(raw)}")
+            return _INVALID
+        return raw
+    if hint is str:
+        if not isinstance(raw, str):
+            errors.append(f"{key}: expected a string, got {_describe(raw)}")
+            return _INVALID
+        return raw
+    if hint in (int, float):
+        return _check_number(f, hint, raw, key, errors)
+    raise TypeError(f"config field {key} has unsupported type {hint!r}")
+
+
+def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, errors: list[str]) -> Any:
+    unit = f.metadata.get("unit", "")
+    unit_text = "" if unit in ("", "1") else f" {unit}"
+    is_number = isinstance(raw, (int, float)) and not isinstance(raw, bool)
+    if hint is int and not (isinstance(raw, int) and not isinstance(raw, bool)):
+        errors.append(f"{key}: expected an integer{unit_text}, got {_describe(raw)}")
+        return _INVALID
+    if not is_number:
+        errors.append(f"{key}: expected a number{unit_text}, got {_describe(raw)}")
+        return _INVALID
+    value = hint(raw)
+    if not math.isfinite(value):
+        errors.append(f"{key}: expected a finite number{unit_text}, got {raw!r}")
+        return _INVALID
+    lo, hi = f.metadata.get("min"), f.metadata.get("max")
+    below = lo is not None and (value <= lo if f.metadata.get("min_exclusive") else value < lo)
+    above = hi is not None and value > hi
+    if below or above:
+        errors.append(f"{key}: {raw!r} is out of range, expected {_bounds(f, hint)}{unit_text}")
+        return _INVALID
+    return value
+
+
+def _describe(raw: Any) -> str:
+    if isinstance(raw, Mapping):
+        return "a mapping"
+    if isinstance(raw, list):
+        return "a list"
+    if raw is None:
+        return "nothing (null)"
+    return f"{type(raw).__name__} {raw!r}"

@@ -1,0 +1,177 @@
+"""A2CPID for the four axes: the incremental PID driven by the learner, one call per control period.
+
+Pure: the caller passes references, measurements and ``dt_s``; nothing here reads a clock or a file.
+Each :meth:`A2CPIDController.step` first learns from the transition the new measurement completes,
+then computes the dynamic gains and the command for this period, so the gradient is exact for the
+weights that produced the previous command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.control.learner import A2CPIDLearner, LearnerSettings, LearnStats, Transition, TunerTrace
+from a2cpid_mav.control.pid import IncrementalPID, PidLimits
+
+__all__ = ["A2CPIDController", "ControlStep", "Health"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Health:
+    """Counters per axis (axes,): inputs refused, learner updates skipped, tuner outputs zeroed."""
+
+    rejected_inputs: NDArray[np.int64]
+    skipped_updates: NDArray[np.int64]
+    zeroed_gains: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """Result of one period; arrays (axes,) or (axes, 3) for gains and errors (P, I, D)."""
+
+    command: FloatArray
+    static_gains: FloatArray
+    dynamic_gains: FloatArray
+    errors: FloatArray
+    valid: BoolArray  # False where the inputs were not finite and the previous command was held
+    learned: LearnStats | None  # None on the first step or with learning off
+
+
+@dataclass(frozen=True)
+class _Pending:
+    """The half-finished transition of the previous period, completed by the next measurement."""
+
+    trace: TunerTrace
+    errors: FloatArray
+    unsaturated: BoolArray
+    identifier_input: FloatArray
+    command: FloatArray
+    reference: FloatArray
+    valid: BoolArray
+
+
+class A2CPIDController:
+    """Batched A2CPID over the axes of ``config.axes`` (roll, pitch, yaw, z)."""
+
+    def __init__(self, config: Config, learner: A2CPIDLearner | None = None) -> None:
+        self.config = config
+        axes = config.axes.in_order()
+        self.static_gains = np.array([a.static.as_tuple() for a in axes])
+        limits = PidLimits(
+            integral_limit=np.array([a.integral_limit for a in axes]),
+            output_limit=np.array([a.output_limit for a in axes]),
+            derivative_filter_s=np.array([a.derivative_filter_s for a in axes]),
+        )
+        self.pid = IncrementalPID(self.static_gains, limits)
+        if learner is None:
+            rng = np.random.Generator(np.random.PCG64(config.learner.seed))
+            learner = A2CPIDLearner(LearnerSettings.from_config(config), rng)
+        self.learner = learner
+        self.use_dynamic_gains = config.learner.dynamic_gains
+        self.learning = config.learner.learn and config.learner.dynamic_gains
+        n = len(axes)
+        self.rejected_inputs = np.zeros(n, dtype=np.int64)
+        self._n_axes = n
+        self.reset_loop()
+
+    def reset_loop(self) -> None:
+        """Forget the loop's history (PID state, previous commands and states), keep what was learned."""
+        self.pid.reset()
+        n = self._n_axes
+        self._commands = (np.zeros(n), np.zeros(n))  # u(k-1), u(k-2)
+        self._previous_state: FloatArray | None = None
+        self._previous_estimate_error = np.zeros(n)
+        self._pending: _Pending | None = None
+
+    @property
+    def health(self) -> Health:
+        return Health(
+            self.rejected_inputs.copy(), self.learner.skipped_updates.copy(), self.learner.zeroed_gains.copy()
+        )
+
+    def step(
+        self,
+        reference: FloatArray,
+        measured: FloatArray,
+        dt_s: float,
+        measured_rate: FloatArray | None = None,
+        reference_rate: FloatArray | None = None,
+    ) -> ControlStep:
+        """One control period: learn from ``measured`` completing the last transition, then command."""
+        reference = np.asarray(reference, dtype=np.float64)
+        measured = np.asarray(measured, dtype=np.float64)
+        valid = np.isfinite(reference) & np.isfinite(measured)
+        if measured_rate is not None:
+            measured_rate = np.asarray(measured_rate, dtype=np.float64)
+            valid &= np.isfinite(measured_rate)
+        if reference_rate is not None:
+            reference_rate = np.asarray(reference_rate, dtype=np.float64)
+            valid &= np.isfinite(reference_rate)
+        self.rejected_inputs += ~valid
+        previous_state = measured if self._previous_state is None else self._previous_state
+        # Invalid axes see their last trusted values, so nothing non-finite enters any array.
+        measured = np.where(valid, measured, previous_state)
+        safe_reference = np.where(valid, reference, measured)
+        if measured_rate is not None:
+            measured_rate = np.where(valid, measured_rate, 0.0)
+        if reference_rate is not None:
+            reference_rate = np.where(valid, reference_rate, 0.0)
+
+        learned = None
+        if self._pending is not None and self.learning:
+            learned = self._learn(self._pending, measured, previous_state, valid)
+
+        errors = self.pid.errors(safe_reference, measured, dt_s, measured_rate, reference_rate, active=valid)
+        stacked = errors.stacked()
+        last_command, older_command = self._commands
+        if self.use_dynamic_gains:
+            tuner_input = self.learner.tuner_input(
+                (last_command, older_command), (measured, previous_state), stacked
+            )
+            dynamic, trace = self.learner.dynamic_gains(tuner_input)
+        else:
+            dynamic = np.zeros_like(self.static_gains)
+            trace = TunerTrace([], dynamic)
+        command, unsaturated = self.pid.output(errors, dynamic)
+        command = np.where(valid, command, last_command)
+
+        self._pending = _Pending(
+            trace=trace,
+            errors=stacked,
+            unsaturated=unsaturated,
+            identifier_input=self.learner.identifier_input(command, measured, previous_state),
+            command=command,
+            reference=safe_reference,
+            valid=valid,
+        )
+        self._commands = (command, last_command)
+        self._previous_state = measured
+        return ControlStep(command, self.static_gains, dynamic, stacked, valid, learned)
+
+    def _learn(
+        self, pending: _Pending, measured: FloatArray, previous_state: FloatArray, valid: BoolArray
+    ) -> LearnStats:
+        next_input = self.learner.identifier_input(pending.command, measured, previous_state)
+        transition = Transition(
+            trace=pending.trace,
+            errors=pending.errors,
+            unsaturated=pending.unsaturated,
+            identifier_input=pending.identifier_input,
+            next_identifier_input=next_input,
+            measured=measured,
+            reference=pending.reference,
+            previous_estimate_error=self._previous_estimate_error,
+        )
+        stats = self.learner.learn(transition, active=pending.valid & valid)
+        scale = self.learner.settings.state_scale
+        self._previous_estimate_error = np.where(
+            stats.updated, (stats.estimate - measured) / scale, self._previous_estimate_error
+        )
+        return stats

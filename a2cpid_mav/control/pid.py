@@ -1,0 +1,120 @@
+"""Incremental PID, batched over axes: static gains K_s plus dynamic increments K_d.
+
+"Incremental" in the paper's sense: the gains applied at step k are K_s + K_d(k), where K_d is supplied
+by the caller (the A2CPID self-tuning net, or zero for a plain PID). Pure: no clocks, the period comes in
+as ``dt_s``. Arrays have shape (axes,) and gains (axes, 3) in the order (P, I, D).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["IncrementalPID", "PidErrors", "PidLimits"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PidLimits:
+    """Per-axis limits, each of shape (axes,).
+
+    integral_limit: clamp on |e_i| (axis unit s). output_limit: the command is clipped to ±limit
+    (command unit). derivative_filter_s: time constant of the first-order low-pass on the error
+    difference, used only when the caller has no measured rate (0 = unfiltered difference).
+    """
+
+    integral_limit: FloatArray
+    output_limit: FloatArray
+    derivative_filter_s: FloatArray
+
+
+@dataclass(frozen=True)
+class PidErrors:
+    """The three error signals of one step, each of shape (axes,)."""
+
+    proportional: FloatArray
+    integral: FloatArray
+    derivative: FloatArray
+
+    def stacked(self) -> FloatArray:
+        """(axes, 3) in the order P, I, D, the order of the gains."""
+        return np.stack((self.proportional, self.integral, self.derivative), axis=1)
+
+
+class IncrementalPID:
+    """PID state (integral, filtered derivative, previous error) for a batch of axes."""
+
+    def __init__(self, static_gains: FloatArray, limits: PidLimits) -> None:
+        self.static_gains = np.asarray(static_gains, dtype=np.float64)  # (axes, 3)
+        self.limits = limits
+        n_axes = self.static_gains.shape[0]
+        self._integral = np.zeros(n_axes)
+        self._integral_before = np.zeros(n_axes)
+        self._derivative = np.zeros(n_axes)
+        self._previous_error: FloatArray | None = None
+
+    def reset(self) -> None:
+        """Forget integral, derivative filter and previous error (e.g. when control is handed back)."""
+        self._integral[:] = 0.0
+        self._integral_before[:] = 0.0
+        self._derivative[:] = 0.0
+        self._previous_error = None
+
+    def errors(
+        self,
+        reference: FloatArray,
+        measured: FloatArray,
+        dt_s: float,
+        measured_rate: FloatArray | None = None,
+        reference_rate: FloatArray | None = None,
+        active: NDArray[np.bool_] | None = None,
+    ) -> PidErrors:
+        """Advance the error state by one period and return e_p, e_i, e_d.
+
+        With ``measured_rate`` the derivative is ``reference_rate - measured_rate`` (reference rate 0 if
+        not given), free of difference noise; otherwise a low-pass filtered difference of the error.
+        The integral is clamped to ±integral_limit. Axes where ``active`` is False keep their state
+        unchanged (their inputs are not trusted this period).
+        """
+        error = np.asarray(reference, dtype=np.float64) - np.asarray(measured, dtype=np.float64)
+        self._integral_before = self._integral
+        self._integral = np.clip(
+            self._integral + error * dt_s, -self.limits.integral_limit, self.limits.integral_limit
+        )
+        if measured_rate is not None:
+            ref_rate = np.zeros_like(error) if reference_rate is None else np.asarray(reference_rate)
+            derivative = ref_rate - np.asarray(measured_rate, dtype=np.float64)
+        elif self._previous_error is None:
+            derivative = np.zeros_like(error)
+        else:
+            raw = (error - self._previous_error) / dt_s
+            tau = self.limits.derivative_filter_s
+            keep = tau / (tau + dt_s)
+            derivative = keep * self._derivative + (1.0 - keep) * raw
+        if active is not None:
+            self._integral = np.where(active, self._integral, self._integral_before)
+            if self._previous_error is not None:
+                error = np.where(active, error, self._previous_error)
+            derivative = np.where(active, derivative, self._derivative)
+        self._derivative = derivative
+        self._previous_error = error
+        return PidErrors(error, self._integral.copy(), derivative)
+
+    def output(self, errors: PidErrors, dynamic_gains: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Command u = (K_s + K_d) . [e_p, e_i, e_d], saturated; also the unsaturated mask (axes,) bool.
+
+        Anti-windup: when the command saturates and the error would drive it further into the limit,
+        this period's integration is undone, so the integral does not grow against the limit.
+        """
+        gains = self.static_gains + dynamic_gains
+        raw = np.einsum("aj,aj->a", gains, errors.stacked())
+        limit = self.limits.output_limit
+        command = np.clip(raw, -limit, limit)
+        saturated: NDArray[np.bool_] = np.not_equal(raw, command)
+        winding = saturated & (np.sign(errors.proportional) == np.sign(raw))
+        if np.any(winding):
+            self._integral = np.where(winding, self._integral_before, self._integral)
+        return command, ~saturated

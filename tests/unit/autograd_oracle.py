@@ -1,0 +1,73 @@
+"""The A2CPID loss written plainly in torch, so torch.autograd can check the hand-derived gradients.
+
+This is the definition the numpy backward pass must match: the same forward math, with the paper's
+constants (errors, delta inside L_a, R and v(k+1) inside L_c) marked by ``detach``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from a2cpid_mav.control.learner import A2CPIDLearner, Transition
+from a2cpid_mav.control.networks import MlpLayout
+
+
+def _mlp(layout: MlpLayout, params: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    h = x
+    for i, layer in enumerate(layout.layers):
+        w = params[:, layer.weight_offset : layer.weight_offset + layer.n_in * layer.n_out]
+        w = w.reshape(params.shape[0], layer.n_in, layer.n_out)
+        b = params[:, layer.bias_offset : layer.bias_offset + layer.n_out]
+        h = torch.einsum("ai,aio->ao", h, w) + b
+        if i < len(layout.layers) - 1:
+            h = torch.sigmoid(h)
+    return h
+
+
+def oracle_loss_and_grad(
+    learner: A2CPIDLearner,
+    static_gains: np.ndarray,
+    output_limit: np.ndarray,
+    transition: Transition,
+    noise: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis loss (axes,) and its gradient w.r.t. all parameters (axes, n_params), float64."""
+    st = learner.settings
+    t = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float64))  # noqa: E731
+    params = t(learner.params).clone().requires_grad_(True)
+    scale, cscale = t(st.state_scale), t(st.command_scale)
+
+    tuner_in = t(transition.trace.activations[0])
+    gains = t(static_gains) + t(st.dynamic_domain) * torch.tanh(_mlp(learner.tuner, params, tuner_in))
+    errors = t(transition.errors)  # constants: not differentiated
+    u_raw = (gains * errors).sum(dim=1)
+    limit = t(output_limit)
+    u = torch.maximum(torch.minimum(u_raw, limit), -limit)
+    z = torch.cat(((u / cscale)[:, None], t(transition.identifier_input)[:, 1:]), dim=1)
+
+    actor = _mlp(learner.actor, params, z)
+    mean = actor[:, 0]
+    sigma = t(st.sigma_domain) / scale * (1.0 + torch.tanh(actor[:, 1]))
+    estimate = mean + sigma * t(noise)
+    value = _mlp(learner.critic, params, z)[:, 0]
+    next_value = _mlp(learner.critic, params, t(transition.next_identifier_input))[:, 0].detach()
+
+    est_error = estimate - t(transition.measured) / scale
+    reward = -(
+        t(st.r_estimate) * est_error**2
+        + t(st.r_estimate_rate) * (est_error - t(transition.previous_estimate_error)) ** 2
+        + t(st.r_effort) * (u / cscale) ** 2
+        + t(st.r_tracking) * (estimate - t(transition.reference) / scale) ** 2
+    )
+    td_error = reward.detach() + t(st.gamma) * next_value - value
+    loss_actor = t(st.w_estimate) * est_error**2 * (t(st.eta) + td_error.detach().abs()) + t(
+        st.w_spread
+    ) * torch.sqrt(2.0 * math.pi * math.e * sigma**2)
+    loss_critic = t(st.w_critic) * td_error**2
+    loss = loss_actor + loss_critic
+    loss.sum().backward()
+    assert params.grad is not None
+    return loss.detach().numpy(), params.grad.numpy()
