@@ -13,6 +13,7 @@ __all__ = [
     "ConfigError",
     "LinkError",
     "ParamError",
+    "ParamRefusedError",
     "ProtocolError",
     "StateFileError",
     "TransportError",
@@ -61,3 +62,13 @@ class ParamError(ProtocolError):
 
 class CommandError(ProtocolError):
     """A COMMAND_LONG was refused (COMMAND_ACK result other than ACCEPTED) or never acknowledged."""
+
+
+class ParamRefusedError(ParamError):
+    """The vehicle answered a PARAM_SET with a PARAM_VALUE echo of a different value (it kept ``echoed``)."""
+
+    def __init__(self, name: str, requested: float, echoed: float) -> None:
+        super().__init__(f"parameter {name}: vehicle refused {requested!r} and still has {echoed!r}")
+        self.name = name
+        self.requested = requested
+        self.echoed = echoed

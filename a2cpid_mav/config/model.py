@@ -8,6 +8,8 @@ command units per axis unit (kp), per axis unit second (ki) and per axis unit pe
 Defaults come from the authors' reference implementation (REFERENCE §1): static gains, a dynamic
 domain of half the static gains (0.1 for the attitude I terms), hidden layers of 5 units, weights
 drawn from U(-1e-3, 1e-3), gamma 0.99, learning rates 0.01 (z), 1e-4 (roll, pitch), 1e-3 (yaw).
+The default scales are 1, so the networks see radians, metres and command units as the authors' code
+does; the scales let another airframe or unit choice keep the network inputs near one.
 """
 
 from __future__ import annotations
@@ -135,7 +137,7 @@ def _roll_pitch() -> AxisConfig:
         sigma_domain=math.pi / 36,
         integral_limit=1.0,
         output_limit=3.0,
-        state_scale=0.1,
+        state_scale=1.0,
         command_scale=1.0,
     )
 
@@ -148,8 +150,8 @@ def _yaw() -> AxisConfig:
         sigma_domain=math.pi / 36,
         integral_limit=1.0,
         output_limit=0.15,
-        state_scale=0.1,
-        command_scale=0.1,
+        state_scale=1.0,
+        command_scale=1.0,
     )
 
 
@@ -162,7 +164,7 @@ def _z() -> AxisConfig:
         integral_limit=2.0,
         output_limit=9.0,
         state_scale=1.0,
-        command_scale=10.0,
+        command_scale=1.0,
     )
 
 

@@ -9,6 +9,7 @@ reported together.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import types
 import typing
@@ -20,7 +21,15 @@ import yaml
 
 from a2cpid_mav.errors import ConfigError
 
-__all__ = ["FieldDoc", "from_mapping", "iter_field_docs", "load_yaml_mapping", "setting", "to_mapping"]
+__all__ = [
+    "FieldDoc",
+    "commented_yaml",
+    "from_mapping",
+    "iter_field_docs",
+    "load_yaml_mapping",
+    "setting",
+    "to_mapping",
+]
 
 T = TypeVar("T")
 
@@ -177,13 +186,16 @@ def _check_leaf(f: dataclasses.Field[Any], hint: Any, raw: Any, key: str, errors
 
 def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, errors: list[str]) -> Any:
     unit = f.metadata.get("unit", "")
-    unit_text = "" if unit in ("", "1") else f" {unit}"
+    unit_text = "" if unit in ("", "1") else f" ({unit})"
     is_number = isinstance(raw, (int, float)) and not isinstance(raw, bool)
     if hint is int and not (isinstance(raw, int) and not isinstance(raw, bool)):
         errors.append(f"{key}: expected an integer{unit_text}, got {_describe(raw)}")
         return _INVALID
     if not is_number:
-        errors.append(f"{key}: expected a number{unit_text}, got {_describe(raw)}")
+        advice = ""
+        if isinstance(raw, str) and _parses_as_float(raw):
+            advice = f" (YAML reads {raw} as text: write the mantissa with a dot, e.g. 1.0e-3)"
+        errors.append(f"{key}: expected a number{unit_text}, got {_describe(raw)}{advice}")
         return _INVALID
     value = hint(raw)
     if not math.isfinite(value):
@@ -198,6 +210,14 @@ def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, err
     return value
 
 
+def _parses_as_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _describe(raw: Any) -> str:
     if isinstance(raw, Mapping):
         return "a mapping"
@@ -206,3 +226,39 @@ def _describe(raw: Any) -> str:
     if raw is None:
         return "nothing (null)"
     return f"{type(raw).__name__} {raw!r}"
+
+
+def commented_yaml(tree: Any, header: str = "") -> str:
+    """The config ``tree`` as YAML, every key commented with its unit, bounds and meaning."""
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    _emit(tree, 0, lines)
+    return "\n".join(lines) + "\n"
+
+
+def _emit(tree: Any, indent: int, lines: list[str]) -> None:
+    hints = typing.get_type_hints(type(tree))
+    pad = "  " * indent
+    for f in dataclasses.fields(tree):
+        value = getattr(tree, f.name)
+        if _is_dataclass_type(hints[f.name]):
+            lines.append(f"{pad}{f.name}:  # {f.metadata.get('doc', '')}")
+            _emit(value, indent + 1, lines)
+            continue
+        bounds = _bounds(f, hints[f.name])
+        note = f"[{f.metadata['unit']}]" + (f" {bounds}" if bounds else "")
+        lines.append(f"{pad}{f.name}: {_yaml_scalar(value)}  # {note} {f.metadata['doc']}")
+
+
+def _yaml_scalar(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "null"
+    if isinstance(value, float):
+        text = repr(value)
+        mantissa, _, exponent = text.partition("e")
+        # YAML 1.1 (PyYAML) reads 1e-08 as text: the mantissa needs a dot.
+        return f"{mantissa}.0e{exponent}" if exponent and "." not in mantissa else text
+    if isinstance(value, int):
+        return str(value)
+    return json.dumps(value)

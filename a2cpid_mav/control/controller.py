@@ -9,6 +9,7 @@ weights that produced the previous command.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,8 +33,7 @@ class Health:
     zeroed_gains: NDArray[np.int64]
 
 
-@dataclass(frozen=True)
-class ControlStep:
+class ControlStep(NamedTuple):
     """Result of one period; arrays (axes,) or (axes, 3) for gains and errors (P, I, D)."""
 
     command: FloatArray
@@ -44,8 +44,7 @@ class ControlStep:
     learned: LearnStats | None  # None on the first step or with learning off
 
 
-@dataclass(frozen=True)
-class _Pending:
+class _Pending(NamedTuple):
     """The half-finished transition of the previous period, completed by the next measurement."""
 
     trace: TunerTrace
@@ -78,6 +77,9 @@ class A2CPIDController:
         self.learning = config.learner.learn and config.learner.dynamic_gains
         n = len(axes)
         self.rejected_inputs = np.zeros(n, dtype=np.int64)
+        self.steps = 0  # control periods run, over all sessions when restored from a state file
+        self.last_dynamic_gains = np.zeros((n, 3))
+        self.last_sigma = np.full(n, np.nan)  # identifier spread of the last learning step, axis units
         self._n_axes = n
         self.reset_loop()
 
@@ -107,29 +109,37 @@ class A2CPIDController:
         """One control period: learn from ``measured`` completing the last transition, then command."""
         reference = np.asarray(reference, dtype=np.float64)
         measured = np.asarray(measured, dtype=np.float64)
-        valid = np.isfinite(reference) & np.isfinite(measured)
+        # One finiteness test over the sum: any NaN or inf among the inputs of an axis makes it non-finite.
+        total = reference + measured
         if measured_rate is not None:
             measured_rate = np.asarray(measured_rate, dtype=np.float64)
-            valid &= np.isfinite(measured_rate)
+            total = total + measured_rate
         if reference_rate is not None:
             reference_rate = np.asarray(reference_rate, dtype=np.float64)
-            valid &= np.isfinite(reference_rate)
-        self.rejected_inputs += ~valid
+            total = total + reference_rate
+        valid = np.isfinite(total)
+        all_valid = bool(valid.all())
         previous_state = measured if self._previous_state is None else self._previous_state
-        # Invalid axes see their last trusted values, so nothing non-finite enters any array.
-        measured = np.where(valid, measured, previous_state)
-        safe_reference = np.where(valid, reference, measured)
-        if measured_rate is not None:
-            measured_rate = np.where(valid, measured_rate, 0.0)
-        if reference_rate is not None:
-            reference_rate = np.where(valid, reference_rate, 0.0)
+        safe_reference = reference
+        if not all_valid:
+            # Invalid axes see their last trusted values, so nothing non-finite enters any array.
+            self.rejected_inputs += ~valid
+            previous_state = np.where(np.isfinite(previous_state), previous_state, 0.0)
+            measured = np.where(valid, measured, previous_state)
+            safe_reference = np.where(valid, reference, measured)
+            if measured_rate is not None:
+                measured_rate = np.where(valid, measured_rate, 0.0)
+            if reference_rate is not None:
+                reference_rate = np.where(valid, reference_rate, 0.0)
 
         learned = None
         if self._pending is not None and self.learning:
             learned = self._learn(self._pending, measured, previous_state, valid)
 
-        errors = self.pid.errors(safe_reference, measured, dt_s, measured_rate, reference_rate, active=valid)
-        stacked = errors.stacked()
+        errors = self.pid.errors(
+            safe_reference, measured, dt_s, measured_rate, reference_rate, active=None if all_valid else valid
+        )
+        stacked = errors.stacked
         last_command, older_command = self._commands
         if self.use_dynamic_gains:
             tuner_input = self.learner.tuner_input(
@@ -140,7 +150,8 @@ class A2CPIDController:
             dynamic = np.zeros_like(self.static_gains)
             trace = TunerTrace([], dynamic)
         command, unsaturated = self.pid.output(errors, dynamic)
-        command = np.where(valid, command, last_command)
+        if not all_valid:
+            command = np.where(valid, command, last_command)
 
         self._pending = _Pending(
             trace=trace,
@@ -153,6 +164,10 @@ class A2CPIDController:
         )
         self._commands = (command, last_command)
         self._previous_state = measured
+        self.steps += 1
+        self.last_dynamic_gains = dynamic
+        if learned is not None:
+            self.last_sigma = learned.sigma
         return ControlStep(command, self.static_gains, dynamic, stacked, valid, learned)
 
     def _learn(

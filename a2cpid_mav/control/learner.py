@@ -24,6 +24,9 @@ collected from s_m, sigma and v, the errors being constants. The r_track term is
 tracking term (their roll reward); with r_track = 0 the reward is the paper's text. ds_m - ds is the
 change of (s_m - s) over one control period. One standard Adam (with bias correction) per axis.
 
+The actor and the critic are two separate networks of the same shape; they are stored side by side
+in one block-diagonal "identifier" network (columns mu, sigma, v) so that both run in one pass.
+
 Non-finite inputs, losses, gradients or weights never propagate: that axis' update is skipped and
 counted, and a non-finite tuner output gives K_d = 0 on that axis (static gains only).
 """
@@ -32,12 +35,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.control.networks import MlpLayout, ParamLayout
+from a2cpid_mav.control.networks import MlpSpec, ParamLayout
 
 __all__ = ["A2CPIDLearner", "LearnStats", "LearnerSettings", "Transition", "TunerTrace"]
 
@@ -110,16 +114,14 @@ class LearnerSettings:
         return int(self.sigma_domain.shape[0])
 
 
-@dataclass(frozen=True)
-class TunerTrace:
+class TunerTrace(NamedTuple):
     """What the backward pass needs from the forward pass that produced K_d (shapes (axes, .))."""
 
-    activations: list[FloatArray]
+    activations: list[FloatArray]  # each (axes, 1, units)
     squashed: FloatArray  # tanh output (axes, 3)
 
 
-@dataclass(frozen=True)
-class Transition:
+class Transition(NamedTuple):
     """One completed transition k -> k+1 of every axis.
 
     trace, errors (axes, 3) and unsaturated (axes,) are those of the step that produced u(k);
@@ -138,8 +140,7 @@ class Transition:
     previous_estimate_error: FloatArray
 
 
-@dataclass(frozen=True)
-class LearnStats:
+class LearnStats(NamedTuple):
     """Diagnostics of one learning step, each (axes,), in physical units where they have one."""
 
     estimate: FloatArray  # s_m
@@ -160,18 +161,47 @@ class A2CPIDLearner:
         self.rng = rng
         layout = ParamLayout()
         h_st, h_id = settings.tuner_hidden, settings.identifier_hidden
-        self.tuner: MlpLayout = layout.mlp("tuner", (TUNER_INPUTS, h_st, h_st, 3))
-        self.actor: MlpLayout = layout.mlp("actor", (IDENTIFIER_INPUTS, h_id, h_id, 2))
-        self.critic: MlpLayout = layout.mlp("critic", (IDENTIFIER_INPUTS, h_id, h_id, 1))
+        self.tuner_spec: MlpSpec = layout.mlp((TUNER_INPUTS, h_st, h_st, 3))
+        self.identifier_spec: MlpSpec = layout.mlp(
+            (IDENTIFIER_INPUTS, 2 * h_id, 2 * h_id, 3), masks=_identifier_masks(h_id)
+        )
         n = settings.n_axes
         r = settings.init_range
         self.params: FloatArray = rng.uniform(-r, r, size=(n, layout.size))
+        for layer in self.identifier_spec.layers:
+            if layer.mask is not None:
+                layer.weight(self.params)[...] *= layer.mask
         self.adam_m: FloatArray = np.zeros((n, layout.size))
         self.adam_v: FloatArray = np.zeros((n, layout.size))
         self.adam_steps = np.zeros(n, dtype=np.int64)
         self.skipped_updates = np.zeros(n, dtype=np.int64)
         self.zeroed_gains = np.zeros(n, dtype=np.int64)
+        self._grads = np.zeros_like(self.params)
+        self._tuner = self.tuner_spec.bind(self.params, self._grads)
+        self._identifier = self.identifier_spec.bind(self.params, self._grads)
         self._sigma_domain_scaled = settings.sigma_domain / settings.state_scale
+        self._state_scale = settings.state_scale[:, None]
+        self._command_scale = settings.command_scale[:, None]
+        self._constants = _LossConstants(
+            two_w_estimate=2.0 * settings.w_estimate,
+            minus_two_w_critic=-2.0 * settings.w_critic,
+            spread_weight=settings.w_spread * _SQRT_2_PI_E,
+        )
+        self._all_axes = np.ones(n, dtype=bool)
+
+    def load_arrays(
+        self, params: FloatArray, adam_m: FloatArray, adam_v: FloatArray, adam_steps: NDArray[np.int64]
+    ) -> None:
+        """Replace weights and optimiser state in place (the bound network views stay valid)."""
+        for name, current, new in (
+            ("params", self.params, params),
+            ("adam_m", self.adam_m, adam_m),
+            ("adam_v", self.adam_v, adam_v),
+        ):
+            if new.shape != current.shape:
+                raise ValueError(f"{name} has shape {new.shape}, expected {current.shape}")
+            np.copyto(current, new)
+        self.adam_steps[...] = adam_steps
 
     # -- forward -------------------------------------------------------------------------------
 
@@ -182,23 +212,23 @@ class A2CPIDLearner:
         errors: FloatArray,
     ) -> FloatArray:
         """Scaled tuner input (axes, 7) from (u(k-1), u(k-2)), (s(k-1), s(k-2)) and errors (axes, 3)."""
-        s = self.settings
-        return np.concatenate(
-            (
-                np.stack(commands, axis=1) / s.command_scale[:, None],
-                np.stack(states, axis=1) / s.state_scale[:, None],
-                errors / s.state_scale[:, None],
-            ),
-            axis=1,
-        )
+        x = np.empty((self.settings.n_axes, TUNER_INPUTS))
+        x[:, 0] = commands[0]
+        x[:, 1] = commands[1]
+        x[:, 2] = states[0]
+        x[:, 3] = states[1]
+        x[:, 4:] = errors
+        x[:, :2] /= self._command_scale
+        x[:, 2:] /= self._state_scale
+        return x
 
     def dynamic_gains(self, tuner_input: FloatArray) -> tuple[FloatArray, TunerTrace]:
         """K_d (axes, 3), bounded by K_dom by construction; zero on axes where it is not finite."""
-        acts = self.tuner.forward(self.params, tuner_input)
-        squashed = np.tanh(acts[-1])
+        acts = self._tuner.forward(tuner_input[:, None, :])
+        squashed = np.tanh(acts[-1][:, 0, :])
         gains = self.settings.dynamic_domain * squashed
-        bad = ~np.all(np.isfinite(gains), axis=1)
-        if np.any(bad):
+        bad = ~np.isfinite(gains.sum(axis=1))
+        if bad.any():
             self.zeroed_gains += bad
             gains = np.where(bad[:, None], 0.0, gains)
         return gains, TunerTrace(acts, squashed)
@@ -207,10 +237,13 @@ class A2CPIDLearner:
         self, command: FloatArray, state: FloatArray, previous_state: FloatArray
     ) -> FloatArray:
         """Scaled identifier input (axes, 3) from u(k), s(k-1), s(k-2)."""
-        s = self.settings
-        return np.stack(
-            (command / s.command_scale, state / s.state_scale, previous_state / s.state_scale), axis=1
-        )
+        z = np.empty((self.settings.n_axes, IDENTIFIER_INPUTS))
+        z[:, 0] = command
+        z[:, 1] = state
+        z[:, 2] = previous_state
+        z[:, :1] /= self._command_scale
+        z[:, 1:] /= self._state_scale
+        return z
 
     # -- learning ------------------------------------------------------------------------------
 
@@ -218,65 +251,62 @@ class A2CPIDLearner:
         """One Adam step of L_t = L_a + L_c on every ``active`` axis (see :meth:`gradients`)."""
         noise = self.rng.standard_normal(self.settings.n_axes)
         stats, grads = self.gradients(transition, noise)
-        finite = np.isfinite(stats.loss) & np.all(np.isfinite(grads), axis=1)
+        finite = np.isfinite(stats.loss + grads.sum(axis=1))
         updated = self._adam(grads, active & finite)
-        return LearnStats(**{**stats.__dict__, "updated": updated})
+        return stats._replace(updated=updated)
 
     def gradients(self, transition: Transition, noise: FloatArray) -> tuple[LearnStats, FloatArray]:
-        """L_t and dL_t/dparams (axes, n_params) for one transition, without changing anything.
+        """L_t and dL_t/dparams (axes, n_params) for one transition; changes no weight.
 
-        ``noise`` is eps ~ N(0, 1) (axes,) of the sample s_m = mu + sigma eps.
+        ``noise`` is eps ~ N(0, 1) (axes,) of the sample s_m = mu + sigma eps. The returned gradient
+        array is the learner's own buffer, overwritten by the next call.
         """
         tr = transition
-        trace, errors, unsaturated = tr.trace, tr.errors, tr.unsaturated
-        identifier_input, next_identifier_input = tr.identifier_input, tr.next_identifier_input
-        measured, reference, previous_estimate_error = tr.measured, tr.reference, tr.previous_estimate_error
         st = self.settings
+        c = self._constants
         scale = st.state_scale
-        grads = np.zeros_like(self.params)
-        eps = noise
 
-        actor_acts = self.actor.forward(self.params, identifier_input)
-        mean = actor_acts[-1][:, 0]
-        spread_tanh = np.tanh(actor_acts[-1][:, 1])
+        # z(k) and z(k+1) in one pass, (2, axes, 1, 3): [0] is the transition, [1] only gives v(k+1).
+        z = np.empty((2, st.n_axes, 1, IDENTIFIER_INPUTS))
+        z[0, :, 0, :] = tr.identifier_input
+        z[1, :, 0, :] = tr.next_identifier_input
+        acts = self._identifier.forward(z)
+        out = acts[-1][0, :, 0, :]  # (axes, 3): mu, sigma pre-activation, v
+        mean = out[:, 0]
+        spread_tanh = np.tanh(out[:, 1])
+        value = out[:, 2]
         sigma = self._sigma_domain_scaled * (1.0 + spread_tanh)
-        estimate = mean + sigma * eps
-        critic_acts = self.critic.forward(self.params, identifier_input)
-        value = critic_acts[-1][:, 0]
-        next_value = self.critic.forward(self.params, next_identifier_input)[-1][:, 0]
+        estimate = mean + sigma * noise
 
-        target = measured / scale
-        est_error = estimate - target
-        track_error = estimate - reference / scale
-        effort = identifier_input[:, 0]
+        est_error = estimate - tr.measured / scale
+        track_error = estimate - tr.reference / scale
+        effort = tr.identifier_input[:, 0]
+        est_change = est_error - tr.previous_estimate_error
         reward = -(
             st.r_estimate * est_error**2
-            + st.r_estimate_rate * (est_error - previous_estimate_error) ** 2
+            + st.r_estimate_rate * est_change**2
             + st.r_effort * effort**2
             + st.r_tracking * track_error**2
         )
-        td_error = reward + st.gamma * next_value - value
+        td_error = reward + st.gamma * acts[-1][1, :, 0, 2] - value
         weight = st.eta + np.abs(td_error)
-        loss = (
-            st.w_estimate * est_error**2 * weight
-            + st.w_spread * _SQRT_2_PI_E * sigma
-            + st.w_critic * td_error**2
-        )
+        loss = st.w_estimate * est_error**2 * weight + c.spread_weight * sigma + st.w_critic * td_error**2
 
-        d_estimate = 2.0 * st.w_estimate * weight * est_error
-        d_sigma = d_estimate * eps + st.w_spread * _SQRT_2_PI_E
-        d_actor_out = np.stack(
-            (d_estimate, d_sigma * self._sigma_domain_scaled * (1.0 - spread_tanh**2)), axis=1
+        # dL/d(identifier outputs) of sample 0 only; v(k+1) is a constant target.
+        d_out = np.empty((st.n_axes, 1, 3))
+        d_estimate = c.two_w_estimate * weight * est_error
+        d_out[:, 0, 0] = d_estimate
+        d_out[:, 0, 1] = (
+            (d_estimate * noise + c.spread_weight) * self._sigma_domain_scaled * (1.0 - spread_tanh**2)
         )
-        d_value = (-2.0 * st.w_critic * td_error)[:, None]
-        d_z = self.actor.backward(self.params, grads, actor_acts, d_actor_out)
-        d_z = d_z + self.critic.backward(self.params, grads, critic_acts, d_value)
+        d_out[:, 0, 2] = c.minus_two_w_critic * td_error
+        d_z = self._identifier.backward([a[0] for a in acts], d_out)
+        assert d_z is not None
 
         # Through u only: u = (K_s + K_d) . e, scaled by command_scale, zero slope when saturated.
-        d_command = d_z[:, 0] / st.command_scale * unsaturated
-        d_gains = d_command[:, None] * errors
-        d_tuner_out = d_gains * st.dynamic_domain * (1.0 - trace.squashed**2)
-        self.tuner.backward(self.params, grads, trace.activations, d_tuner_out)
+        d_command = d_z[:, 0, 0] * tr.unsaturated / st.command_scale
+        d_tuner_out = (d_command[:, None] * tr.errors) * st.dynamic_domain * (1.0 - tr.trace.squashed**2)
+        self._tuner.backward(tr.trace.activations, d_tuner_out[:, None, :], input_grad=False)
 
         stats = LearnStats(
             estimate=estimate * scale,
@@ -286,24 +316,51 @@ class A2CPIDLearner:
             reward=reward,
             td_error=td_error,
             loss=loss,
-            updated=np.ones(st.n_axes, dtype=bool),
+            updated=self._all_axes,
         )
-        return stats, grads
+        return stats, self._grads
 
     def _adam(self, grads: FloatArray, ok: BoolArray) -> BoolArray:
         st = self.settings
         b1, b2 = st.adam_beta1, st.adam_beta2
-        steps = self.adam_steps + 1
         m = b1 * self.adam_m + (1.0 - b1) * grads
-        v = b2 * self.adam_v + (1.0 - b2) * grads * grads
-        m_hat = m / (1.0 - b1 ** steps.astype(np.float64))[:, None]
-        v_hat = v / (1.0 - b2 ** steps.astype(np.float64))[:, None]
-        params = self.params - st.learning_rate[:, None] * m_hat / (np.sqrt(v_hat) + st.adam_epsilon)
-        ok = ok & np.all(np.isfinite(params), axis=1)
-        self.skipped_updates += ~ok
-        rows = ok[:, None]
-        self.params = np.where(rows, params, self.params)
-        self.adam_m = np.where(rows, m, self.adam_m)
-        self.adam_v = np.where(rows, v, self.adam_v)
-        self.adam_steps = np.where(ok, steps, self.adam_steps)
+        v = b2 * self.adam_v + (1.0 - b2) * (grads * grads)
+        t = (self.adam_steps + 1).astype(np.float64)
+        root_c2 = np.sqrt(1.0 - b2**t)
+        step_size = st.learning_rate * root_c2 / (1.0 - b1**t)
+        # Standard Adam, lr * m_hat / (sqrt(v_hat) + eps), with both bias corrections folded in.
+        params = self.params - step_size[:, None] * m / (np.sqrt(v) + (st.adam_epsilon * root_c2)[:, None])
+        ok = ok & np.isfinite(params.sum(axis=1))
+        if ok.all():
+            self.params[...] = params
+            self.adam_m[...] = m
+            self.adam_v[...] = v
+            self.adam_steps += 1
+        else:
+            self.skipped_updates += ~ok
+            rows = ok[:, None]
+            np.copyto(self.params, params, where=rows)
+            np.copyto(self.adam_m, m, where=rows)
+            np.copyto(self.adam_v, v, where=rows)
+            self.adam_steps[ok] += 1
         return ok
+
+
+@dataclass(frozen=True)
+class _LossConstants:
+    """Per-axis products of hyper-parameters that the loss and its gradient use every step."""
+
+    two_w_estimate: FloatArray
+    minus_two_w_critic: FloatArray
+    spread_weight: FloatArray
+
+
+def _identifier_masks(hidden: int) -> list[FloatArray | None]:
+    """Block structure of the side-by-side actor (first half) and critic (second half)."""
+    square = np.zeros((2 * hidden, 2 * hidden))
+    square[:hidden, :hidden] = 1.0
+    square[hidden:, hidden:] = 1.0
+    out = np.zeros((2 * hidden, 3))
+    out[:hidden, :2] = 1.0  # actor -> mu, sigma
+    out[hidden:, 2] = 1.0  # critic -> v
+    return [None, square, out]

@@ -8,6 +8,7 @@ as ``dt_s``. Arrays have shape (axes,) and gains (axes, 3) in the order (P, I, D
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,17 +32,22 @@ class PidLimits:
     derivative_filter_s: FloatArray
 
 
-@dataclass(frozen=True)
-class PidErrors:
-    """The three error signals of one step, each of shape (axes,)."""
+class PidErrors(NamedTuple):
+    """The three error signals of one step: ``stacked`` (axes, 3) in the order P, I, D of the gains."""
 
-    proportional: FloatArray
-    integral: FloatArray
-    derivative: FloatArray
+    stacked: FloatArray
 
-    def stacked(self) -> FloatArray:
-        """(axes, 3) in the order P, I, D, the order of the gains."""
-        return np.stack((self.proportional, self.integral, self.derivative), axis=1)
+    @property
+    def proportional(self) -> FloatArray:
+        return self.stacked[:, 0]
+
+    @property
+    def integral(self) -> FloatArray:
+        return self.stacked[:, 1]
+
+    @property
+    def derivative(self) -> FloatArray:
+        return self.stacked[:, 2]
 
 
 class IncrementalPID:
@@ -85,8 +91,8 @@ class IncrementalPID:
             self._integral + error * dt_s, -self.limits.integral_limit, self.limits.integral_limit
         )
         if measured_rate is not None:
-            ref_rate = np.zeros_like(error) if reference_rate is None else np.asarray(reference_rate)
-            derivative = ref_rate - np.asarray(measured_rate, dtype=np.float64)
+            rate = np.asarray(measured_rate, dtype=np.float64)
+            derivative = -rate if reference_rate is None else np.asarray(reference_rate) - rate
         elif self._previous_error is None:
             derivative = np.zeros_like(error)
         else:
@@ -101,7 +107,11 @@ class IncrementalPID:
             derivative = np.where(active, derivative, self._derivative)
         self._derivative = derivative
         self._previous_error = error
-        return PidErrors(error, self._integral.copy(), derivative)
+        stacked = np.empty((error.shape[0], 3))
+        stacked[:, 0] = error
+        stacked[:, 1] = self._integral
+        stacked[:, 2] = derivative
+        return PidErrors(stacked)
 
     def output(self, errors: PidErrors, dynamic_gains: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
         """Command u = (K_s + K_d) . [e_p, e_i, e_d], saturated; also the unsaturated mask (axes,) bool.
@@ -109,12 +119,11 @@ class IncrementalPID:
         Anti-windup: when the command saturates and the error would drive it further into the limit,
         this period's integration is undone, so the integral does not grow against the limit.
         """
-        gains = self.static_gains + dynamic_gains
-        raw = np.einsum("aj,aj->a", gains, errors.stacked())
+        raw = ((self.static_gains + dynamic_gains) * errors.stacked).sum(axis=1)
         limit = self.limits.output_limit
-        command = np.clip(raw, -limit, limit)
-        saturated: NDArray[np.bool_] = np.not_equal(raw, command)
-        winding = saturated & (np.sign(errors.proportional) == np.sign(raw))
-        if np.any(winding):
+        command = np.minimum(np.maximum(raw, -limit), limit)
+        unsaturated: NDArray[np.bool_] = np.equal(raw, command)
+        if not unsaturated.all():
+            winding = ~unsaturated & (np.sign(errors.proportional) == np.sign(raw))
             self._integral = np.where(winding, self._integral_before, self._integral)
-        return command, ~saturated
+        return command, unsaturated

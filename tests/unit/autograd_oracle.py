@@ -12,19 +12,36 @@ import numpy as np
 import torch
 
 from a2cpid_mav.control.learner import A2CPIDLearner, Transition
-from a2cpid_mav.control.networks import MlpLayout
+from a2cpid_mav.control.networks import MlpSpec
+
+Layer = tuple[torch.Tensor, torch.Tensor]  # weight (axes, in, out), bias (axes, out)
 
 
-def _mlp(layout: MlpLayout, params: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    h = x
-    for i, layer in enumerate(layout.layers):
+def _layers(spec: MlpSpec, params: torch.Tensor) -> list[Layer]:
+    out = []
+    for layer in spec.layers:
         w = params[:, layer.weight_offset : layer.weight_offset + layer.n_in * layer.n_out]
-        w = w.reshape(params.shape[0], layer.n_in, layer.n_out)
         b = params[:, layer.bias_offset : layer.bias_offset + layer.n_out]
+        out.append((w.reshape(params.shape[0], layer.n_in, layer.n_out), b))
+    return out
+
+
+def _mlp(layers: list[Layer], x: torch.Tensor) -> torch.Tensor:
+    h = x
+    for i, (w, b) in enumerate(layers):
         h = torch.einsum("ai,aio->ao", h, w) + b
-        if i < len(layout.layers) - 1:
+        if i < len(layers) - 1:
             h = torch.sigmoid(h)
     return h
+
+
+def _actor_and_critic(spec: MlpSpec, params: torch.Tensor, hidden: int) -> tuple[list[Layer], list[Layer]]:
+    """The two separate networks the paper describes, cut out of the side-by-side storage."""
+    (w0, b0), (w1, b1), (w2, b2) = _layers(spec, params)
+    h = hidden
+    actor = [(w0[:, :, :h], b0[:, :h]), (w1[:, :h, :h], b1[:, :h]), (w2[:, :h, :2], b2[:, :2])]
+    critic = [(w0[:, :, h:], b0[:, h:]), (w1[:, h:, h:], b1[:, h:]), (w2[:, h:, 2:], b2[:, 2:])]
+    return actor, critic
 
 
 def oracle_loss_and_grad(
@@ -41,19 +58,21 @@ def oracle_loss_and_grad(
     scale, cscale = t(st.state_scale), t(st.command_scale)
 
     tuner_in = t(transition.trace.activations[0])
-    gains = t(static_gains) + t(st.dynamic_domain) * torch.tanh(_mlp(learner.tuner, params, tuner_in))
+    tuner = _layers(learner.tuner_spec, params)
+    actor_net, critic_net = _actor_and_critic(learner.identifier_spec, params, st.identifier_hidden)
+    gains = t(static_gains) + t(st.dynamic_domain) * torch.tanh(_mlp(tuner, tuner_in[:, 0, :]))
     errors = t(transition.errors)  # constants: not differentiated
     u_raw = (gains * errors).sum(dim=1)
     limit = t(output_limit)
     u = torch.maximum(torch.minimum(u_raw, limit), -limit)
     z = torch.cat(((u / cscale)[:, None], t(transition.identifier_input)[:, 1:]), dim=1)
 
-    actor = _mlp(learner.actor, params, z)
+    actor = _mlp(actor_net, z)
     mean = actor[:, 0]
     sigma = t(st.sigma_domain) / scale * (1.0 + torch.tanh(actor[:, 1]))
     estimate = mean + sigma * t(noise)
-    value = _mlp(learner.critic, params, z)[:, 0]
-    next_value = _mlp(learner.critic, params, t(transition.next_identifier_input))[:, 0].detach()
+    value = _mlp(critic_net, z)[:, 0]
+    next_value = _mlp(critic_net, t(transition.next_identifier_input))[:, 0].detach()
 
     est_error = estimate - t(transition.measured) / scale
     reward = -(

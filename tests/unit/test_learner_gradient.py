@@ -58,7 +58,7 @@ def test_gradients_match_autograd(step_index: int) -> None:
     controller, captured = _captured_transitions(config, 31)
     transition, params = captured[step_index]
     learner = controller.learner
-    learner.params = params
+    learner.params[...] = params
     noise = np.random.default_rng(step_index).standard_normal(4)
 
     stats, grads = learner.gradients(transition, noise)
@@ -71,10 +71,13 @@ def test_gradients_match_autograd(step_index: int) -> None:
     assert np.all(np.abs(oracle_grads).max(axis=1) > 1e-6), "every axis must have a non-trivial gradient"
     np.testing.assert_allclose(grads, oracle_grads, rtol=1e-9, atol=1e-12)
     # Every network (tuner, actor, critic) of every axis receives gradient.
-    for mlp in (learner.tuner, learner.actor, learner.critic):
-        first = mlp.layers[0]
-        block = grads[:, first.weight_offset : first.bias_offset]
-        assert np.all(np.abs(block).max(axis=1) > 0.0)
+    hidden = learner.settings.identifier_hidden
+    first_tuner = learner.tuner_spec.layers[0]
+    first_identifier = learner.identifier_spec.layers[0]
+    tuner_block = grads[:, first_tuner.weight_offset : first_tuner.bias_offset]
+    identifier_block = first_identifier.weight(grads)
+    for block in (tuner_block, identifier_block[:, :, :hidden], identifier_block[:, :, hidden:]):
+        assert np.all(np.abs(block).reshape(4, -1).max(axis=1) > 0.0)
 
 
 def test_saturated_command_blocks_the_tuner_gradient() -> None:
@@ -87,13 +90,10 @@ def test_saturated_command_blocks_the_tuner_gradient() -> None:
     controller, captured = _captured_transitions(config, 5)
     transition, params = captured[-1]
     learner = controller.learner
-    learner.params = params
+    learner.params[...] = params
     assert not transition.unsaturated.any()
     _, grads = learner.gradients(transition, np.zeros(4))
-    tuner = learner.tuner
-    start = tuner.layers[0].weight_offset
-    end = tuner.layers[-1].bias_offset + tuner.layers[-1].n_out
-    assert np.all(grads[:, start:end] == 0.0)
+    assert np.all(grads[:, learner.tuner_spec.span] == 0.0)
     limits = np.full(4, 1e-6)
     _, oracle_grads = oracle_loss_and_grad(learner, controller.static_gains, limits, transition, np.zeros(4))
     np.testing.assert_allclose(grads, oracle_grads, rtol=1e-9, atol=1e-12)

@@ -1,0 +1,76 @@
+"""Benchmarks that print figures: the learner step on one thread, timed over a synthetic closed loop.
+
+The plant is a decoupled double integrator per axis (roll, pitch, yaw, z) with a square-wave
+reference, so the controller sees realistic, changing inputs; only the controller step is timed.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.control.controller import A2CPIDController
+
+__all__ = ["bench_learner", "summarise_us"]
+
+# Control effectiveness of the synthetic plant per axis: axis unit / s^2 per command unit
+# (the paper airframe's l/Jx, l/Jy, 1/Jz, and 1 for z, whose command is an acceleration).
+_PLANT_GAIN = np.array([30.67, 30.67, 76.9, 1.0])
+_REFERENCE_AMPLITUDE = np.array([0.1, 0.1, 0.17, 0.5])
+
+
+def summarise_us(samples_ns: list[int]) -> dict[str, float]:
+    """Median, p99, mean and max of per-step times, in microseconds."""
+    us = np.asarray(samples_ns, dtype=np.float64) / 1000.0
+    return {
+        "median": float(np.median(us)),
+        "p99": float(np.percentile(us, 99)),
+        "mean": float(us.mean()),
+        "max": float(us.max()),
+    }
+
+
+def bench_learner(
+    config: Config, steps: int, warmup: int = 200, progress: Callable[[int], None] | None = None
+) -> dict[str, object]:
+    """Time ``steps`` full 4-axis control steps (learn from the new measurement, then gains and command)."""
+    controller = A2CPIDController(config)
+    dt_s = 1.0 / config.control.rate_hz
+    position = np.zeros(4)
+    rate = np.zeros(4)
+    samples: list[int] = []
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # a collection inside a timed step measures Python, not the controller
+    try:
+        for k in range(warmup + steps):
+            t_s = k * dt_s
+            reference = _REFERENCE_AMPLITUDE * (1.0 if (t_s % 4.0) < 2.0 else -1.0)
+            start = time.perf_counter_ns()
+            step = controller.step(reference, position, dt_s, measured_rate=rate)
+            elapsed = time.perf_counter_ns() - start
+            if k >= warmup:
+                samples.append(elapsed)
+            acceleration = _PLANT_GAIN * step.command
+            rate = rate + acceleration * dt_s
+            position = position + rate * dt_s
+            if progress is not None and k % 1000 == 0:
+                progress(k)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+    summary = summarise_us(samples)
+    return {
+        "learner_step_us": summary,
+        "steps_per_s": 1e6 / summary["mean"],
+        "steps": steps,
+        "axes": 4,
+        "implementation": "numpy, hand-derived backward",
+        "learning": controller.learning,
+        "health_ok": bool(
+            controller.health.skipped_updates.sum() == 0 and np.all(np.isfinite(controller.learner.params))
+        ),
+    }

@@ -1,0 +1,210 @@
+"""A small synchronous MAVLink connection: one transport, one codec, one clock.
+
+:class:`Connection` is the glue the CLI and the daemon use: ``send(msg)``, ``poll(timeout_s)``,
+``wait_heartbeat(timeout_s)`` and ``run(exchange, timeout_s)``, optionally recording both directions to
+a .tlog. All timing uses the injected ``clock`` (monotonic seconds); tlog stamps and signing
+timestamps use ``wall_clock`` (Unix seconds).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import TypeVar
+
+from a2cpid_mav.errors import LinkError
+from a2cpid_mav.mavlink.codec import Codec, DecodeStats, MavMessage
+from a2cpid_mav.mavlink.commands import CommandAck, CommandTransaction
+from a2cpid_mav.mavlink.exchange import Exchange, RetryPolicy
+from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink, is_autopilot_heartbeat
+from a2cpid_mav.mavlink.tlog import TlogWriter
+from a2cpid_mav.transport import Transport
+
+__all__ = ["Connection"]
+
+T = TypeVar("T")
+
+# Bound on datagrams drained per poll, so a flood cannot starve the caller's loop.
+_MAX_CHUNKS_PER_POLL = 256
+
+
+class Connection:
+    """Send and receive MAVLink messages over one :class:`~a2cpid_mav.transport.Transport`.
+
+    Parameters
+    ----------
+    transport:
+        The byte link; the connection closes it in :meth:`close`.
+    codec:
+        Encoder / decoder holding our source ids and signing.
+    clock:
+        Monotonic time [s] for timeouts.
+    wall_clock:
+        Unix time [s] for tlog records and the signing timestamp.
+    tlog:
+        Optional writer that records every frame sent and every valid message received.
+    adopt_vehicle_sysid:
+        After :meth:`wait_heartbeat`, send with the vehicle's system id (a companion computer is part of
+        the vehicle's system), keeping our component id.
+    """
+
+    def __init__(
+        self,
+        transport: Transport,
+        codec: Codec,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+        tlog: TlogWriter | None = None,
+        adopt_vehicle_sysid: bool = True,
+    ) -> None:
+        self.transport = transport
+        self.codec = codec
+        self.clock = clock
+        self.wall_clock = wall_clock
+        self.tlog = tlog
+        self.adopt_vehicle_sysid = adopt_vehicle_sysid
+        self.target_system: int | None = None
+        self.target_component: int | None = None
+        self.messages_in = 0
+        self.messages_out = 0
+
+    @property
+    def url(self) -> str:
+        """The transport's connection string, for messages."""
+        return self.transport.url
+
+    @property
+    def stats(self) -> DecodeStats:
+        """The codec's decode counters."""
+        return self.codec.stats
+
+    def send(self, msg: MavMessage) -> None:
+        """Encode and send one message (recorded to the tlog if any)."""
+        if self.codec.signing is not None:
+            self.codec.advance_signing_time(self.wall_clock())
+        frame = self.codec.encode(msg)
+        self.transport.send(frame)
+        self.messages_out += 1
+        if self.tlog is not None:
+            self.tlog.write_frame(frame, self._time_us())
+
+    def send_all(self, msgs: list[MavMessage]) -> None:
+        """Send each message in order."""
+        for msg in msgs:
+            self.send(msg)
+
+    def poll(self, timeout_s: float) -> list[MavMessage]:
+        """Wait up to ``timeout_s`` [s] for data, then drain what else is ready; the decoded messages."""
+        out: list[MavMessage] = []
+        data = self.transport.recv(timeout_s)
+        chunks = 0
+        while data is not None:
+            out.extend(self.codec.decode(data))
+            chunks += 1
+            if chunks >= _MAX_CHUNKS_PER_POLL:
+                break
+            data = self.transport.recv(0.0)
+        if out:
+            self.messages_in += len(out)
+            if self.tlog is not None:
+                stamp = self._time_us()
+                for msg in out:
+                    self.tlog.write(msg, stamp)
+        return out
+
+    def wait_heartbeat(
+        self, timeout_s: float, *, observer: Callable[[MavMessage], None] | None = None
+    ) -> Heartbeat:
+        """Wait for an autopilot's HEARTBEAT and take the target ids from its source.
+
+        Heartbeats of ground stations, onboard computers (ours included) and autopilot INVALID are skipped.
+        ``observer`` sees every received message. Raises :class:`LinkError` naming the URL and timeout.
+        """
+        deadline = self.clock() + timeout_s
+        while True:
+            remaining = deadline - self.clock()
+            if remaining <= 0:
+                s = self.codec.stats
+                raise LinkError(
+                    f"no autopilot heartbeat on {self.url} within {timeout_s:g} s "
+                    f"({s.bytes_in} bytes, {s.frames_ok} valid frames, {s.bad_frames} bad frames received)"
+                )
+            for msg in self.poll(remaining):
+                if observer is not None:
+                    observer(msg)
+                hb = from_mavlink(msg)
+                if isinstance(hb, Heartbeat) and is_autopilot_heartbeat(hb):
+                    self.target_system, self.target_component = hb.sysid, hb.compid
+                    if self.adopt_vehicle_sysid:
+                        self.codec.set_source(hb.sysid, self.codec.source_component)
+                    return hb
+
+    def run(
+        self,
+        exchange: Exchange[T],
+        timeout_s: float,
+        *,
+        observer: Callable[[MavMessage], None] | None = None,
+    ) -> T:
+        """Drive ``exchange`` to completion over this connection and return its result.
+
+        The exchange's own retries and timeouts decide success or its typed error; ``timeout_s`` [s] is
+        a safety bound on the whole run, past which :class:`LinkError` is raised. ``observer`` sees every
+        message received meanwhile (telemetry is otherwise not delivered anywhere).
+        """
+        start = self.clock()
+        self.send_all(exchange.start(start))
+        while not exchange.done:
+            now = self.clock()
+            if now - start >= timeout_s:
+                raise LinkError(
+                    f"{type(exchange).__name__} on {self.url} did not finish within {timeout_s:g} s"
+                )
+            deadline = exchange.deadline_s
+            wait = start + timeout_s - now
+            if deadline is not None:
+                wait = min(wait, deadline - now)
+            for msg in self.poll(max(0.0, wait)):
+                if observer is not None:
+                    observer(msg)
+                self.send_all(exchange.on_message(msg, self.clock()))
+                if exchange.done:
+                    break
+            self.send_all(exchange.on_tick(self.clock()))
+        return exchange.result()
+
+    def command(
+        self,
+        command: int,
+        params: Sequence[float] = (),
+        *,
+        policy: RetryPolicy | None = None,
+        timeout_s: float = 30.0,
+    ) -> CommandAck:
+        """Send COMMAND_LONG ``command`` to the target found by :meth:`wait_heartbeat` and wait for the ack.
+
+        Raises :class:`~a2cpid_mav.errors.CommandError` (refused / unanswered) or :class:`LinkError`
+        (no target yet, or ``timeout_s`` [s] passed).
+        """
+        if self.target_system is None or self.target_component is None:
+            raise LinkError(f"{self.url}: no vehicle yet; wait_heartbeat() before sending commands")
+        txn = CommandTransaction(
+            self.target_system,
+            self.target_component,
+            command,
+            params,
+            own_system=self.codec.source_system,
+            own_component=self.codec.source_component,
+            policy=policy,
+        )
+        return self.run(txn, timeout_s)
+
+    def close(self) -> None:
+        """Close the transport and the tlog."""
+        self.transport.close()
+        if self.tlog is not None:
+            self.tlog.close()
+
+    def _time_us(self) -> int:
+        return int(self.wall_clock() * 1e6)

@@ -1,0 +1,189 @@
+"""Link health from heartbeat and telemetry freshness, with transition events; no I/O, no clock.
+
+States: ``CONNECTING`` (nothing fresh yet), ``UP`` (a heartbeat within ``heartbeat_timeout_s`` *and*
+telemetry within ``telemetry_timeout_s``), ``LOST`` (was up, now one of them is stale). Events:
+
+* ``UP`` / ``LOST`` on the transitions;
+* ``HEARTBEAT_RESUMED`` when a heartbeat arrives while ``LOST``: the vehicle is back (or restarted) and
+  may have forgotten our stream requests, so re-request them, or telemetry may never return;
+* ``RESTART`` when the vehicle's ``time_boot_ms`` jumps backwards by more than ``restart_backjump_ms``:
+  it rebooted; reset the :class:`~a2cpid_mav.mavlink.telemetry.TelemetryGate` and re-request streams.
+
+Feed it only messages already checked to be from the target vehicle.
+
+:class:`SequenceTracker` estimates packet loss from the MAVLink sequence numbers of one sender, for a
+"degraded link" report.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import deque
+from dataclasses import dataclass
+
+__all__ = ["LinkEvent", "LinkEventKind", "LinkMonitor", "LinkState", "SequenceTracker"]
+
+
+class LinkState(enum.Enum):
+    """Health of the link to the vehicle."""
+
+    CONNECTING = "connecting"
+    UP = "up"
+    LOST = "lost"
+
+
+class LinkEventKind(enum.Enum):
+    """What :class:`LinkMonitor` reports."""
+
+    UP = "up"
+    LOST = "lost"
+    HEARTBEAT_RESUMED = "heartbeat_resumed"
+    RESTART = "restart"
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """One transition at ``now_s`` [s], with a human-readable ``detail`` for logs and STATUSTEXT."""
+
+    kind: LinkEventKind
+    now_s: float
+    detail: str
+
+
+class LinkMonitor:
+    """Track heartbeat and telemetry freshness.
+
+    Parameters
+    ----------
+    heartbeat_timeout_s:
+        A heartbeat older than this [s] means the link is lost (vehicles send 1 Hz).
+    telemetry_timeout_s:
+        Telemetry (e.g. ATTITUDE) older than this [s] means the link is lost for control purposes.
+    restart_backjump_ms:
+        A ``time_boot_ms`` this much [ms] below the newest seen means the vehicle rebooted; smaller
+        steps backwards are reordered datagrams.
+    """
+
+    def __init__(
+        self,
+        heartbeat_timeout_s: float = 1.5,
+        telemetry_timeout_s: float = 0.5,
+        restart_backjump_ms: int = 2000,
+    ) -> None:
+        if heartbeat_timeout_s <= 0 or telemetry_timeout_s <= 0 or restart_backjump_ms <= 0:
+            raise ValueError("LinkMonitor timeouts and restart_backjump_ms must be > 0")
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.telemetry_timeout_s = telemetry_timeout_s
+        self.restart_backjump_ms = restart_backjump_ms
+        self._state = LinkState.CONNECTING
+        self._last_hb_s: float | None = None
+        self._last_tel_s: float | None = None
+        self._max_boot_ms: int | None = None
+        self._pending: list[LinkEvent] = []
+        self.restarts = 0
+        self.losses = 0
+
+    @property
+    def state(self) -> LinkState:
+        """Current state (as of the last :meth:`update`)."""
+        return self._state
+
+    def heartbeat_age_s(self, now_s: float) -> float:
+        """Seconds since the last heartbeat (inf if none)."""
+        return float("inf") if self._last_hb_s is None else now_s - self._last_hb_s
+
+    def telemetry_age_s(self, now_s: float) -> float:
+        """Seconds since the last telemetry sample (inf if none)."""
+        return float("inf") if self._last_tel_s is None else now_s - self._last_tel_s
+
+    def on_heartbeat(self, now_s: float) -> None:
+        """Record a heartbeat from the vehicle received at ``now_s`` [s]."""
+        if self._state is LinkState.LOST and self.heartbeat_age_s(now_s) > self.heartbeat_timeout_s:
+            self._pending.append(
+                LinkEvent(
+                    LinkEventKind.HEARTBEAT_RESUMED,
+                    now_s,
+                    f"heartbeat again after {self.heartbeat_age_s(now_s):.1f} s",
+                )
+            )
+        self._last_hb_s = now_s
+
+    def on_telemetry(self, time_boot_ms: int, now_s: float) -> None:
+        """Record a telemetry sample stamped ``time_boot_ms`` [ms since vehicle boot] received at ``now_s``.
+
+        Pass every sample from the target, also those the gate rejected as out of order: a reboot shows
+        up exactly as samples that are far too old.
+        """
+        newest = self._max_boot_ms
+        if newest is not None and time_boot_ms < newest - self.restart_backjump_ms:
+            self.restarts += 1
+            self._pending.append(
+                LinkEvent(
+                    LinkEventKind.RESTART,
+                    now_s,
+                    f"vehicle restarted: time_boot_ms went from {newest} to {time_boot_ms}",
+                )
+            )
+            self._max_boot_ms = time_boot_ms
+        elif newest is None or time_boot_ms > newest:
+            self._max_boot_ms = time_boot_ms
+        self._last_tel_s = now_s
+
+    def update(self, now_s: float) -> list[LinkEvent]:
+        """Re-evaluate at ``now_s`` [s]; returns the events since the last call, oldest first."""
+        hb_fresh = self.heartbeat_age_s(now_s) <= self.heartbeat_timeout_s
+        tel_fresh = self.telemetry_age_s(now_s) <= self.telemetry_timeout_s
+        events, self._pending = self._pending, []
+        if hb_fresh and tel_fresh:
+            if self._state is not LinkState.UP:
+                self._state = LinkState.UP
+                events.append(LinkEvent(LinkEventKind.UP, now_s, "heartbeat and telemetry fresh"))
+        elif self._state is LinkState.UP:
+            self._state = LinkState.LOST
+            self.losses += 1
+            stale = []
+            if not hb_fresh:
+                stale.append(f"no heartbeat for {self.heartbeat_age_s(now_s):.2f} s")
+            if not tel_fresh:
+                stale.append(f"no telemetry for {self.telemetry_age_s(now_s):.2f} s")
+            events.append(LinkEvent(LinkEventKind.LOST, now_s, "link lost: " + ", ".join(stale)))
+        return events
+
+
+class SequenceTracker:
+    """Packet loss of one sender (one system/component) from the 8-bit MAVLink sequence numbers.
+
+    ``loss_fraction`` is over the last ``window`` expected packets. A sequence number at most 128 behind
+    the newest counts as a duplicate or reordered packet (``out_of_order``), not as a gap; a larger jump
+    forward is a gap of lost packets.
+    """
+
+    def __init__(self, window: int = 200) -> None:
+        if window < 1:
+            raise ValueError(f"window must be >= 1, got {window}")
+        self._last: int | None = None
+        self._window: deque[bool] = deque(maxlen=window)  # True = received
+        self.received = 0
+        self.lost = 0
+        self.out_of_order = 0
+
+    def on_seq(self, seq: int) -> None:
+        """Record a received packet with sequence number ``seq`` (0..255)."""
+        if self._last is not None:
+            gap = (seq - self._last) % 256
+            if gap == 0 or gap > 128:
+                self.out_of_order += 1
+                return
+            missing = gap - 1
+            self.lost += missing
+            self._window.extend([False] * min(missing, self._window.maxlen or missing))
+        self._last = seq
+        self.received += 1
+        self._window.append(True)
+
+    @property
+    def loss_fraction(self) -> float:
+        """Fraction 0..1 of the recent expected packets that never arrived."""
+        if not self._window:
+            return 0.0
+        return self._window.count(False) / len(self._window)

@@ -1,0 +1,98 @@
+"""Telemetry log (.tlog) files: per message a big-endian uint64 Unix time [us] and the raw MAVLink frame.
+
+This is the format MAVProxy writes and ``pymavlink.mavutil.mavlink_connection(path)`` / mavlogdump read.
+The writer flushes after every record, so a crash loses at most the record being written; the reader
+stops cleanly at a truncated last record.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+from a2cpid_mav.mavlink.codec import Codec, MavMessage
+
+__all__ = ["TlogReader", "TlogWriter", "frame_length"]
+
+_STAMP = struct.Struct(">Q")
+_V2, _V1 = 0xFD, 0xFE
+
+
+def frame_length(head: bytes) -> int | None:
+    """Total length [bytes] of the MAVLink frame starting ``head`` (at least 3 bytes); None if no frame."""
+    if len(head) < 3:
+        return None
+    if head[0] == _V2:
+        return 10 + head[1] + 2 + (13 if head[2] & 0x01 else 0)
+    if head[0] == _V1:
+        return 6 + head[1] + 2
+    return None
+
+
+class TlogWriter:
+    """Append ``(time_us, frame)`` records to a .tlog file, flushed per record.
+
+    Parameters
+    ----------
+    path:
+        File to write; created (parents must exist), truncated unless ``append``.
+    """
+
+    def __init__(self, path: str | Path, *, append: bool = False) -> None:
+        self.path = Path(path)
+        self._file: BinaryIO = open(self.path, "ab" if append else "wb")  # noqa: SIM115  closed in close()
+        self.records = 0
+
+    def write_frame(self, frame: bytes, time_us: int) -> None:
+        """Write one raw MAVLink frame stamped ``time_us`` [us since the Unix epoch]."""
+        self._file.write(_STAMP.pack(int(time_us)) + bytes(frame))
+        self._file.flush()
+        self.records += 1
+
+    def write(self, msg: MavMessage, time_us: int) -> None:
+        """Write an encoded or decoded pymavlink message (its ``get_msgbuf()``) at ``time_us`` [us]."""
+        self.write_frame(bytes(msg.get_msgbuf()), time_us)
+
+    def close(self) -> None:
+        """Flush and close the file (idempotent)."""
+        if not self._file.closed:
+            self._file.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+class TlogReader:
+    """Iterate ``(time_us, message)`` over a .tlog; bad frames are skipped and counted by the codec.
+
+    Reads the whole file into memory: tlogs of a flight are megabytes, not gigabytes.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.codec = Codec(255, 190)  # ids unused: decoding only
+        self.truncated = False
+
+    def __iter__(self) -> Iterator[tuple[int, MavMessage]]:
+        data = self.path.read_bytes()
+        pos = 0
+        while pos + _STAMP.size + 3 <= len(data):
+            (time_us,) = _STAMP.unpack_from(data, pos)
+            pos += _STAMP.size
+            length = frame_length(data[pos : pos + 3])
+            if length is None or pos + length > len(data):
+                self.truncated = length is not None
+                return
+            self.codec.reset()
+            for msg in self.codec.decode(data[pos : pos + length]):
+                yield time_us, msg
+            pos += length
+        self.truncated = pos != len(data)

@@ -1,0 +1,402 @@
+"""Byte transports to a vehicle: the only module that touches sockets or serial ports.
+
+:func:`open_transport` takes the pymavlink / MAVProxy connection strings:
+
+=========================================  =====================================================
+``udpin:HOST:PORT`` (``udp:`` is an alias)  bind and listen; replies go to the last peer heard
+``udpout:HOST:PORT``                        send to HOST:PORT, receive its replies
+``tcp:HOST:PORT``                           TCP client
+``/dev/ttyACM0,921600`` or ``serial:/dev/ttyACM0:921600``  serial port (pyserial), default 115200 baud
+=========================================  =====================================================
+
+MAVSDK-style ``udpin://HOST:PORT`` is accepted too; IPv6 hosts go in brackets (``udpin:[::1]:14540``).
+A ``udpin`` listener binds to a loopback address unless the caller passes ``allow_remote=True``: a
+listener reachable from other machines accepts commands from them, so it must be asked for explicitly.
+
+:func:`memory_pair` gives two connected in-memory ends for tests.
+"""
+
+from __future__ import annotations
+
+import collections
+import ipaddress
+import select
+import socket
+import threading
+from types import TracebackType
+from typing import Any, Protocol, Self, runtime_checkable
+
+from a2cpid_mav.errors import TransportError
+
+__all__ = [
+    "DEFAULT_BAUD",
+    "MemoryTransport",
+    "SerialTransport",
+    "TcpTransport",
+    "Transport",
+    "UdpInTransport",
+    "UdpOutTransport",
+    "memory_pair",
+    "open_transport",
+]
+
+DEFAULT_BAUD = 115200
+_MAX_DATAGRAM = 65535
+_TCP_CHUNK = 4096
+
+
+@runtime_checkable
+class Transport(Protocol):
+    """A bidirectional byte link. ``recv`` returns one datagram or stream chunk, ``None`` on timeout.
+
+    ``url`` names the link in error messages. A transport is a context manager that closes it.
+    """
+
+    url: str
+
+    def send(self, data: bytes) -> None: ...
+
+    def recv(self, timeout_s: float) -> bytes | None: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None: ...
+
+
+class _Closing:
+    """Context manager support for the transports."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def _wait_readable(sock: socket.socket, timeout_s: float) -> bool:
+    ready, _, _ = select.select([sock], [], [], max(0.0, timeout_s))
+    return bool(ready)
+
+
+class UdpInTransport(_Closing):
+    """UDP listener on ``(host, port)``; :meth:`send` goes to the last peer a datagram came from.
+
+    Before any peer has been heard, sends are dropped and counted in ``dropped_no_peer`` (a vehicle
+    speaks first). Port 0 picks a free port, see :attr:`local_address`. No SO_REUSEADDR: a second
+    listener on the same port fails instead of silently sharing the vehicle's datagrams.
+    """
+
+    def __init__(self, host: str, port: int, *, url: str | None = None) -> None:
+        self.url = url or f"udpin:{host}:{port}"
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self._sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((host, port))
+        except OSError as err:
+            self._sock.close()
+            raise TransportError(f"{self.url}: cannot bind: {err.strerror or err}") from err
+        self.peer: tuple[Any, ...] | None = None
+        self.dropped_no_peer = 0
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """The bound ``(host, port)``."""
+        host, port = self._sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def fileno(self) -> int:
+        """Socket descriptor, for select()."""
+        return self._sock.fileno()
+
+    def send(self, data: bytes) -> None:
+        """Send one datagram to the last peer (dropped if none yet)."""
+        if self.peer is None:
+            self.dropped_no_peer += 1
+            return
+        try:
+            self._sock.sendto(data, self.peer)
+        except OSError as err:
+            raise TransportError(f"{self.url}: send to {self.peer[:2]} failed: {err}") from err
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        """One datagram, or ``None`` after ``timeout_s`` [s]."""
+        if not _wait_readable(self._sock, timeout_s):
+            return None
+        try:
+            data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
+        except (BlockingIOError, ConnectionRefusedError):
+            return None
+        self.peer = addr
+        return data
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        self._sock.close()
+
+
+class UdpOutTransport(_Closing):
+    """UDP socket connected to ``(host, port)``: sends there, receives only that peer's replies.
+
+    "Connection refused" (nobody listening yet) is not an error on a datagram link: such sends are
+    dropped and counted in ``refused``, and recv returns ``None``.
+    """
+
+    def __init__(self, host: str, port: int, *, url: str | None = None) -> None:
+        self.url = url or f"udpout:{host}:{port}"
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+            family, kind, proto, _, addr = infos[0]
+            self._sock = socket.socket(family, kind, proto)
+        except OSError as err:
+            raise TransportError(f"{self.url}: cannot resolve {host!r}: {err}") from err
+        try:
+            self._sock.connect(addr)
+        except OSError as err:
+            self._sock.close()
+            raise TransportError(f"{self.url}: cannot connect: {err.strerror or err}") from err
+        self.refused = 0
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """Our ``(host, port)``: where the peer's replies arrive."""
+        host, port = self._sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def fileno(self) -> int:
+        """Socket descriptor, for select()."""
+        return self._sock.fileno()
+
+    def send(self, data: bytes) -> None:
+        """Send one datagram to the peer."""
+        try:
+            self._sock.send(data)
+        except ConnectionRefusedError:
+            self.refused += 1
+        except OSError as err:
+            raise TransportError(f"{self.url}: send failed: {err}") from err
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        """One datagram from the peer, or ``None`` after ``timeout_s`` [s]."""
+        if not _wait_readable(self._sock, timeout_s):
+            return None
+        try:
+            return self._sock.recv(_MAX_DATAGRAM)
+        except (BlockingIOError, ConnectionRefusedError):
+            return None
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        self._sock.close()
+
+
+class TcpTransport(_Closing):
+    """TCP client connected to ``(host, port)`` within ``connect_timeout_s`` [s]."""
+
+    def __init__(
+        self, host: str, port: int, *, url: str | None = None, connect_timeout_s: float = 5.0
+    ) -> None:
+        self.url = url or f"tcp:{host}:{port}"
+        try:
+            self._sock = socket.create_connection((host, port), timeout=connect_timeout_s)
+        except OSError as err:
+            raise TransportError(f"{self.url}: cannot connect: {err.strerror or err}") from err
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock.settimeout(None)
+
+    def fileno(self) -> int:
+        """Socket descriptor, for select()."""
+        return self._sock.fileno()
+
+    def send(self, data: bytes) -> None:
+        """Send all of ``data``."""
+        try:
+            self._sock.sendall(data)
+        except OSError as err:
+            raise TransportError(f"{self.url}: send failed: {err}") from err
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        """Up to 4 KiB, or ``None`` after ``timeout_s`` [s]; TransportError when the peer closed."""
+        if not _wait_readable(self._sock, timeout_s):
+            return None
+        try:
+            data = self._sock.recv(_TCP_CHUNK)
+        except OSError as err:
+            raise TransportError(f"{self.url}: receive failed: {err}") from err
+        if not data:
+            raise TransportError(f"{self.url}: connection closed by the peer")
+        return data
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        self._sock.close()
+
+
+class SerialTransport(_Closing):
+    """Serial port ``device`` at ``baud`` [bit/s] through pyserial (imported only here)."""
+
+    def __init__(self, device: str, baud: int, *, url: str | None = None) -> None:
+        self.url = url or f"{device},{baud}"
+        try:
+            import serial  # optional dependency, only needed for serial links
+        except ImportError as err:
+            raise TransportError(f"{self.url}: serial links need pyserial (pip install pyserial)") from err
+        try:
+            self._port: Any = serial.Serial(device, baud, timeout=0, write_timeout=1.0)
+        except (OSError, ValueError, serial.SerialException) as err:
+            raise TransportError(f"{self.url}: cannot open serial port: {err}") from err
+
+    def fileno(self) -> int:
+        """Port descriptor, for select() (POSIX)."""
+        return int(self._port.fileno())
+
+    def send(self, data: bytes) -> None:
+        """Write all of ``data``."""
+        try:
+            self._port.write(data)
+        except Exception as err:  # pyserial raises its own SerialException / SerialTimeoutException
+            raise TransportError(f"{self.url}: write failed: {err}") from err
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        """Whatever arrived within ``timeout_s`` [s] (at least 1 byte), or ``None``."""
+        try:
+            self._port.timeout = max(0.0, timeout_s)
+            first = self._port.read(1)
+            if not first:
+                return None
+            waiting = int(self._port.in_waiting)
+            return bytes(first) + (bytes(self._port.read(waiting)) if waiting else b"")
+        except Exception as err:  # pyserial raises its own SerialException
+            raise TransportError(f"{self.url}: read failed: {err}") from err
+
+    def close(self) -> None:
+        """Close the port."""
+        self._port.close()
+
+
+class MemoryTransport(_Closing):
+    """One end of an in-memory link; every :meth:`send` is one datagram at the other end. Thread safe."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._inbox: collections.deque[bytes] = collections.deque()
+        self._cond = threading.Condition()
+        self._peer: MemoryTransport | None = None
+        self._closed = False
+
+    def send(self, data: bytes) -> None:
+        """Deliver ``data`` to the other end (dropped if that end is closed)."""
+        if self._closed:
+            raise TransportError(f"{self.url}: send on a closed transport")
+        peer = self._peer
+        if peer is None or peer._closed:
+            return
+        with peer._cond:
+            peer._inbox.append(bytes(data))
+            peer._cond.notify()
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        """The oldest undelivered datagram, waiting up to ``timeout_s`` [s]."""
+        with self._cond:
+            if not self._inbox:
+                self._cond.wait(max(0.0, timeout_s))
+            return self._inbox.popleft() if self._inbox else None
+
+    def close(self) -> None:
+        """Close this end."""
+        self._closed = True
+
+
+def memory_pair() -> tuple[MemoryTransport, MemoryTransport]:
+    """Two connected in-memory transports ``(a, b)``: what ``a`` sends, ``b`` receives, and back."""
+    a, b = MemoryTransport("memory:a"), MemoryTransport("memory:b")
+    a._peer, b._peer = b, a
+    return a, b
+
+
+def _host_port(url: str, rest: str) -> tuple[str, int]:
+    if rest.startswith("//"):
+        rest = rest[2:]
+    if rest.startswith("["):
+        host, sep, tail = rest[1:].partition("]")
+        if not sep or not tail.startswith(":"):
+            raise TransportError(f"{url}: expected [IPV6]:PORT")
+        port_text = tail[1:]
+    else:
+        host, sep, port_text = rest.rpartition(":")
+        if not sep:
+            raise TransportError(f"{url}: expected HOST:PORT after the scheme")
+    if not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise TransportError(f"{url}: port must be a number 0..65535, got {port_text!r}")
+    return host, int(port_text)
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(host, None)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(str(i[4][0]).split("%")[0]).is_loopback for i in infos)
+
+
+def open_transport(url: str, *, allow_remote: bool = False) -> Transport:
+    """Open the transport a connection string names (see the module docstring).
+
+    Raises
+    ------
+    TransportError
+        The URL is malformed (the message names it and says what is wrong), a udpin listener would bind a
+        non-loopback address without ``allow_remote``, or the socket / port cannot be opened.
+    """
+    text = url.strip()
+    if text.startswith("/dev/") or text.upper().startswith("COM"):
+        device, _, baud_text = text.partition(",")
+        return SerialTransport(device, _baud(url, baud_text), url=url)
+    scheme, sep, rest = text.partition(":")
+    if not sep:
+        raise TransportError(
+            f"{url!r}: unknown connection string; use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT "
+            "or /dev/DEVICE,BAUD"
+        )
+    scheme = scheme.lower()
+    if scheme == "serial":
+        device, _, baud_text = rest.removeprefix("//").rpartition(":")
+        if not device.startswith("/") and not device.upper().startswith("COM"):
+            device, baud_text = rest.removeprefix("//"), ""
+        return SerialTransport(device, _baud(url, baud_text), url=url)
+    if scheme not in ("udpin", "udp", "udpout", "tcp"):
+        raise TransportError(f"{url}: unknown scheme {scheme!r}; use udpin, udp, udpout, tcp or serial")
+    host, port = _host_port(url, rest)
+    if scheme in ("udpin", "udp"):
+        host = host or "127.0.0.1"
+        if not allow_remote and not _is_loopback(host):
+            raise TransportError(
+                f"{url}: refusing to listen on non-loopback address {host!r}; pass allow_remote=True "
+                "(the --allow-remote option) to accept vehicles on other interfaces, or use 127.0.0.1"
+            )
+        return UdpInTransport(host, port, url=url)
+    if not host or port == 0:
+        raise TransportError(f"{url}: {scheme} needs a host and a port 1..65535")
+    if scheme == "udpout":
+        return UdpOutTransport(host, port, url=url)
+    return TcpTransport(host, port, url=url)
+
+
+def _baud(url: str, text: str) -> int:
+    if not text:
+        return DEFAULT_BAUD
+    if not text.isdigit() or int(text) <= 0:
+        raise TransportError(f"{url}: baud rate must be a positive integer, got {text!r}")
+    return int(text)

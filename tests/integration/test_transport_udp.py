@@ -1,0 +1,228 @@
+"""Real sockets on loopback with ephemeral ports; a tiny fake vehicle thread answers over UDP."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import socket
+import sys
+import threading
+import types
+from collections.abc import Iterator
+from typing import ClassVar
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.errors import TransportError
+from a2cpid_mav.mavlink.codec import Codec
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.exchange import RetryPolicy
+from a2cpid_mav.mavlink.params import ParamSetTransaction
+from a2cpid_mav.transport import (
+    TcpTransport,
+    UdpInTransport,
+    UdpOutTransport,
+    open_transport,
+)
+
+RECV_S = 2.0  # generous: only the failure path ever waits this long
+
+
+def _udpin() -> UdpInTransport:
+    t = open_transport("udpin:127.0.0.1:0")
+    assert isinstance(t, UdpInTransport)
+    return t
+
+
+def test_udpin_udpout_round_trip() -> None:
+    with _udpin() as server:
+        port = server.local_address[1]
+        with open_transport(f"udpout:127.0.0.1:{port}") as client:
+            server.send(b"before any peer")  # dropped: nobody to answer yet
+            assert server.dropped_no_peer == 1
+            client.send(b"ping")
+            assert server.recv(RECV_S) == b"ping"
+            assert server.peer is not None
+            server.send(b"pong")
+            assert client.recv(RECV_S) == b"pong"
+            assert client.recv(0.0) is None
+
+
+def test_udp_alias_and_localhost_are_loopback() -> None:
+    for url in ("udp:127.0.0.1:0", "udpin:localhost:0", "udpin://127.0.0.1:0"):
+        with open_transport(url) as t:
+            assert isinstance(t, UdpInTransport)
+            assert t.local_address[0] == "127.0.0.1"
+
+
+def test_non_loopback_listener_needs_allow_remote() -> None:
+    with pytest.raises(TransportError, match=r"udpin:0\.0\.0\.0:0: .*non-loopback.*allow_remote=True"):
+        open_transport("udpin:0.0.0.0:0")
+    with open_transport("udpin:0.0.0.0:0", allow_remote=True) as t:
+        assert isinstance(t, UdpInTransport)
+        assert t.local_address[0] == "0.0.0.0"
+
+
+@pytest.mark.parametrize(
+    ("url", "what"),
+    [
+        ("nonsense", "unknown connection string"),
+        ("ftp:host:21", "unknown scheme 'ftp'"),
+        ("udpin:127.0.0.1", "expected HOST:PORT"),
+        ("udpin:127.0.0.1:99999", "port must be a number"),
+        ("udpout:127.0.0.1:abc", "port must be a number"),
+        ("udpout::14550", "needs a host"),
+        ("tcp:127.0.0.1:0", "needs a host and a port"),
+        ("udpin:[::1:14550", r"expected \[IPV6\]:PORT"),
+        ("/dev/ttyS0,fast", "baud rate must be a positive integer"),
+    ],
+)
+def test_url_errors_name_the_url(url: str, what: str) -> None:
+    with pytest.raises(TransportError, match=what) as info:
+        open_transport(url)
+    assert url in str(info.value)
+
+
+def test_bind_failures_are_transport_errors() -> None:
+    with _udpin() as first:
+        port = first.local_address[1]
+        with pytest.raises(TransportError, match=f"udpin:127.0.0.1:{port}: cannot bind"):
+            open_transport(f"udpin:127.0.0.1:{port}")  # in use: no silent port sharing
+    with pytest.raises(TransportError, match="cannot bind"):
+        open_transport("udpin:192.0.2.1:0", allow_remote=True)  # not an address of this host
+
+
+def test_udpout_without_listener_does_not_raise() -> None:
+    probe = _udpin()
+    port = probe.local_address[1]
+    probe.close()  # nobody listens there now
+    with open_transport(f"udpout:127.0.0.1:{port}") as client:
+        assert isinstance(client, UdpOutTransport)
+        client.send(b"x")
+        assert client.recv(0.05) is None
+        client.send(b"y")  # the ICMP refusal of the first send is swallowed
+
+
+def test_serial_without_pyserial_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "serial", None)  # makes `import serial` fail
+    for url in ("/dev/ttyAMA0,921600", "serial:/dev/ttyAMA0:921600"):
+        with pytest.raises(TransportError, match="pyserial"):
+            open_transport(url)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("serial") is None, reason="pyserial is not installed")
+def test_serial_missing_port_is_a_clear_error() -> None:
+    with pytest.raises(TransportError, match="cannot open serial port"):
+        open_transport("/dev/does-not-exist,57600")
+
+
+def test_tcp_round_trip_and_peer_close() -> None:
+    listener = socket.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    with open_transport(f"tcp:127.0.0.1:{port}") as client:
+        assert isinstance(client, TcpTransport)
+        peer, _ = listener.accept()
+        client.send(b"hello")
+        assert peer.recv(16) == b"hello"
+        peer.sendall(b"world")
+        assert client.recv(RECV_S) == b"world"
+        peer.close()
+        with pytest.raises(TransportError, match="closed by the peer"):
+            client.recv(RECV_S)
+    listener.close()
+    with pytest.raises(TransportError, match="cannot connect"):
+        open_transport(f"tcp:127.0.0.1:{port}")
+
+
+class UdpVehicle:
+    """Speaks first (heartbeat at 20 Hz) to the companion's udpin port and echoes PARAM_SET."""
+
+    def __init__(self, port: int, drop_first_echo: bool) -> None:
+        self.transport = UdpOutTransport("127.0.0.1", port)
+        self.codec = Codec(1, 1)
+        self.params = {"ATC_RAT_RLL_P": 0.135}
+        self.drop_next_echo = drop_first_echo
+        self.sets = 0
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        hb = mavlink2.MAVLink_heartbeat_message(2, 3, 1, 0, 3, 3)
+        while not self.stop.is_set():
+            self.transport.send(self.codec.encode(hb))
+            data = self.transport.recv(0.05)
+            for msg in self.codec.decode(data or b""):
+                if msg.get_type() == "PARAM_SET" and msg.param_id in self.params:
+                    self.sets += 1
+                    self.params[msg.param_id] = msg.param_value
+                    echo = mavlink2.MAVLink_param_value_message(
+                        msg.param_id.encode(), msg.param_value, 9, 1, 0
+                    )
+                    if self.drop_next_echo:
+                        self.drop_next_echo = False
+                        continue
+                    self.transport.send(self.codec.encode(echo))
+
+
+@pytest.fixture
+def udp_vehicle() -> Iterator[tuple[Connection, UdpVehicle]]:
+    server = _udpin()
+    vehicle = UdpVehicle(server.local_address[1], drop_first_echo=True)
+    vehicle.thread.start()
+    conn = Connection(server, Codec(255, 191))
+    yield conn, vehicle
+    vehicle.stop.set()
+    vehicle.thread.join(5.0)
+    vehicle.transport.close()
+    conn.close()
+
+
+def test_param_set_over_real_udp_with_a_lost_echo(udp_vehicle: tuple[Connection, UdpVehicle]) -> None:
+    conn, vehicle = udp_vehicle
+    hb = conn.wait_heartbeat(5.0)
+    assert (hb.sysid, hb.compid) == (1, 1)
+    txn = ParamSetTransaction(1, 1, "ATC_RAT_RLL_P", 0.2, policy=RetryPolicy(timeout_s=0.2, retries=5))
+    pv = conn.run(txn, timeout_s=10.0)
+    assert math.isclose(pv.value, 0.2, rel_tol=1e-6)
+    assert txn.attempts >= 2 and vehicle.sets >= 2
+    assert conn.stats.bad_frames == 0
+
+
+class _FakeSerialPort:
+    opened: ClassVar[list[tuple[str, int]]] = []
+
+    def __init__(self, device: str, baud: int, timeout: float, write_timeout: float) -> None:
+        self.opened.append((device, baud))
+        self.timeout = timeout
+        self.buffer = b""
+        self.in_waiting = 0
+
+    def write(self, data: bytes) -> None:
+        self.buffer += data
+        self.in_waiting = len(self.buffer)
+
+    def read(self, n: int) -> bytes:
+        out, self.buffer = self.buffer[:n], self.buffer[n:]
+        self.in_waiting = len(self.buffer)
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+def test_serial_urls_and_loopback_read_with_a_fake_pyserial(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = types.SimpleNamespace(Serial=_FakeSerialPort, SerialException=OSError)
+    monkeypatch.setitem(sys.modules, "serial", fake)
+    _FakeSerialPort.opened.clear()
+    for url in ("/dev/ttyAMA0,921600", "serial:/dev/ttyAMA0:921600", "/dev/ttyUSB0"):
+        open_transport(url).close()
+    assert _FakeSerialPort.opened == [
+        ("/dev/ttyAMA0", 921600),
+        ("/dev/ttyAMA0", 921600),
+        ("/dev/ttyUSB0", 115200),
+    ]
+    port = open_transport("/dev/ttyS1,57600")
+    assert port.recv(0.0) is None
+    port.send(b"abc")  # the fake port loops writes back
+    assert port.recv(0.0) == b"abc"

@@ -1,0 +1,172 @@
+"""Connection over an in-memory vehicle on a fake clock: no threads, no sleeps."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from mav_peers import VEHICLE, FakeVehicle
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.errors import CommandError, LinkError, ParamRefusedError
+from a2cpid_mav.mavlink import messages
+from a2cpid_mav.mavlink.codec import Codec, MavMessage
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.exchange import RetryPolicy
+from a2cpid_mav.mavlink.params import ParamSetTransaction
+from a2cpid_mav.mavlink.tlog import TlogWriter
+from a2cpid_mav.transport import Transport
+
+FAST = RetryPolicy(timeout_s=0.5, retries=2)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now_s = 1000.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+class VehicleTransport:
+    """A Transport whose far end is a FakeVehicle; an idle recv advances the fake clock by its timeout."""
+
+    url = "memory:vehicle"
+
+    def __init__(self, clock: FakeClock, vehicle: FakeVehicle, drop: Callable[[MavMessage], bool]) -> None:
+        self.clock = clock
+        self.vehicle = vehicle
+        self.drop = drop
+        self.codec = Codec(*VEHICLE)
+        self.inbox: deque[bytes] = deque()
+
+    def push(self, msg: MavMessage, src: tuple[int, int] = VEHICLE) -> None:
+        self.inbox.append(Codec(*src).encode(msg))
+
+    def send(self, data: bytes) -> None:
+        for msg in self.codec.decode(data):
+            for reply in self.vehicle.handle(msg):
+                if not self.drop(reply):
+                    self.inbox.append(self.codec.encode(reply))
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        if self.inbox:
+            return self.inbox.popleft()
+        self.clock.now_s += timeout_s
+        return None
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> VehicleTransport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _connection(
+    tmp_path: Path | None = None, drop: Callable[[MavMessage], bool] = lambda _m: False
+) -> tuple[Connection, VehicleTransport, FakeVehicle]:
+    clock = FakeClock()
+    vehicle = FakeVehicle()
+    transport = VehicleTransport(clock, vehicle, drop)
+    assert isinstance(transport, Transport)
+    tlog = TlogWriter(tmp_path / "run.tlog") if tmp_path is not None else None
+    conn = Connection(transport, Codec(255, 191), clock=clock, wall_clock=clock, tlog=tlog)
+    return conn, transport, vehicle
+
+
+def _hb(kind: int, autopilot: int) -> MavMessage:
+    return mavlink2.MAVLink_heartbeat_message(kind, autopilot, 0, 0, 3, 3)
+
+
+def test_wait_heartbeat_skips_gcs_and_companions_and_adopts_the_vehicle() -> None:
+    conn, transport, _ = _connection()
+    transport.push(_hb(6, 8), (255, 190))  # ground station
+    transport.push(_hb(18, 8), (1, 191))  # another onboard computer
+    transport.push(_hb(2, 3), (7, 1))  # the autopilot
+    hb = conn.wait_heartbeat(5.0)
+    assert (hb.sysid, hb.compid, hb.type) == (7, 1, 2)
+    assert (conn.target_system, conn.target_component) == (7, 1)
+    assert (conn.codec.source_system, conn.codec.source_component) == (7, 191)
+
+
+def test_wait_heartbeat_timeout_names_url_and_timeout() -> None:
+    conn, transport, _ = _connection()
+    transport.push(_hb(6, 8), (255, 190))
+    transport.inbox.append(b"\x00garbage")
+    with pytest.raises(LinkError, match=r"no autopilot heartbeat on memory:vehicle within 2 s.*1 bad"):
+        conn.wait_heartbeat(2.0)
+
+
+def test_run_param_set_with_a_lost_echo(tmp_path: Path) -> None:
+    lost = [0]
+
+    def drop_first(_msg: MavMessage) -> bool:
+        lost[0] += 1
+        return lost[0] == 1
+
+    conn, _, vehicle = _connection(drop=drop_first)
+    pv = conn.run(ParamSetTransaction(1, 1, "ATC_RAT_RLL_P", 0.2, policy=FAST), timeout_s=10.0)
+    assert math.isclose(pv.value, 0.2, rel_tol=1e-6)
+    assert len(vehicle.received) == 2
+
+
+def test_run_raises_the_exchange_error() -> None:
+    conn, _, vehicle = _connection()
+    vehicle.refuse.add("ATC_RAT_RLL_P")
+    with pytest.raises(ParamRefusedError):
+        conn.run(ParamSetTransaction(1, 1, "ATC_RAT_RLL_P", 0.2, policy=FAST), timeout_s=10.0)
+
+
+def test_run_safety_timeout_is_a_link_error() -> None:
+    conn, _, _ = _connection(drop=lambda _m: True)
+    slow = RetryPolicy(timeout_s=5.0, retries=10)
+    with pytest.raises(LinkError, match="ParamSetTransaction on memory:vehicle did not finish within 3 s"):
+        conn.run(ParamSetTransaction(1, 1, "ATC_RAT_RLL_P", 0.2, policy=slow), timeout_s=3.0)
+
+
+def test_run_passes_other_traffic_to_the_observer() -> None:
+    conn, transport, _ = _connection()
+    transport.push(mavlink2.MAVLink_attitude_message(5, 0, 0, 0, 0, 0, 0))
+    seen: list[str] = []
+    conn.run(
+        ParamSetTransaction(1, 1, "ATC_RAT_RLL_I", 0.1, policy=FAST),
+        timeout_s=10.0,
+        observer=lambda m: seen.append(m.get_type()),
+    )
+    assert seen == ["ATTITUDE", "PARAM_VALUE"]
+
+
+def test_tlog_records_both_directions_readable_by_mavutil(tmp_path: Path) -> None:
+    conn, transport, _ = _connection(tmp_path)
+    transport.push(_hb(2, 3))
+    conn.wait_heartbeat(1.0)
+    conn.send(messages.companion_heartbeat())
+    conn.run(ParamSetTransaction(1, 1, "ATC_RAT_RLL_P", 0.3, policy=FAST), timeout_s=10.0)
+    conn.close()
+    log = mavutil.mavlink_connection(str(tmp_path / "run.tlog"))
+    types = []
+    while (msg := log.recv_match()) is not None:
+        types.append((msg.get_type(), msg.get_srcComponent()))
+        assert msg._timestamp == pytest.approx(1000.0, abs=5.0)
+    assert types == [("HEARTBEAT", 1), ("HEARTBEAT", 191), ("PARAM_SET", 191), ("PARAM_VALUE", 1)]
+
+
+def test_command_uses_the_adopted_ids_and_reports_refusal() -> None:
+    conn, transport, vehicle = _connection()
+    with pytest.raises(LinkError, match="wait_heartbeat"):
+        conn.command(400, (1.0,))
+    transport.push(_hb(2, 3))
+    conn.wait_heartbeat(1.0)
+    ack = conn.command(400, (1.0,), policy=FAST)  # the fake vehicle acks to (1, 191)
+    assert ack.result == 0
+    vehicle.ack_result = 2
+    with pytest.raises(CommandError, match="MAV_RESULT_DENIED"):
+        conn.command(176, (1.0, 4.0), policy=FAST)
+    assert [m.command for m in vehicle.received if m.get_type() == "COMMAND_LONG"] == [400, 176]

@@ -1,0 +1,86 @@
+from __future__ import annotations
+
+import numpy as np
+
+from a2cpid_mav.mavlink.link import LinkEvent, LinkEventKind, LinkMonitor, LinkState, SequenceTracker
+
+
+def _kinds(events: list[LinkEvent]) -> list[LinkEventKind]:
+    return [e.kind for e in events]
+
+
+def test_connecting_until_heartbeat_and_telemetry() -> None:
+    mon = LinkMonitor(heartbeat_timeout_s=1.5, telemetry_timeout_s=0.5)
+    assert mon.update(0.0) == [] and mon.state is LinkState.CONNECTING
+    mon.on_heartbeat(0.1)
+    assert mon.update(0.1) == [] and mon.state is LinkState.CONNECTING
+    mon.on_telemetry(1000, 0.2)
+    assert _kinds(mon.update(0.2)) == [LinkEventKind.UP]
+    assert mon.state is LinkState.UP
+    assert mon.update(0.3) == []  # no repeated events
+
+
+def test_telemetry_silence_loses_the_link_and_return_restores_it() -> None:
+    mon = LinkMonitor(heartbeat_timeout_s=1.5, telemetry_timeout_s=0.5)
+    mon.on_heartbeat(0.0)
+    mon.on_telemetry(1000, 0.0)
+    mon.update(0.0)
+    assert mon.update(0.5) == []  # exactly at the timeout: still fresh
+    (lost,) = mon.update(0.51)
+    assert lost.kind is LinkEventKind.LOST and "telemetry" in lost.detail
+    assert mon.state is LinkState.LOST and mon.losses == 1
+    mon.on_telemetry(1600, 0.6)
+    assert _kinds(mon.update(0.6)) == [LinkEventKind.UP]
+
+
+def test_heartbeat_after_loss_is_reported() -> None:
+    mon = LinkMonitor(heartbeat_timeout_s=1.0, telemetry_timeout_s=0.5)
+    mon.on_heartbeat(0.0)
+    mon.on_telemetry(60_000, 0.0)
+    mon.update(0.0)
+    (lost,) = mon.update(1.2)
+    assert "heartbeat" in lost.detail
+    mon.on_heartbeat(5.0)
+    assert _kinds(mon.update(5.0)) == [LinkEventKind.HEARTBEAT_RESUMED]  # telemetry still missing
+    mon.on_telemetry(100, 5.1)
+    assert _kinds(mon.update(5.1)) == [LinkEventKind.RESTART, LinkEventKind.UP]
+    assert mon.restarts == 1
+
+
+def test_restart_detected_from_time_boot_ms_jump_not_from_reordering() -> None:
+    mon = LinkMonitor(restart_backjump_ms=2000)
+    mon.on_heartbeat(0.0)
+    mon.on_telemetry(60_000, 0.0)
+    mon.on_telemetry(59_900, 0.01)  # reordered datagram
+    assert _kinds(mon.update(0.01)) == [LinkEventKind.UP]
+    mon.on_telemetry(50, 0.02)
+    (restart,) = mon.update(0.02)
+    assert restart.kind is LinkEventKind.RESTART and "60000" in restart.detail
+    mon.on_telemetry(70, 0.03)  # the new boot goes on: no second event
+    assert mon.update(0.03) == [] and mon.restarts == 1
+
+
+def test_ages() -> None:
+    mon = LinkMonitor()
+    assert mon.heartbeat_age_s(1.0) == float("inf")
+    mon.on_heartbeat(1.0)
+    assert mon.heartbeat_age_s(1.25) == 0.25
+
+
+def test_sequence_tracker_counts_gaps_wraps_and_reordering() -> None:
+    seq = SequenceTracker(window=100)
+    for s in (250, 251, 253, 254, 255, 0, 1):  # 252 lost, wrap at 255 -> 0
+        seq.on_seq(s)
+    assert (seq.received, seq.lost, seq.out_of_order) == (7, 1, 0)
+    seq.on_seq(1)  # duplicate
+    seq.on_seq(255)  # late
+    assert seq.out_of_order == 2 and seq.loss_fraction == 1 / 8
+
+
+def test_sequence_tracker_estimates_random_loss() -> None:
+    rng = np.random.default_rng(3)
+    seq = SequenceTracker(window=1000)
+    for i in range(5000):
+        if rng.random() >= 0.3:
+            seq.on_seq(i % 256)
+    assert 0.25 < seq.loss_fraction < 0.35

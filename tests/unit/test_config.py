@@ -1,0 +1,80 @@
+"""The config tree: defaults documented and equal to configs/default.yaml; a bad file is one clear error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.config import Config, default_yaml, field_docs, load_config
+from a2cpid_mav.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_default_yaml_file_is_the_builtin_defaults() -> None:
+    text = (ROOT / "configs" / "default.yaml").read_text()
+    assert text == default_yaml(), "regenerate with: a2cpid-mav config doc --yaml > configs/default.yaml"
+    assert load_config(ROOT / "configs" / "default.yaml") == Config()
+
+
+def test_every_key_has_unit_and_documentation() -> None:
+    docs = field_docs()
+    assert len(docs) > 50
+    for d in docs:
+        assert d.unit and d.unit != "?", d.key
+        assert len(d.doc) > 5, d.key
+
+
+def test_partial_file_keeps_other_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("axes:\n  z:\n    learning_rate: 0.02\ncontrol:\n  rate_hz: 200\n")
+    config = load_config(path)
+    assert config.axes.z.learning_rate == 0.02
+    assert config.control.rate_hz == 200.0 and isinstance(config.control.rate_hz, float)
+    assert config.axes.roll == Config().axes.roll
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("control:\n  rate_hz: 1000\n", "control.rate_hz: 1000 is out of range, expected [1.0, 400.0] (Hz)"),
+        ("control:\n  rate_hz: fast\n", "control.rate_hz: expected a number (Hz), got str 'fast'"),
+        ("control:\n  rate_hz: .nan\n", "control.rate_hz: expected a finite number (Hz)"),
+        ("control:\n  rate_hz: true\n", "control.rate_hz: expected a number (Hz), got bool True"),
+        ("contrl:\n  rate_hz: 100\n", "contrl: unknown key (known keys here: control, learner, axes)"),
+        ("axes:\n  roll:\n    kp: 1\n", "axes.roll.kp: unknown key"),
+        ("axes:\n  pitch:\n    static:\n      kd: -0.1\n", "axes.pitch.static.kd: -0.1 is out of range"),
+        ("axes:\n  yaw: 3\n", "axes.yaw: expected a mapping of keys, got int 3"),
+        ("learner:\n  seed: 1.5\n", "learner.seed: expected an integer, got float 1.5"),
+        ("learner:\n  learn: 'yes'\n", "learner.learn: expected true or false, got str 'yes'"),
+        ("learner:\n  adam_epsilon: 1e-8\n", "write the mantissa with a dot"),
+        ("learner:\n  adam_epsilon: 0.0\n", "learner.adam_epsilon: 0.0 is out of range, expected (0.0, inf]"),
+        ("- 1\n- 2\n", "top level must be a mapping of keys, got list"),
+        ("control: [1\n", "not valid YAML (line 2"),
+    ],
+)
+def test_invalid_file_is_one_clear_error_naming_file_key_and_expectation(
+    tmp_path: Path, text: str, expected: str
+) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    message = str(info.value)
+    assert str(path) in message
+    assert expected in message
+
+
+def test_all_faults_of_a_file_are_reported_together(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("control:\n  rate_hz: 0\nlearner:\n  seed: -3\n  nope: 1\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    lines = str(info.value).splitlines()
+    assert len(lines) == 3 and all(line.startswith(str(path)) for line in lines)
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "absent.yaml")

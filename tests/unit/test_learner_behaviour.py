@@ -1,0 +1,117 @@
+"""What the learner does over many steps: it learns, it is deterministic, it survives NaN."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.control.controller import A2CPIDController
+
+from .plants import fly_roll, roll_config
+
+STEPS = 6000
+
+
+@pytest.fixture(scope="module")
+def static_run():  # type: ignore[no-untyped-def]
+    return fly_roll(roll_config(dynamic=False), STEPS)
+
+
+def test_learning_lowers_tracking_and_identifier_error(static_run) -> None:  # type: ignore[no-untyped-def]
+    learned = fly_roll(roll_config(), STEPS)
+    # The static PID has no integral action on roll, so the bias leaves a steady error; A2CPID adds some.
+    assert learned.rmse(-2000) < 0.85 * static_run.rmse(-2000)
+    assert learned.mean_estimate_error(-1000) < 0.2 * learned.mean_estimate_error(0, 200)
+    final_gains = learned.steps[-1].dynamic_gains[0]
+    assert final_gains[1] > 0.05, "the learned integral increment is what removes the bias"
+
+
+def test_frozen_networks_do_not_beat_static_pid(static_run) -> None:  # type: ignore[no-untyped-def]
+    # The same assertion as above fails when learning is switched off: the test above can fail.
+    frozen = fly_roll(roll_config(learn=False), STEPS)
+    assert not frozen.rmse(-2000) < 0.85 * static_run.rmse(-2000)
+    assert all(s.learned is None for s in frozen.steps)
+
+
+def test_dynamic_gains_bounded_by_domain() -> None:
+    run = fly_roll(roll_config(), 1500, bias_rad_s2=50.0)
+    domain = np.array([a.dynamic_domain.as_tuple() for a in Config().axes.in_order()])
+    for step in run.steps:
+        assert np.all(np.abs(step.dynamic_gains) <= domain)
+
+
+def test_same_seed_gives_bit_identical_gain_trace() -> None:
+    a = fly_roll(roll_config(seed=3), 800)
+    b = fly_roll(roll_config(seed=3), 800)
+    c = fly_roll(roll_config(seed=4), 800)
+    trace_a = np.array([s.dynamic_gains for s in a.steps])
+    trace_b = np.array([s.dynamic_gains for s in b.steps])
+    trace_c = np.array([s.dynamic_gains for s in c.steps])
+    assert trace_a.tobytes() == trace_b.tobytes()
+    assert trace_a.tobytes() != trace_c.tobytes()
+
+
+def test_non_finite_input_is_held_counted_and_never_propagates() -> None:
+    controller = A2CPIDController(Config())
+    ref = np.array([0.1, 0.0, 0.0, 1.0])
+    good = controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    for bad_value in (np.nan, np.inf, -np.inf):
+        measured = np.array([bad_value, 0.0, 0.0, 0.0])
+        step = controller.step(ref, measured, 0.01, np.zeros(4))
+        assert np.all(np.isfinite(step.command))
+        assert not step.valid[0] and step.valid[1:].all()
+        assert step.command[0] == good.command[0], "the last trusted command is held on the bad axis"
+    rate = np.array([0.0, np.nan, 0.0, 0.0])
+    step = controller.step(ref, np.zeros(4), 0.01, rate)
+    assert not step.valid[1]
+    assert controller.health.rejected_inputs.tolist() == [3, 1, 0, 0]
+    for _ in range(20):
+        step = controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    assert np.all(np.isfinite(controller.learner.params))
+    assert np.all(np.isfinite(step.command))
+
+
+def test_non_finite_update_is_skipped_and_gains_fall_back_to_static() -> None:
+    config = Config()
+    controller = A2CPIDController(config)
+    ref = np.array([0.1, 0.0, 0.0, 1.0])
+    for _ in range(5):
+        controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    before = controller.learner.params.copy()
+    # Corrupt the yaw tuner's weights: its gains must fall back to zero, its update be skipped,
+    # and the other axes carry on.
+    controller.learner.params[2, :] = np.nan
+    step = controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    assert np.all(step.dynamic_gains[2] == 0.0)
+    assert np.all(np.isfinite(step.command))
+    health = controller.health
+    assert health.zeroed_gains[2] >= 1 and health.skipped_updates[2] >= 1
+    assert np.all(np.isfinite(controller.learner.params[[0, 1, 3]]))
+    assert not np.array_equal(controller.learner.params[0], before[0])
+
+
+def test_adam_matches_torch_adam() -> None:
+    torch = pytest.importorskip("torch")
+    config = dataclasses.replace(Config())
+    controller = A2CPIDController(config)
+    learner = controller.learner
+    rng = np.random.default_rng(0)
+    start = learner.params.copy()
+    reference = torch.tensor(start, dtype=torch.float64, requires_grad=True)
+    lrs = [a.learning_rate for a in config.axes.in_order()]
+    optimisers = [
+        torch.optim.Adam([torch.nn.Parameter(reference[i].detach().clone())], lr=lr)
+        for i, lr in enumerate(lrs)
+    ]
+    for _ in range(5):
+        grads = rng.normal(0.0, 1.0, start.shape)
+        learner._adam(grads, np.ones(4, dtype=bool))
+        for i, opt in enumerate(optimisers):
+            (p,) = opt.param_groups[0]["params"]
+            p.grad = torch.tensor(grads[i])
+            opt.step()
+    expected = np.stack([opt.param_groups[0]["params"][0].detach().numpy() for opt in optimisers])
+    np.testing.assert_allclose(learner.params, expected, rtol=1e-10, atol=1e-13)
