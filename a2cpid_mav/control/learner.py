@@ -167,10 +167,10 @@ class A2CPIDLearner:
         )
         n = settings.n_axes
         r = settings.init_range
-        self.params: FloatArray = rng.uniform(-r, r, size=(n, layout.size))
-        for layer in self.identifier_spec.layers:
-            if layer.mask is not None:
-                layer.weight(self.params)[...] *= layer.mask
+        # Weights that do not exist (between the actor and the critic halves) start at zero and get
+        # zero gradient, so Adam never moves them.
+        self._param_mask = self.identifier_spec.parameter_mask(layout.size)
+        self.params: FloatArray = rng.uniform(-r, r, size=(n, layout.size)) * self._param_mask
         self.adam_m: FloatArray = np.zeros((n, layout.size))
         self.adam_v: FloatArray = np.zeros((n, layout.size))
         self.adam_steps = np.zeros(n, dtype=np.int64)
@@ -307,6 +307,7 @@ class A2CPIDLearner:
         d_command = d_z[:, 0, 0] * tr.unsaturated / st.command_scale
         d_tuner_out = (d_command[:, None] * tr.errors) * st.dynamic_domain * (1.0 - tr.trace.squashed**2)
         self._tuner.backward(tr.trace.activations, d_tuner_out[:, None, :], input_grad=False)
+        self._grads *= self._param_mask
 
         stats = LearnStats(
             estimate=estimate * scale,

@@ -33,7 +33,8 @@ class DenseLayer:
     """Position of one affine layer's weight (in, out) and bias (out,) inside the flat parameter row.
 
     ``mask`` (in, out), if given, marks the weights that exist: the others stay zero (block-diagonal
-    layers that hold two networks side by side).
+    layers that hold two networks side by side). The owner of the parameters keeps them zero, see
+    :meth:`MlpSpec.parameter_mask`.
     """
 
     n_in: int
@@ -61,6 +62,14 @@ class MlpSpec:
     def bind(self, params: FloatArray, grads: FloatArray) -> BoundMlp:
         return BoundMlp(self, params, grads)
 
+    def parameter_mask(self, n_params: int) -> FloatArray:
+        """(n_params,) 1 for every parameter that exists, 0 for the masked-out weights of this network."""
+        mask = np.ones(n_params)
+        for layer in self.layers:
+            if layer.mask is not None:
+                mask[layer.weight_offset : layer.bias_offset] = layer.mask.ravel()
+        return mask
+
     @property
     def span(self) -> slice:
         """The slice of the parameter row this network occupies."""
@@ -77,7 +86,6 @@ class BoundMlp:
         self._biases = [layer.bias(params) for layer in spec.layers]
         self._weight_grads = [layer.weight(grads) for layer in spec.layers]
         self._bias_grads = [layer.bias(grads) for layer in spec.layers]
-        self._masks = [layer.mask for layer in spec.layers]
 
     def forward(self, x: FloatArray) -> list[FloatArray]:
         """x (..., axes, samples, in) -> [x, h1, ..., output pre-activation], each (..., axes, samples, .)."""
@@ -95,7 +103,7 @@ class BoundMlp:
 
         One sample per axis: ``acts`` are the forward activations, each (axes, 1, units), and
         ``d_out`` is dL/d(output pre-activation), (axes, 1, out). Each call overwrites the gradients
-        of this network's layers.
+        of this network's layers; masked-out weights get gradients too, the caller zeroes them.
         """
         delta = d_out
         last = len(self._weights) - 1
@@ -104,9 +112,6 @@ class BoundMlp:
                 h = acts[i + 1]
                 delta = delta * h * (1.0 - h)
             np.matmul(acts[i].swapaxes(-1, -2), delta, out=self._weight_grads[i])
-            mask = self._masks[i]
-            if mask is not None:
-                self._weight_grads[i] *= mask
             self._bias_grads[i][...] = delta
             if i > 0 or input_grad:
                 delta = np.matmul(delta, self._weights_t[i])

@@ -87,9 +87,8 @@ class IncrementalPID:
         """
         error = np.asarray(reference, dtype=np.float64) - np.asarray(measured, dtype=np.float64)
         self._integral_before = self._integral
-        self._integral = np.clip(
-            self._integral + error * dt_s, -self.limits.integral_limit, self.limits.integral_limit
-        )
+        limit = self.limits.integral_limit
+        self._integral = np.minimum(np.maximum(self._integral + error * dt_s, -limit), limit)
         if measured_rate is not None:
             rate = np.asarray(measured_rate, dtype=np.float64)
             derivative = -rate if reference_rate is None else np.asarray(reference_rate) - rate
