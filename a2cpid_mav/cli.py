@@ -59,6 +59,38 @@ def _parser() -> argparse.ArgumentParser:
     )
     doc.set_defaults(handler=_config_doc)
 
+    run = commands.add_parser(
+        "run",
+        help="fly: A2CPID closes the attitude and altitude loops over MAVLink",
+        description=(
+            "Connect to the vehicle, wait for its heartbeat, request telemetry at the control rate and "
+            "command it with A2CPID while it is armed in the configured mode (GUIDED_NOGPS by default). "
+            "Hands control back when the pilot changes mode or disarms, or on an attitude error over "
+            "the limit; stops commanding on link loss and resumes when the link returns. SIGINT / SIGTERM "
+            "hand back, save the learner state and exit."
+        ),
+    )
+    run.add_argument(
+        "--connect", metavar="URL", help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/X,BAUD"
+    )
+    run.add_argument(
+        "--config", type=Path, help="config file (default: built-in defaults, configs/default.yaml)"
+    )
+    run.add_argument("--mode", choices=("rates", "torque"), help="command type (overrides control.mode)")
+    run.add_argument("--state", type=Path, help="learner state file: resumed from if it exists, saved to")
+    run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of vehicle time")
+    run.add_argument("--no-learn", action="store_true", help="fly the saved (or initial) networks, frozen")
+    run.add_argument(
+        "--log-dir", type=Path, default=Path("logs"), help="where .tlog and step logs go (default logs/)"
+    )
+    run.add_argument(
+        "--take-control", action="store_true", help="switch the vehicle to the daemon's mode at start"
+    )
+    run.add_argument("--arm", action="store_true", help="arm the vehicle at start (implies --take-control)")
+    run.add_argument("--allow-remote", action="store_true", help="allow udpin on a non-loopback address")
+    run.add_argument("--quiet", action="store_true", help="no status line")
+    run.set_defaults(handler=_run)
+
     bench = commands.add_parser("bench", help="benchmarks that print figures")
     bench_commands = bench.add_subparsers(title="benchmarks", metavar="BENCH")
     learner = bench_commands.add_parser(
@@ -95,6 +127,47 @@ def _config_doc(args: argparse.Namespace) -> int:
     for d in field_docs():
         bounds = f"  {d.bounds}" if d.bounds else ""
         print(f"{d.key} = {d.default!r}  [{d.unit}]{bounds}\n    {d.doc}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    import dataclasses
+    import signal
+
+    from a2cpid_mav.daemon import Daemon, RunOptions
+    from a2cpid_mav.daemon.connect import open_connection
+
+    config = load_config(args.config)
+    control = dataclasses.replace(config.control, mode=args.mode or config.control.mode)
+    link = dataclasses.replace(
+        config.link,
+        connect=args.connect or config.link.connect,
+        allow_remote=args.allow_remote or config.link.allow_remote,
+    )
+    flight = dataclasses.replace(
+        config.flight,
+        take_control=config.flight.take_control or args.take_control or args.arm,
+        arm=config.flight.arm or args.arm,
+    )
+    logging_ = dataclasses.replace(config.logging, status_interval_s=0.0) if args.quiet else config.logging
+    config = dataclasses.replace(config, control=control, link=link, flight=flight, logging=logging_)
+    connection = open_connection(config, args.log_dir)
+    try:
+        daemon = Daemon(
+            config,
+            connection,
+            RunOptions(
+                state_path=args.state, duration_s=args.duration, learn=not args.no_learn, log_dir=args.log_dir
+            ),
+        )
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: daemon.request_stop())
+        summary = daemon.run()
+    finally:
+        connection.close()
+    print(
+        f"a2cpid-mav: {summary.reason.value if summary.reason else 'stopped'}; {summary.steps} control steps"
+    )
     return 0
 
 

@@ -5,6 +5,7 @@
 # A file needs only the keys it changes; every other key keeps its default.
 control:  # control loop
   rate_hz: 100.0  # [Hz] [1.0, 400.0] control loop rate (one learner step per period)
+  mode: "rates"  # [1] one of 'rates', 'torque' rates: SET_ATTITUDE_TARGET body rates + thrust (portable); torque: SET_ACTUATOR_CONTROL_TARGET
 learner:  # A2CPID networks and optimiser
   dynamic_gains: true  # [1] false gives the static-only PID baseline (K_d = 0, nothing learned)
   learn: true  # [1] false keeps the current networks frozen (no updates)
@@ -15,7 +16,7 @@ learner:  # A2CPID networks and optimiser
   adam_beta1: 0.9  # [1] [0.0, 0.999999] Adam first-moment decay
   adam_beta2: 0.999  # [1] [0.0, 0.999999] Adam second-moment decay
   adam_epsilon: 1.0e-08  # [1] (0.0, inf] Adam denominator guard
-axes:  # per-axis PID and learner settings
+axes:  # per-axis PID and learner settings (torque mode; z in both modes)
   roll:  # roll phi (axis unit rad, command unit N)
     static:  # static gains K_s, fixed for the whole flight
       kp: 0.5  # [command unit / axis unit] [0.0, inf] proportional gain
@@ -116,3 +117,123 @@ axes:  # per-axis PID and learner settings
     r_estimate_rate: 0.0  # [1] [0.0, inf] r2: reward weight of (ds_m - ds)^2, differences per control period
     r_effort: 0.0  # [1] [0.0, inf] r3: reward weight of u^2 (scaled command)
     r_tracking: 1.0  # [1] [0.0, inf] reward weight of (s_m - s_ref)^2, the tracking term of the authors' code (0 = the paper's text)
+rate_axes:  # roll, pitch and yaw settings in rates mode
+  roll:  # roll angle -> roll rate command (command unit rad/s)
+    static:  # static gains K_s, fixed for the whole flight
+      kp: 4.5  # [command unit / axis unit] [0.0, inf] proportional gain
+      ki: 0.0  # [command unit / (axis unit s)] [0.0, inf] integral gain
+      kd: 0.05  # [command unit / (axis unit / s)] [0.0, inf] derivative gain
+    dynamic_domain:  # K_dom: the dynamic increments K_d lie in [-K_dom, K_dom] by construction
+      kp: 2.25  # [command unit / axis unit] [0.0, inf] proportional gain
+      ki: 0.5  # [command unit / (axis unit s)] [0.0, inf] integral gain
+      kd: 0.025  # [command unit / (axis unit / s)] [0.0, inf] derivative gain
+    integral_limit: 0.5  # [axis unit s] (0.0, inf] anti-windup clamp on the error integral e_i
+    output_limit: 3.0  # [command unit] (0.0, inf] the command is saturated to [-limit, limit]
+    derivative_filter_s: 0.02  # [s] [0.0, inf] time constant of the low-pass on the error difference, used when no measured rate is given
+    state_scale: 1.0  # [axis unit] (0.0, inf] network inputs are states and errors divided by this, so radians and metres share one design
+    command_scale: 1.0  # [command unit] (0.0, inf] network inputs are commands divided by this
+    learning_rate: 0.001  # [1] [0.0, 1.0] Adam step size of this axis
+    gamma: 0.99  # [1] [0.0, 1.0] discount factor of the TD error
+    eta: 0.1  # [1] [0.0, inf] keeps the actor loss alive when the TD error vanishes: (eta + |delta|)
+    sigma_domain: 0.08726646259971647  # [axis unit] (0.0, inf] identifier spread bound: sigma = sigma_domain (1 + tanh(.)), so 0 < sigma < 2 sigma_domain
+    w_estimate: 1.0  # [1] [0.0, inf] w1: weight of (s_m - s)^2 (eta + |delta|)
+    w_spread: 1.0  # [1] [0.0, inf] w2: weight of sqrt(2 pi e sigma^2)
+    w_critic: 1.0  # [1] [0.0, inf] w3: weight of the critic loss delta^2
+    r_estimate: 1.0  # [1] [0.0, inf] r1: reward weight of (s_m - s)^2
+    r_estimate_rate: 0.0  # [1] [0.0, inf] r2: reward weight of (ds_m - ds)^2, differences per control period
+    r_effort: 0.0  # [1] [0.0, inf] r3: reward weight of u^2 (scaled command)
+    r_tracking: 1.0  # [1] [0.0, inf] reward weight of (s_m - s_ref)^2, the tracking term of the authors' code (0 = the paper's text)
+  pitch:  # pitch angle -> pitch rate command (command unit rad/s)
+    static:  # static gains K_s, fixed for the whole flight
+      kp: 4.5  # [command unit / axis unit] [0.0, inf] proportional gain
+      ki: 0.0  # [command unit / (axis unit s)] [0.0, inf] integral gain
+      kd: 0.05  # [command unit / (axis unit / s)] [0.0, inf] derivative gain
+    dynamic_domain:  # K_dom: the dynamic increments K_d lie in [-K_dom, K_dom] by construction
+      kp: 2.25  # [command unit / axis unit] [0.0, inf] proportional gain
+      ki: 0.5  # [command unit / (axis unit s)] [0.0, inf] integral gain
+      kd: 0.025  # [command unit / (axis unit / s)] [0.0, inf] derivative gain
+    integral_limit: 0.5  # [axis unit s] (0.0, inf] anti-windup clamp on the error integral e_i
+    output_limit: 3.0  # [command unit] (0.0, inf] the command is saturated to [-limit, limit]
+    derivative_filter_s: 0.02  # [s] [0.0, inf] time constant of the low-pass on the error difference, used when no measured rate is given
+    state_scale: 1.0  # [axis unit] (0.0, inf] network inputs are states and errors divided by this, so radians and metres share one design
+    command_scale: 1.0  # [command unit] (0.0, inf] network inputs are commands divided by this
+    learning_rate: 0.001  # [1] [0.0, 1.0] Adam step size of this axis
+    gamma: 0.99  # [1] [0.0, 1.0] discount factor of the TD error
+    eta: 0.1  # [1] [0.0, inf] keeps the actor loss alive when the TD error vanishes: (eta + |delta|)
+    sigma_domain: 0.08726646259971647  # [axis unit] (0.0, inf] identifier spread bound: sigma = sigma_domain (1 + tanh(.)), so 0 < sigma < 2 sigma_domain
+    w_estimate: 1.0  # [1] [0.0, inf] w1: weight of (s_m - s)^2 (eta + |delta|)
+    w_spread: 1.0  # [1] [0.0, inf] w2: weight of sqrt(2 pi e sigma^2)
+    w_critic: 1.0  # [1] [0.0, inf] w3: weight of the critic loss delta^2
+    r_estimate: 1.0  # [1] [0.0, inf] r1: reward weight of (s_m - s)^2
+    r_estimate_rate: 0.0  # [1] [0.0, inf] r2: reward weight of (ds_m - ds)^2, differences per control period
+    r_effort: 0.0  # [1] [0.0, inf] r3: reward weight of u^2 (scaled command)
+    r_tracking: 1.0  # [1] [0.0, inf] reward weight of (s_m - s_ref)^2, the tracking term of the authors' code (0 = the paper's text)
+  yaw:  # yaw angle -> yaw rate command (command unit rad/s)
+    static:  # static gains K_s, fixed for the whole flight
+      kp: 2.5  # [command unit / axis unit] [0.0, inf] proportional gain
+      ki: 0.0  # [command unit / (axis unit s)] [0.0, inf] integral gain
+      kd: 0.0  # [command unit / (axis unit / s)] [0.0, inf] derivative gain
+    dynamic_domain:  # K_dom: the dynamic increments K_d lie in [-K_dom, K_dom] by construction
+      kp: 1.25  # [command unit / axis unit] [0.0, inf] proportional gain
+      ki: 0.25  # [command unit / (axis unit s)] [0.0, inf] integral gain
+      kd: 0.025  # [command unit / (axis unit / s)] [0.0, inf] derivative gain
+    integral_limit: 0.5  # [axis unit s] (0.0, inf] anti-windup clamp on the error integral e_i
+    output_limit: 3.0  # [command unit] (0.0, inf] the command is saturated to [-limit, limit]
+    derivative_filter_s: 0.02  # [s] [0.0, inf] time constant of the low-pass on the error difference, used when no measured rate is given
+    state_scale: 1.0  # [axis unit] (0.0, inf] network inputs are states and errors divided by this, so radians and metres share one design
+    command_scale: 1.0  # [command unit] (0.0, inf] network inputs are commands divided by this
+    learning_rate: 0.001  # [1] [0.0, 1.0] Adam step size of this axis
+    gamma: 0.99  # [1] [0.0, 1.0] discount factor of the TD error
+    eta: 0.1  # [1] [0.0, inf] keeps the actor loss alive when the TD error vanishes: (eta + |delta|)
+    sigma_domain: 0.08726646259971647  # [axis unit] (0.0, inf] identifier spread bound: sigma = sigma_domain (1 + tanh(.)), so 0 < sigma < 2 sigma_domain
+    w_estimate: 1.0  # [1] [0.0, inf] w1: weight of (s_m - s)^2 (eta + |delta|)
+    w_spread: 1.0  # [1] [0.0, inf] w2: weight of sqrt(2 pi e sigma^2)
+    w_critic: 1.0  # [1] [0.0, inf] w3: weight of the critic loss delta^2
+    r_estimate: 1.0  # [1] [0.0, inf] r1: reward weight of (s_m - s)^2
+    r_estimate_rate: 0.0  # [1] [0.0, inf] r2: reward weight of (ds_m - ds)^2, differences per control period
+    r_effort: 0.0  # [1] [0.0, inf] r3: reward weight of u^2 (scaled command)
+    r_tracking: 1.0  # [1] [0.0, inf] reward weight of (s_m - s_ref)^2, the tracking term of the authors' code (0 = the paper's text)
+reference:  # the reference trajectory
+  kind: "hover"  # [1] one of 'hover', 'waypoint', 'square', 'helix', 'figure_eight' shape of the reference (hover and waypoint hold center and altitude)
+  center_x_m: 0.0  # [m] centre of the shape, north
+  center_y_m: 0.0  # [m] centre of the shape, west
+  altitude_m: 1.0  # [m] [0.0, 500.0] height above the take-off point
+  amplitude_m: 1.0  # [m] [0.0, inf] half-size of the square, radius of the helix, half-width of the figure-eight
+  period_s: 20.0  # [s] [0.1, inf] one lap of the shape
+  yaw_amplitude_rad: 0.0  # [rad] yaw of hover/waypoint, or amplitude of the square path's yaw square wave
+  climb_rate_m_s: 0.0  # [m/s] climb rate of the helix
+  start_delay_s: 5.0  # [s] [0.0, inf] hover at the shape's start point before it begins
+outer_loop:  # position outer loop
+  kp: 0.122  # [rad/m] [0.0, inf] tilt per metre of position error (0.122 = 7 deg/m)
+  ki: 0.0  # [rad/(m s)] [0.0, inf] tilt per metre second of error integral
+  kd: 0.122  # [rad/(m/s)] [0.0, inf] tilt per metre per second of velocity error
+  tilt_limit_rad: 0.35  # [rad] [0.0, 1.2] largest desired roll or pitch
+vehicle:  # airframe facts for the command mapping
+  mass_kg: 0.65  # [kg] (0.0, inf] nominal mass, for the thrust feed-forward
+  gravity_m_s2: 9.81  # [m/s^2] (0.0, inf] gravitational acceleration
+  thrust_full_scale_n: 12.753  # [N] (0.0, inf] collective thrust at normalised thrust 1
+  roll_torque_full_scale_n: 3.188  # [N] (0.0, inf] roll input u2 at normalised roll torque 1 (torque mode)
+  pitch_torque_full_scale_n: 3.188  # [N] (0.0, inf] pitch input u3 at normalised pitch torque 1 (torque mode)
+  yaw_torque_full_scale_nm: 0.1528  # [N m] (0.0, inf] yaw input u4 at normalised yaw torque 1 (torque mode)
+  read_full_scales: true  # [1] in torque mode, read the full scales from the vehicle's SIM_ACT_* params if it has them
+link:  # MAVLink link
+  connect: "udpin:127.0.0.1:14540"  # [1] pymavlink/MAVProxy style URL (udpin:, udpout:, tcp:, /dev/tty...,BAUD); --connect overrides
+  allow_remote: false  # [1] allow udpin on a non-loopback address
+  heartbeat_wait_s: 10.0  # [s] (0.0, inf] how long start-up waits for the vehicle's heartbeat
+  heartbeat_timeout_s: 1.2  # [s] (0.0, inf] no vehicle heartbeat for this long = link lost
+  telemetry_timeout_s: 0.5  # [s] (0.0, inf] no attitude telemetry for this long = link lost
+flight:  # taking and giving back control
+  vehicle_mode: "GUIDED_NOGPS"  # [1] one of 'GUIDED_NOGPS', 'GUIDED' the autopilot mode in which the daemon commands
+  take_control: false  # [1] switch the vehicle to vehicle_mode at start-up (else wait for the pilot to)
+  arm: false  # [1] arm the vehicle at start-up (else wait for the pilot to arm it)
+  raw_thrust: true  # [1] set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate
+  handback_mode: "ALT_HOLD"  # [1] one of 'none', 'ALT_HOLD', 'LAND' mode to switch to when the daemon gives control back on an abnormality or exit
+safety:  # safety limits
+  max_attitude_error_rad: 0.6  # [rad] (0.0, inf] roll or pitch error above this hands control back
+  max_telemetry_age_s: 0.1  # [s] (0.0, inf] position older than this (vehicle clock) than the attitude it goes with is never acted on
+persistence:  # learner state saving
+  save_interval_s: 10.0  # [s] [0.1, inf] save the learner state this often while learning (and on exit)
+logging:  # logs and status line
+  tlog: true  # [1] record all MAVLink traffic to a .tlog in the log directory
+  step_log: true  # [1] write the per-step CSV log (see docs/daemon.md)
+  status_interval_s: 1.0  # [s] [0.0, inf] status line period on stderr (0 = off)

@@ -14,12 +14,31 @@ does; the scales let another airframe or unit choice keep the network inputs nea
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 from a2cpid_mav.config.schema import section, setting
 
-__all__ = ["AXIS_NAMES", "AxesConfig", "AxisConfig", "Config", "ControlConfig", "LearnerConfig", "PidGains"]
+__all__ = [
+    "AXIS_NAMES",
+    "AxesConfig",
+    "AxisConfig",
+    "Config",
+    "ControlConfig",
+    "FlightConfig",
+    "LearnerConfig",
+    "LinkConfig",
+    "LoggingConfig",
+    "OuterLoopConfig",
+    "PersistenceConfig",
+    "PidGains",
+    "RateAxesConfig",
+    "ReferenceConfig",
+    "SafetyConfig",
+    "VehicleConfig",
+]
 
 AXIS_NAMES = ("roll", "pitch", "yaw", "z")
 
@@ -168,6 +187,42 @@ def _z() -> AxisConfig:
     )
 
 
+def _rate_attitude(static: tuple[float, float, float], domain: tuple[float, float, float]) -> AxisConfig:
+    return _axis(
+        static,
+        domain,
+        learning_rate=1e-3,
+        sigma_domain=math.pi / 36,
+        integral_limit=0.5,
+        output_limit=3.0,
+        state_scale=1.0,
+        command_scale=1.0,
+    )
+
+
+def _rate_roll_pitch() -> AxisConfig:
+    return _rate_attitude((4.5, 0.0, 0.05), (2.25, 0.5, 0.025))
+
+
+def _rate_yaw() -> AxisConfig:
+    return _rate_attitude((2.5, 0.0, 0.0), (1.25, 0.25, 0.025))
+
+
+@dataclass(frozen=True)
+class RateAxesConfig:
+    """Attitude axes for ``rates`` mode: the command is a body rate [rad/s] for the autopilot's rate loop.
+
+    Command unit here is rad/s, so gains are (rad/s)/rad, (rad/s)/(rad s) and (rad/s)/(rad/s). The z
+    axis is shared with torque mode (``axes.z``).
+    """
+
+    roll: AxisConfig = section(_rate_roll_pitch, doc="roll angle -> roll rate command (command unit rad/s)")
+    pitch: AxisConfig = section(
+        _rate_roll_pitch, doc="pitch angle -> pitch rate command (command unit rad/s)"
+    )
+    yaw: AxisConfig = section(_rate_yaw, doc="yaw angle -> yaw rate command (command unit rad/s)")
+
+
 @dataclass(frozen=True)
 class AxesConfig:
     """The four SISO channels of the paper."""
@@ -212,6 +267,170 @@ class ControlConfig:
     rate_hz: float = setting(
         100.0, unit="Hz", doc="control loop rate (one learner step per period)", min=1.0, max=400.0
     )
+    mode: Literal["rates", "torque"] = setting(
+        "rates",
+        unit="1",
+        doc="rates: SET_ATTITUDE_TARGET body rates + thrust (portable); torque: SET_ACTUATOR_CONTROL_TARGET",
+    )
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """What to fly, in the paper's frame: x north, y west, z up from the take-off point."""
+
+    kind: Literal["hover", "waypoint", "square", "helix", "figure_eight"] = setting(
+        "hover", unit="1", doc="shape of the reference (hover and waypoint hold center and altitude)"
+    )
+    center_x_m: float = setting(0.0, unit="m", doc="centre of the shape, north")
+    center_y_m: float = setting(0.0, unit="m", doc="centre of the shape, west")
+    altitude_m: float = setting(1.0, unit="m", doc="height above the take-off point", min=0.0, max=500.0)
+    amplitude_m: float = setting(
+        1.0,
+        unit="m",
+        doc="half-size of the square, radius of the helix, half-width of the figure-eight",
+        min=0.0,
+    )
+    period_s: float = setting(20.0, unit="s", doc="one lap of the shape", min=0.1)
+    yaw_amplitude_rad: float = setting(
+        0.0, unit="rad", doc="yaw of hover/waypoint, or amplitude of the square path's yaw square wave"
+    )
+    climb_rate_m_s: float = setting(0.0, unit="m/s", doc="climb rate of the helix")
+    start_delay_s: float = setting(
+        5.0, unit="s", doc="hover at the shape's start point before it begins", min=0.0
+    )
+
+
+@dataclass(frozen=True)
+class OuterLoopConfig:
+    """Position PID (static gains, the same for x and y) giving the desired pitch and roll."""
+
+    kp: float = setting(
+        0.122, unit="rad/m", doc="tilt per metre of position error (0.122 = 7 deg/m)", min=0.0
+    )
+    ki: float = setting(0.0, unit="rad/(m s)", doc="tilt per metre second of error integral", min=0.0)
+    kd: float = setting(0.122, unit="rad/(m/s)", doc="tilt per metre per second of velocity error", min=0.0)
+    tilt_limit_rad: float = setting(0.35, unit="rad", doc="largest desired roll or pitch", min=0.0, max=1.2)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """What the command mapping needs to know of the airframe (defaults: the SITL's paper airframe)."""
+
+    mass_kg: float = setting(
+        0.65, unit="kg", doc="nominal mass, for the thrust feed-forward", min=0.0, min_exclusive=True
+    )
+    gravity_m_s2: float = setting(
+        9.81, unit="m/s^2", doc="gravitational acceleration", min=0.0, min_exclusive=True
+    )
+    thrust_full_scale_n: float = setting(
+        12.753, unit="N", doc="collective thrust at normalised thrust 1", min=0.0, min_exclusive=True
+    )
+    roll_torque_full_scale_n: float = setting(
+        3.188,
+        unit="N",
+        doc="roll input u2 at normalised roll torque 1 (torque mode)",
+        min=0.0,
+        min_exclusive=True,
+    )
+    pitch_torque_full_scale_n: float = setting(
+        3.188,
+        unit="N",
+        doc="pitch input u3 at normalised pitch torque 1 (torque mode)",
+        min=0.0,
+        min_exclusive=True,
+    )
+    yaw_torque_full_scale_nm: float = setting(
+        0.1528,
+        unit="N m",
+        doc="yaw input u4 at normalised yaw torque 1 (torque mode)",
+        min=0.0,
+        min_exclusive=True,
+    )
+    read_full_scales: bool = setting(
+        True,
+        unit="1",
+        doc="in torque mode, read the full scales from the vehicle's SIM_ACT_* params if it has them",
+    )
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """MAVLink connection and link-loss detection."""
+
+    connect: str = setting(
+        "udpin:127.0.0.1:14540",
+        unit="1",
+        doc="pymavlink/MAVProxy style URL (udpin:, udpout:, tcp:, /dev/tty...,BAUD); --connect overrides",
+    )
+    allow_remote: bool = setting(False, unit="1", doc="allow udpin on a non-loopback address")
+    heartbeat_wait_s: float = setting(
+        10.0, unit="s", doc="how long start-up waits for the vehicle's heartbeat", min=0.0, min_exclusive=True
+    )
+    heartbeat_timeout_s: float = setting(
+        1.2, unit="s", doc="no vehicle heartbeat for this long = link lost", min=0.0, min_exclusive=True
+    )
+    telemetry_timeout_s: float = setting(
+        0.5, unit="s", doc="no attitude telemetry for this long = link lost", min=0.0, min_exclusive=True
+    )
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """How the daemon takes and gives back control."""
+
+    vehicle_mode: Literal["GUIDED_NOGPS", "GUIDED"] = setting(
+        "GUIDED_NOGPS", unit="1", doc="the autopilot mode in which the daemon commands"
+    )
+    take_control: bool = setting(
+        False, unit="1", doc="switch the vehicle to vehicle_mode at start-up (else wait for the pilot to)"
+    )
+    arm: bool = setting(
+        False, unit="1", doc="arm the vehicle at start-up (else wait for the pilot to arm it)"
+    )
+    raw_thrust: bool = setting(
+        True,
+        unit="1",
+        doc="set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate",
+    )
+    handback_mode: Literal["none", "ALT_HOLD", "LAND"] = setting(
+        "ALT_HOLD",
+        unit="1",
+        doc="mode to switch to when the daemon gives control back on an abnormality or exit",
+    )
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Limits past which the daemon stops commanding."""
+
+    max_attitude_error_rad: float = setting(
+        0.6, unit="rad", doc="roll or pitch error above this hands control back", min=0.0, min_exclusive=True
+    )
+    max_telemetry_age_s: float = setting(
+        0.1,
+        unit="s",
+        doc="position older than this (vehicle clock) than the attitude it goes with is never acted on",
+        min=0.0,
+        min_exclusive=True,
+    )
+
+
+@dataclass(frozen=True)
+class PersistenceConfig:
+    """Saving what was learned."""
+
+    save_interval_s: float = setting(
+        10.0, unit="s", doc="save the learner state this often while learning (and on exit)", min=0.1
+    )
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    """Logs and the status line."""
+
+    tlog: bool = setting(True, unit="1", doc="record all MAVLink traffic to a .tlog in the log directory")
+    step_log: bool = setting(True, unit="1", doc="write the per-step CSV log (see docs/daemon.md)")
+    status_interval_s: float = setting(1.0, unit="s", doc="status line period on stderr (0 = off)", min=0.0)
 
 
 @dataclass(frozen=True)
@@ -220,4 +439,24 @@ class Config:
 
     control: ControlConfig = section(ControlConfig, doc="control loop")
     learner: LearnerConfig = section(LearnerConfig, doc="A2CPID networks and optimiser")
-    axes: AxesConfig = section(AxesConfig, doc="per-axis PID and learner settings")
+    axes: AxesConfig = section(
+        AxesConfig, doc="per-axis PID and learner settings (torque mode; z in both modes)"
+    )
+    rate_axes: RateAxesConfig = section(RateAxesConfig, doc="roll, pitch and yaw settings in rates mode")
+    reference: ReferenceConfig = section(ReferenceConfig, doc="the reference trajectory")
+    outer_loop: OuterLoopConfig = section(OuterLoopConfig, doc="position outer loop")
+    vehicle: VehicleConfig = section(VehicleConfig, doc="airframe facts for the command mapping")
+    link: LinkConfig = section(LinkConfig, doc="MAVLink link")
+    flight: FlightConfig = section(FlightConfig, doc="taking and giving back control")
+    safety: SafetyConfig = section(SafetyConfig, doc="safety limits")
+    persistence: PersistenceConfig = section(PersistenceConfig, doc="learner state saving")
+    logging: LoggingConfig = section(LoggingConfig, doc="logs and status line")
+
+    def for_mode(self) -> Config:
+        """This config with ``axes`` set to the axes flown in ``control.mode`` (rates mode: ``rate_axes``)."""
+        if self.control.mode == "torque":
+            return self
+        r = self.rate_axes
+        return dataclasses.replace(
+            self, axes=AxesConfig(roll=r.roll, pitch=r.pitch, yaw=r.yaw, z=self.axes.z)
+        )

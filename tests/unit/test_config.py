@@ -42,7 +42,7 @@ def test_partial_file_keeps_other_defaults(tmp_path: Path) -> None:
         ("control:\n  rate_hz: fast\n", "control.rate_hz: expected a number (Hz), got str 'fast'"),
         ("control:\n  rate_hz: .nan\n", "control.rate_hz: expected a finite number (Hz)"),
         ("control:\n  rate_hz: true\n", "control.rate_hz: expected a number (Hz), got bool True"),
-        ("contrl:\n  rate_hz: 100\n", "contrl: unknown key (known keys here: control, learner, axes)"),
+        ("contrl:\n  rate_hz: 100\n", "contrl: unknown key (known keys here: control, learner"),
         ("axes:\n  roll:\n    kp: 1\n", "axes.roll.kp: unknown key"),
         ("axes:\n  pitch:\n    static:\n      kd: -0.1\n", "axes.pitch.static.kd: -0.1 is out of range"),
         ("axes:\n  yaw: 3\n", "axes.yaw: expected a mapping of keys, got int 3"),

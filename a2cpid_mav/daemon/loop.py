@@ -1,0 +1,441 @@
+"""The daemon's main loop: telemetry in, A2CPID, command out, with hand-back, link loss and persistence.
+
+One control step runs for each new ATTITUDE sample (the vehicle streams it at the control rate), with
+the newest LOCAL_POSITION_NED if it is no older than ``safety.max_telemetry_age_s`` on the vehicle's
+clock; so the loop follows the vehicle's time, in real time and in lock-step alike. The daemon commands
+only while the link is up, the vehicle is armed and in ``flight.vehicle_mode``, and it has not handed
+control back. It hands back (stops commanding, freezes learning) when the pilot or a ground station
+changes the mode or disarms, and also switches to ``flight.handback_mode`` when the attitude error
+passes its limit or the daemon stops. After a hand-back it takes control again only when the pilot
+leaves the mode and selects it again. Every event is printed and sent as STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import math
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.control.outer_loop import PositionLoop
+from a2cpid_mav.control.references import Trajectory
+from a2cpid_mav.daemon import vehicle_setup
+from a2cpid_mav.daemon.actuation import Actuation, FullScales
+from a2cpid_mav.daemon.frames import VehicleState, YawUnwrapper, vehicle_state
+from a2cpid_mav.daemon.steplog import StepLog
+from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.mavlink.codec import MavMessage
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
+from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
+from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
+from a2cpid_mav.state_file import capture, load_state, restore, save_state
+
+__all__ = ["Daemon", "DaemonExit", "Phase", "RunOptions", "RunSummary"]
+
+_SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
+_MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
+
+
+class Phase(enum.Enum):
+    WAITING = "waiting"  # link up, vehicle not (yet) armed in the daemon's mode
+    ACTIVE = "active"  # commanding
+    HANDED_BACK = "handed back"  # latched until the pilot leaves the mode and selects it again
+    LINK_LOST = "link lost"
+
+
+class DaemonExit(enum.Enum):
+    DURATION = "duration reached"
+    STOPPED = "stop requested"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What one ``a2cpid-mav run`` does beyond the config."""
+
+    state_path: Path | None = None
+    duration_s: float | None = None  # on the vehicle's clock, from the first telemetry
+    learn: bool = True
+    log_dir: Path | None = None
+
+
+@dataclass
+class RunSummary:
+    reason: DaemonExit | None = None
+    steps: int = 0  # control steps this run
+    total_steps: int = 0  # including those of a resumed state file
+    events: list[str] = field(default_factory=list)
+    latency_us: list[float] = field(default_factory=list)
+    stale_position: int = 0
+    state_saves: int = 0
+    tlog_path: Path | None = None
+    step_log_path: Path | None = None
+
+
+class Daemon:
+    """Runs A2CPID against one vehicle over one :class:`Connection` (already open)."""
+
+    def __init__(
+        self,
+        config: Config,
+        connection: Connection,
+        options: RunOptions,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        out: TextIO | None = sys.stderr,
+    ) -> None:
+        self.config = config.for_mode()
+        self.conn = connection
+        self.options = options
+        self.clock = clock
+        self.out = out
+        self.controller = A2CPIDController(self.config)
+        self.controller.learning = self.controller.learning and options.learn
+        if options.state_path is not None and options.state_path.exists():
+            restore(self.controller, load_state(options.state_path), source=str(options.state_path))
+        cfg = self.config
+        self.trajectory = Trajectory(
+            **{k: getattr(cfg.reference, k) for k in Trajectory.__dataclass_fields__}
+        )
+        o = cfg.outer_loop
+        self.position_loop = PositionLoop((o.kp, o.ki, o.kd), (o.kp, o.ki, o.kd), o.tilt_limit_rad)
+        self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
+        self.monitor = LinkMonitor(cfg.link.heartbeat_timeout_s, cfg.link.telemetry_timeout_s)
+        self.gate: TelemetryGate | None = None
+        self.phase = Phase.WAITING
+        self.summary = RunSummary()
+        self._unwrap = YawUnwrapper()
+        self._attitude: Attitude | None = None
+        self._attitude_arrival_s = 0.0
+        self._stepped_ms: int | None = None
+        self._position: LocalPositionNed | None = None
+        self._mode: int | None = None
+        self._armed = False
+        self._left_mode_since_handback = False
+        self._reference_t0_ms: int | None = None
+        self._first_telemetry_ms: int | None = None
+        self._stop: DaemonExit | None = None
+        self._saver = ThreadPoolExecutor(max_workers=1, thread_name_prefix="a2cpid-save")
+        self._pending_save: Future[None] | None = None
+        self._step_log: StepLog | None = None
+        self._interval_latency_us: list[float] = []
+        self._interval_steps = 0
+
+    # -- public ----------------------------------------------------------------------------------
+
+    def request_stop(self) -> None:
+        """Ask the loop to finish (signal handlers call this); it hands back, saves and returns."""
+        self._stop = DaemonExit.STOPPED
+
+    def run(self) -> RunSummary:
+        cfg = self.config
+        start_s = self.clock()
+        hb = self.conn.wait_heartbeat(cfg.link.heartbeat_wait_s, observer=self._on_message)
+        self.gate = TelemetryGate(hb.sysid, hb.compid)
+        self.monitor.on_heartbeat(self.clock())
+        self._on_heartbeat(hb)
+        self._open_logs()
+        self._event(
+            f"a2cpid: vehicle {hb.sysid}/{hb.compid}; {cfg.control.mode} mode, {cfg.control.rate_hz:g} Hz"
+        )
+        self._set_up_vehicle()
+        next_heartbeat = next_status = self.clock()
+        next_save = self.clock() + cfg.persistence.save_interval_s
+        try:
+            while self._stop is None:
+                now = self.clock()
+                if now >= next_heartbeat:
+                    self.conn.send(companion_heartbeat())
+                    next_heartbeat = now + 1.0
+                if cfg.logging.status_interval_s > 0 and now >= next_status:
+                    self._print_status()
+                    next_status = now + cfg.logging.status_interval_s
+                if now >= next_save:
+                    self._save_state()
+                    next_save = now + cfg.persistence.save_interval_s
+                for event in self.monitor.update(now):
+                    self._on_link_event(event.kind, event.detail)
+                wait = max(
+                    0.0,
+                    min(next_heartbeat, next_status if cfg.logging.status_interval_s > 0 else now + 0.05)
+                    - now,
+                )
+                for msg in self.conn.poll(min(wait, 0.05)):
+                    self._on_message(msg)
+                attitude = self._attitude
+                if (
+                    self.phase is Phase.ACTIVE
+                    and attitude is not None
+                    and attitude.time_boot_ms != self._stepped_ms
+                ):
+                    self._control_step()
+                self._check_duration(start_s)
+        finally:
+            self._finish()
+        self.summary.reason = self._stop
+        return self.summary
+
+    # -- start-up and shut-down ------------------------------------------------------------------
+
+    def _open_logs(self) -> None:
+        log_dir = self.options.log_dir
+        if log_dir is None or not self.config.logging.step_log:
+            return
+        log_dir.mkdir(parents=True, exist_ok=True)
+        path = log_dir / f"steps-{time.strftime('%Y%m%d-%H%M%S')}.csv"
+        self._step_log = StepLog(path, self.controller.static_gains)
+        self.summary.step_log_path = path
+
+    def _set_up_vehicle(self) -> None:
+        cfg = self.config
+        observer = self._on_message
+        vehicle_setup.request_streams(self.conn, cfg.control.rate_hz, observer)
+        if cfg.vehicle.read_full_scales and cfg.control.mode == "torque":
+            scales, from_vehicle = vehicle_setup.read_full_scales(self.conn, self.actuation.scales, observer)
+            self.actuation.scales = scales
+            self._event(
+                f"a2cpid: actuator full scales {'from the vehicle' if from_vehicle else 'from config'}"
+            )
+        if cfg.control.mode == "rates" and cfg.flight.raw_thrust:
+            vehicle_setup.ensure_raw_thrust(self.conn, observer)
+        if cfg.flight.take_control and self._mode != vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode]:
+            vehicle_setup.set_mode(self.conn, cfg.flight.vehicle_mode, observer)
+        if cfg.flight.arm and not self._armed:
+            vehicle_setup.arm(self.conn, observer)
+            self._armed = True
+            self._update_phase()
+
+    def _finish(self) -> None:
+        if self.phase is Phase.ACTIVE:
+            self._hand_back("daemon stopping", switch_mode=True)
+        self._save_state()
+        if self._pending_save is not None:
+            self._pending_save.result()
+        self._saver.shutdown(wait=True)
+        if self._step_log is not None:
+            self._step_log.close()
+        self.summary.total_steps = self.controller.steps
+        self._event(f"a2cpid: stopped after {self.summary.steps} steps")
+
+    def _check_duration(self, start_s: float) -> None:
+        duration = self.options.duration_s
+        if duration is None:
+            return
+        vehicle_elapsed = 0.0
+        if self._attitude is not None and self._first_telemetry_ms is not None:
+            vehicle_elapsed = (self._attitude.time_boot_ms - self._first_telemetry_ms) / 1000.0
+        wall_elapsed = self.clock() - start_s
+        # The wall bound only ends a run whose vehicle clock stopped (vehicle gone).
+        if vehicle_elapsed >= duration or wall_elapsed >= duration + self.config.link.heartbeat_wait_s:
+            self._stop = DaemonExit.DURATION
+
+    # -- messages --------------------------------------------------------------------------------
+
+    def _on_message(self, msg: MavMessage) -> None:
+        now = self.clock()
+        if self.gate is None:
+            return
+        sample = from_mavlink(msg)
+        from_target = msg.get_srcSystem() == self.gate.target_system
+        if from_target and isinstance(sample, Attitude | LocalPositionNed):
+            self.monitor.on_telemetry(sample.time_boot_ms, now)
+        accepted = self.gate.offer(msg)
+        if isinstance(accepted, Heartbeat):
+            if accepted.compid == self.gate.target_component:
+                self.monitor.on_heartbeat(now)
+                self._on_heartbeat(accepted)
+        elif isinstance(accepted, Attitude):
+            self._attitude = accepted
+            self._attitude_arrival_s = now
+            if self._first_telemetry_ms is None:
+                self._first_telemetry_ms = accepted.time_boot_ms
+        elif isinstance(accepted, LocalPositionNed):
+            self._position = accepted
+
+    def _on_heartbeat(self, hb: Heartbeat) -> None:
+        mode_changed = hb.custom_mode != self._mode
+        self._mode, self._armed = hb.custom_mode, hb.armed
+        ours = hb.custom_mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
+        if self.phase is Phase.ACTIVE and not (ours and hb.armed):
+            why = "disarmed" if not hb.armed else f"mode changed to {_mode_name(hb.custom_mode)}"
+            self._hand_back(f"pilot took control ({why})", switch_mode=False)
+        elif self.phase is Phase.HANDED_BACK and mode_changed and not ours:
+            self._left_mode_since_handback = True
+        self._update_phase()
+
+    def _update_phase(self) -> None:
+        if self.phase in (Phase.ACTIVE, Phase.LINK_LOST):
+            return
+        ours = self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
+        if self.phase is Phase.HANDED_BACK and not self._left_mode_since_handback:
+            return
+        if ours and self._armed:
+            self._activate()
+
+    def _on_link_event(self, kind: LinkEventKind, detail: str) -> None:
+        if kind is LinkEventKind.LOST:
+            was_active = self.phase is Phase.ACTIVE
+            self.phase = Phase.LINK_LOST
+            self._event(f"a2cpid: link lost ({detail}); not commanding", "warning")
+            if was_active:
+                self.controller.reset_loop()
+        elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
+            if kind is LinkEventKind.RESTART and self.gate is not None:
+                self.gate.reset()
+                self._unwrap.reset()
+                self._attitude = self._position = None
+                self._stepped_ms = None
+            if self.phase is Phase.LINK_LOST or kind is LinkEventKind.RESTART:
+                self._event(f"a2cpid: link back ({detail}); re-requesting streams")
+                self.phase = Phase.WAITING
+                try:
+                    vehicle_setup.request_streams(self.conn, self.config.control.rate_hz, self._on_message)
+                except A2cpidError as err:
+                    self._event(f"a2cpid: stream request failed: {err}", "warning")
+                self._update_phase()
+
+    # -- control ---------------------------------------------------------------------------------
+
+    def _activate(self) -> None:
+        self.phase = Phase.ACTIVE
+        self._left_mode_since_handback = False
+        self.controller.reset_loop()
+        self.position_loop.reset()
+        self._stepped_ms = None
+        self._reference_t0_ms = None
+        self._event("a2cpid: taking control")
+
+    def _hand_back(self, reason: str, *, switch_mode: bool) -> None:
+        self.phase = Phase.HANDED_BACK
+        self._left_mode_since_handback = False
+        self._event(f"a2cpid: handing back: {reason}", "warning")
+        mode = self.config.flight.handback_mode
+        if switch_mode and mode != "none":
+            try:
+                vehicle_setup.set_mode(self.conn, mode, self._on_message)
+            except A2cpidError as err:
+                self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
+
+    def _control_step(self) -> None:
+        att, pos = self._attitude, self._position
+        assert att is not None
+        self._stepped_ms = att.time_boot_ms
+        max_age_ms = self.config.safety.max_telemetry_age_s * 1000.0
+        if pos is None or abs(att.time_boot_ms - pos.time_boot_ms) > max_age_ms:
+            self.summary.stale_position += 1
+            return
+        state = vehicle_state(att, pos, self._unwrap)
+        period_s = 1.0 / self.config.control.rate_hz
+        if self._reference_t0_ms is None:
+            self._reference_t0_ms = att.time_boot_ms
+            self._last_step_ms = att.time_boot_ms - period_s * 1000.0
+        dt_s = (att.time_boot_ms - self._last_step_ms) / 1000.0
+        self._last_step_ms = att.time_boot_ms
+        if dt_s > _MAX_GAP_PERIODS * period_s:
+            self.controller.reset_loop()
+            self.position_loop.reset()
+            dt_s = period_s
+        t_s = (att.time_boot_ms - self._reference_t0_ms) / 1000.0
+        reference, reference_rate = self._attitude_reference(state, t_s, dt_s)
+        error = max(abs(reference[0] - state.phi_rad), abs(reference[1] - state.theta_rad))
+        if error > self.config.safety.max_attitude_error_rad:
+            self._hand_back(f"attitude error {math.degrees(error):.0f} deg over the limit", switch_mode=True)
+            return
+        measured = np.array([state.phi_rad, state.theta_rad, state.psi_rad, state.z_m])
+        rates = np.array([state.phi_rate_rad_s, state.theta_rate_rad_s, state.psi_rate_rad_s, state.vz_m_s])
+        step = self.controller.step(reference, measured, dt_s, rates, reference_rate)
+        assert self.gate is not None
+        msg = self.actuation.message(
+            step.command,
+            state.phi_rad,
+            state.theta_rad,
+            self.gate.target_system,
+            self.gate.target_component,
+            att.time_boot_ms,
+        )
+        self.conn.send(msg)
+        latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
+        self.summary.latency_us.append(latency_us)
+        self._interval_latency_us.append(latency_us)
+        self.summary.steps += 1
+        self._interval_steps += 1
+        if self._step_log is not None:
+            setpoint = self._last_setpoint
+            thrust = self.actuation.thrust(float(step.command[3]), state.phi_rad, state.theta_rad)
+            self._step_log.write(
+                att.time_boot_ms / 1000.0, (state.x_m, state.y_m), setpoint, thrust, reference, measured, step
+            )
+
+    def _attitude_reference(
+        self, state: VehicleState, t_s: float, dt_s: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        sp = self.trajectory.at(t_s)
+        self._last_setpoint = (sp.x_m, sp.y_m)
+        phi_d, theta_d = self.position_loop.attitude(
+            (sp.x_m, sp.y_m),
+            (sp.vx_m_s, sp.vy_m_s),
+            (state.x_m, state.y_m),
+            (state.vx_m_s, state.vy_m_s),
+            state.psi_rad,
+            dt_s,
+        )
+        # The yaw reference is taken the short way round from the continuous yaw.
+        yaw_ref = state.psi_rad + math.remainder(sp.yaw_rad - state.psi_rad, 2.0 * math.pi)
+        return np.array([phi_d, theta_d, yaw_ref, sp.z_m]), np.array([0.0, 0.0, 0.0, sp.vz_m_s])
+
+    # -- persistence, events, status ------------------------------------------------------------
+
+    def _save_state(self) -> None:
+        path = self.options.state_path
+        if path is None or not self.controller.learning or self.controller.steps == 0:
+            return
+        if self._pending_save is not None and not self._pending_save.done():
+            return  # the previous write is still on its way; the next period catches up
+        snapshot = capture(self.controller)
+        self._pending_save = self._saver.submit(save_state, path, snapshot)
+        self.summary.state_saves += 1
+
+    def _event(self, text: str, severity: str = "info") -> None:
+        self.summary.events.append(text)
+        if self.out is not None:
+            print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
+        if self.conn.target_system is not None:
+            with contextlib.suppress(OSError):  # the link may be the very thing that is down
+                self.conn.send_all(statustext(_SEVERITY[severity], text))
+
+    def _print_status(self) -> None:
+        if self.out is None:
+            return
+        lat = np.array(self._interval_latency_us) if self._interval_latency_us else np.zeros(1)
+        kd = self.controller.last_dynamic_gains
+        rejects = sum(self.gate.rejects.values()) if self.gate is not None else 0
+        link = self.monitor.state.value
+        rate_hz = self._interval_steps / self.config.logging.status_interval_s
+        print(
+            f"{self.phase.value:11s} link {link:10s} {rate_hz:6.1f} Hz"
+            f"  latency med {np.median(lat):6.0f} us p99 {np.percentile(lat, 99):6.0f} us"
+            f"  Kd_p roll {kd[0, 0]:+.3f} pitch {kd[1, 0]:+.3f} yaw {kd[2, 0]:+.3f} z {kd[3, 0]:+.3f}"
+            f"  steps {self.controller.steps}  bad frames {self.conn.stats.bad_frames}  rejected {rejects}",
+            file=self.out,
+            flush=True,
+        )
+        self._interval_latency_us.clear()
+        self._interval_steps = 0
+
+
+def _mode_name(custom_mode: int) -> str:
+    for name, number in vehicle_setup.ARDUCOPTER_MODES.items():
+        if number == custom_mode:
+            return name
+    return str(custom_mode)

@@ -1,0 +1,72 @@
+"""The per-step log: one CSV row per control period, columns documented in docs/daemon.md.
+
+Columns: ``t_s`` (vehicle time since boot), ``x_m, y_m, x_ref_m, y_ref_m`` (paper frame), ``thrust``
+(normalised), then for each axis a in roll, pitch, yaw, z: ``a_ref, a, a_ep, a_ei, a_ed`` (reference,
+state, P / I / D errors, axis units), ``a_kp_d, a_ki_d, a_kd_d`` (dynamic gain increments), ``a_u``
+(command), ``a_sigma, a_sm, a_reward, a_td`` (identifier spread and estimate, reward and TD error;
+empty on steps without learning). Static gains are constant and written once, in the header comment.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from a2cpid_mav.config import AXIS_NAMES
+from a2cpid_mav.control.controller import ControlStep
+
+__all__ = ["StepLog", "step_log_columns"]
+
+_PER_AXIS = ("ref", "", "ep", "ei", "ed", "kp_d", "ki_d", "kd_d", "u", "sigma", "sm", "reward", "td")
+
+
+def step_log_columns() -> list[str]:
+    columns = ["t_s", "x_m", "y_m", "x_ref_m", "y_ref_m", "thrust"]
+    for axis in AXIS_NAMES:
+        columns += [axis if not name else f"{axis}_{name}" for name in _PER_AXIS]
+    return columns
+
+
+class StepLog:
+    """Buffered CSV writer; flushes at most once per ``flush_every`` rows (and on close)."""
+
+    def __init__(self, path: Path, static_gains: np.ndarray, flush_every: int = 100) -> None:
+        self.path = path
+        self._file: TextIO = path.open("w", encoding="utf-8", newline="")
+        gains = "; ".join(
+            f"{axis} kp={g[0]:g} ki={g[1]:g} kd={g[2]:g}"
+            for axis, g in zip(AXIS_NAMES, static_gains, strict=True)
+        )
+        self._file.write(f"# a2cpid_mav step log; static gains: {gains}\n")
+        self._file.write(",".join(step_log_columns()) + "\n")
+        self._rows = 0
+        self._flush_every = flush_every
+
+    def write(
+        self,
+        t_s: float,
+        xy: tuple[float, float],
+        xy_ref: tuple[float, float],
+        thrust: float,
+        reference: np.ndarray,
+        state: np.ndarray,
+        step: ControlStep,
+    ) -> None:
+        values = [t_s, xy[0], xy[1], xy_ref[0], xy_ref[1], thrust]
+        learned = step.learned
+        for a in range(len(AXIS_NAMES)):
+            values += [reference[a], state[a], *step.errors[a], *step.dynamic_gains[a], step.command[a]]
+            if learned is None:
+                values += [float("nan")] * 4
+            else:
+                values += [learned.sigma[a], learned.estimate[a], learned.reward[a], learned.td_error[a]]
+        self._file.write(",".join(f"{v:.6g}" if math.isfinite(v) else "" for v in values) + "\n")
+        self._rows += 1
+        if self._rows % self._flush_every == 0:
+            self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
