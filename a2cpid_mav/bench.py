@@ -6,16 +6,20 @@ reference, so the controller sees realistic, changing inputs; only the controlle
 
 from __future__ import annotations
 
+import dataclasses
 import gc
+import os
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
 
-__all__ = ["bench_learner", "summarise_us"]
+__all__ = ["bench_learner", "bench_loop", "summarise_us"]
 
 # Control effectiveness of the synthetic plant per axis: axis unit / s^2 per command unit
 # (the paper airframe's l/Jx, l/Jy, 1/Jz, and 1 for z, whose command is an acceleration).
@@ -73,4 +77,65 @@ def bench_learner(
         "health_ok": bool(
             controller.health.skipped_updates.sum() == 0 and np.all(np.isfinite(controller.learner.params))
         ),
+    }
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as statm:
+        resident_pages = int(statm.read().split()[1])
+    return resident_pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[str, object]:
+    """Fly the daemon against the bundled SITL over UDP in real time and time telemetry in -> command out.
+
+    The SITL runs as its own process, pinned to another core when there is one (on a vehicle the flight
+    controller is separate hardware); the daemon runs here with its logs on, as in a real flight.
+    """
+    from a2cpid_mav.daemon import Daemon, RunOptions
+    from a2cpid_mav.daemon.connect import open_connection
+    from a2cpid_mav.sitl_process import running_sitl
+
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    pin = len(cpus) >= 2
+    log_dir = Path(tempfile.mkdtemp(prefix="a2cpid-bench-"))
+    with running_sitl(cpu=cpus[1] if pin else None) as sitl:
+        if pin:
+            os.sched_setaffinity(0, {cpus[0]})
+        try:
+            run_config = dataclasses.replace(
+                config,
+                link=dataclasses.replace(config.link, connect=sitl.companion_url),
+                flight=dataclasses.replace(config.flight, take_control=True, arm=True),
+                logging=dataclasses.replace(config.logging, status_interval_s=0.0),
+            )
+            connection = open_connection(run_config, log_dir)
+            try:
+                daemon = Daemon(
+                    run_config,
+                    connection,
+                    RunOptions(duration_s=seconds, learn=learn, log_dir=log_dir),
+                    out=None,
+                )
+                rss_start = _rss_mb()
+                summary = daemon.run()
+                rss_end = _rss_mb()
+            finally:
+                connection.close()
+        finally:
+            if pin:
+                os.sched_setaffinity(0, set(cpus))
+    latencies = summary.latency_us
+    settled = latencies[len(latencies) // 10 :]  # skip take-off transients and start-up
+    stats = summarise_us([int(us * 1000) for us in settled])
+    return {
+        "loop_latency_us": stats,
+        "steps": summary.steps,
+        "rate_hz": summary.steps / seconds,
+        "control_rate_hz": config.control.rate_hz,
+        "mode": config.for_mode().control.mode,
+        "learning": learn,
+        "rss_mb": {"start": rss_start, "end": rss_end},
+        "pinned_cores": pin,
+        "stale_position_steps": summary.stale_position,
     }

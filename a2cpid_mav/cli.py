@@ -101,6 +101,17 @@ def _parser() -> argparse.ArgumentParser:
     learner.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
     learner.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     learner.set_defaults(handler=_bench_learner)
+    loop = bench_commands.add_parser(
+        "loop",
+        help="fly the daemon against the bundled SITL over UDP in real time; telemetry-to-command latency",
+    )
+    loop.add_argument("--seconds", type=float, default=20.0, help="flight time (default 20 s)")
+    loop.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
+    loop.add_argument("--mode", choices=("rates", "torque"), help="command type (overrides control.mode)")
+    loop.add_argument("--rate", type=float, metavar="HZ", help="control rate (overrides control.rate_hz)")
+    loop.add_argument("--no-learn", action="store_true", help="fly with learning off")
+    loop.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    loop.set_defaults(handler=_bench_loop)
     return parser
 
 
@@ -168,6 +179,36 @@ def _run(args: argparse.Namespace) -> int:
     print(
         f"a2cpid-mav: {summary.reason.value if summary.reason else 'stopped'}; {summary.steps} control steps"
     )
+    return 0
+
+
+def _bench_loop(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from a2cpid_mav.bench import bench_loop
+
+    config = load_config(args.config)
+    control = dataclasses.replace(
+        config.control, mode=args.mode or config.control.mode, rate_hz=args.rate or config.control.rate_hz
+    )
+    config = dataclasses.replace(config, control=control)
+    if not args.json:
+        print(f"flying {args.seconds:g} s against the bundled SITL ...", file=sys.stderr)
+    result = bench_loop(config, args.seconds, learn=not args.no_learn)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    lat = result["loop_latency_us"]
+    rss = result["rss_mb"]
+    assert isinstance(lat, dict) and isinstance(rss, dict)
+    print(
+        f"daemon loop, {result['mode']} mode at {result['control_rate_hz']:g} Hz, learning {result['learning']}"
+    )
+    print(f"  latency median {lat['median']:8.0f} us")
+    print(f"  latency p99    {lat['p99']:8.0f} us")
+    print(f"  latency max    {lat['max']:8.0f} us")
+    print(f"  achieved rate  {result['rate_hz']:8.1f} Hz over {result['steps']} steps")
+    print(f"  memory         {rss['start']:8.1f} MB -> {rss['end']:.1f} MB")
     return 0
 
 

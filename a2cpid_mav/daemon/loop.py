@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import enum
+import gc
 import math
 import sys
 import time
@@ -21,7 +22,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import NamedTuple, TextIO
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -42,10 +43,11 @@ from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
 from a2cpid_mav.state_file import capture, load_state, restore, save_state
 
-__all__ = ["Daemon", "DaemonExit", "Phase", "RunOptions", "RunSummary"]
+__all__ = ["Daemon", "DaemonEvent", "DaemonExit", "Phase", "RunOptions", "RunSummary"]
 
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
+_GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
 
 
 class Phase(enum.Enum):
@@ -53,6 +55,14 @@ class Phase(enum.Enum):
     ACTIVE = "active"  # commanding
     HANDED_BACK = "handed back"  # latched until the pilot leaves the mode and selects it again
     LINK_LOST = "link lost"
+
+
+class DaemonEvent(NamedTuple):
+    """Something the daemon reported: when (its monotonic clock, s), after how many commands, what."""
+
+    time_s: float
+    steps: int
+    text: str
 
 
 class DaemonExit(enum.Enum):
@@ -75,7 +85,7 @@ class RunSummary:
     reason: DaemonExit | None = None
     steps: int = 0  # control steps this run
     total_steps: int = 0  # including those of a resumed state file
-    events: list[str] = field(default_factory=list)
+    events: list[DaemonEvent] = field(default_factory=list)
     latency_us: list[float] = field(default_factory=list)
     stale_position: int = 0
     state_saves: int = 0
@@ -152,6 +162,12 @@ class Daemon:
         self._set_up_vehicle()
         next_heartbeat = next_status = self.clock()
         next_save = self.clock() + cfg.persistence.save_interval_s
+        # Collections run between control steps, never inside one: everything made during start-up is
+        # frozen out of the collector and automatic collection is off while the loop runs.
+        gc_was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         try:
             while self._stop is None:
                 now = self.clock()
@@ -182,6 +198,8 @@ class Daemon:
                     self._control_step()
                 self._check_duration(start_s)
         finally:
+            if gc_was_enabled:
+                gc.enable()
             self._finish()
         self.summary.reason = self._stop
         return self.summary
@@ -376,6 +394,8 @@ class Daemon:
             self._step_log.write(
                 att.time_boot_ms / 1000.0, (state.x_m, state.y_m), setpoint, thrust, reference, measured, step
             )
+        if self.summary.steps % _GC_EVERY_STEPS == 0:
+            gc.collect()
 
     def _attitude_reference(
         self, state: VehicleState, t_s: float, dt_s: float
@@ -407,7 +427,7 @@ class Daemon:
         self.summary.state_saves += 1
 
     def _event(self, text: str, severity: str = "info") -> None:
-        self.summary.events.append(text)
+        self.summary.events.append(DaemonEvent(self.clock(), self.summary.steps, text))
         if self.out is not None:
             print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
         if self.conn.target_system is not None:

@@ -18,7 +18,7 @@ import numpy as np
 from a2cpid_mav.config import AXIS_NAMES
 from a2cpid_mav.control.controller import ControlStep
 
-__all__ = ["StepLog", "step_log_columns"]
+__all__ = ["StepLog", "read_step_log", "step_log_columns"]
 
 _PER_AXIS = ("ref", "", "ep", "ei", "ed", "kp_d", "ki_d", "kd_d", "u", "sigma", "sm", "reward", "td")
 
@@ -70,3 +70,15 @@ class StepLog:
 
     def close(self) -> None:
         self._file.close()
+
+
+def read_step_log(path: Path) -> dict[str, np.ndarray]:
+    """A step log as one float array per column (empty cells are NaN)."""
+    with path.open(encoding="utf-8") as f:
+        lines = [line for line in f if not line.startswith("#")]
+    if not lines:
+        raise ValueError(f"{path}: empty step log")
+    header = lines[0].strip().split(",")
+    rows = [line.rstrip("\n").split(",") for line in lines[1:] if line.strip()]
+    table = np.array([[float(v) if v else np.nan for v in row] for row in rows]).reshape(len(rows), len(header))
+    return {name: table[:, i] for i, name in enumerate(header)}

@@ -33,24 +33,40 @@ def frame_length(head: bytes) -> int | None:
 
 
 class TlogWriter:
-    """Append ``(time_us, frame)`` records to a .tlog file, flushed per record.
+    """Append ``(time_us, frame)`` records to a .tlog file.
+
+    Records are flushed to the operating system once at least ``flush_interval_us`` of record time has
+    passed since the last flush (0 = every record), so a control loop does not pay a system call per
+    message; a process killed at any moment leaves a file readable up to its last flushed record (a
+    torn last record is skipped by :class:`TlogReader` and by mavlogdump).
 
     Parameters
     ----------
     path:
         File to write; created (parents must exist), truncated unless ``append``.
+    flush_interval_us:
+        Longest stretch of record time [us] kept in the write buffer.
     """
 
-    def __init__(self, path: str | Path, *, append: bool = False) -> None:
+    def __init__(self, path: str | Path, *, append: bool = False, flush_interval_us: int = 0) -> None:
         self.path = Path(path)
         self._file: BinaryIO = open(self.path, "ab" if append else "wb")  # noqa: SIM115  closed in close()
         self.records = 0
+        self.flush_interval_us = flush_interval_us
+        self._flushed_us: int | None = None
 
     def write_frame(self, frame: bytes, time_us: int) -> None:
         """Write one raw MAVLink frame stamped ``time_us`` [us since the Unix epoch]."""
-        self._file.write(_STAMP.pack(int(time_us)) + bytes(frame))
-        self._file.flush()
+        stamp = int(time_us)
+        self._file.write(_STAMP.pack(stamp) + bytes(frame))
         self.records += 1
+        if self._flushed_us is None or stamp - self._flushed_us >= self.flush_interval_us:
+            self._file.flush()
+            self._flushed_us = stamp
+
+    def flush(self) -> None:
+        """Hand everything written so far to the operating system."""
+        self._file.flush()
 
     def write(self, msg: MavMessage, time_us: int) -> None:
         """Write an encoded or decoded pymavlink message (its ``get_msgbuf()``) at ``time_us`` [us]."""

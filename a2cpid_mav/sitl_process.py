@@ -1,0 +1,103 @@
+"""Start the bundled SITL as a separate process, for benchmarks, experiments, the demo and tests.
+
+This is composition-root glue: it knows how to launch ``a2cpid-sitl`` and where it will send, and
+nothing of what the SITL does inside; the daemon meets it only through MAVLink over UDP.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["SitlProcess", "free_udp_port", "running_sitl", "start_sitl"]
+
+
+def free_udp_port() -> int:
+    """A UDP port on loopback that nothing is bound to right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+@dataclass
+class SitlProcess:
+    """A running SITL and the URL a companion listens on to meet it."""
+
+    process: subprocess.Popen[bytes]
+    companion_url: str
+    params_path: Path
+    port: int
+
+    def stop(self, timeout_s: float = 5.0) -> int:
+        """SIGTERM (the SITL saves its params and exits), SIGKILL if it does not; the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        return int(self.process.returncode)
+
+
+def start_sitl(
+    *,
+    port: int | None = None,
+    extra_args: Sequence[str] = (),
+    params_path: Path | None = None,
+    cpu: int | None = None,
+    stderr_path: Path | None = None,
+) -> SitlProcess:
+    """Launch ``a2cpid-sitl`` sending to 127.0.0.1:``port`` (a free one if None).
+
+    ``cpu`` pins the SITL to one core (the flight controller is separate hardware on a real vehicle,
+    so a benchmark should not let it compete for the companion's core). ``extra_args`` go to the SITL
+    command line as they are (``--lockstep``, ``--scenario FILE``, ...).
+    """
+    port = free_udp_port() if port is None else port
+    if params_path is None:
+        params_path = Path(tempfile.mkdtemp(prefix="a2cpid-sitl-")) / "eeprom.params"
+    command = [
+        sys.executable,
+        "-m",
+        "sitl.cli",
+        "--out",
+        f"udpout:127.0.0.1:{port}",
+        "--params",
+        str(params_path),
+    ]
+    command += ["--quiet", *extra_args]
+    stderr = stderr_path.open("wb") if stderr_path is not None else subprocess.DEVNULL
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+    if cpu is not None and hasattr(os, "sched_setaffinity"):
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(process.pid, {cpu})
+    return SitlProcess(process, f"udpin:127.0.0.1:{port}", params_path, port)
+
+
+@contextlib.contextmanager
+def running_sitl(
+    *,
+    port: int | None = None,
+    extra_args: Sequence[str] = (),
+    params_path: Path | None = None,
+    cpu: int | None = None,
+    stderr_path: Path | None = None,
+) -> Iterator[SitlProcess]:
+    """:func:`start_sitl` as a context manager that always stops the process."""
+    sitl = start_sitl(
+        port=port, extra_args=extra_args, params_path=params_path, cpu=cpu, stderr_path=stderr_path
+    )
+    try:
+        yield sitl
+    finally:
+        sitl.stop()
