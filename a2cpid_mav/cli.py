@@ -202,7 +202,7 @@ def _bench_loop(args: argparse.Namespace) -> int:
     rss = result["rss_mb"]
     assert isinstance(lat, dict) and isinstance(rss, dict)
     print(
-        f"daemon loop, {result['mode']} mode at {result['control_rate_hz']:g} Hz, learning {result['learning']}"
+        f"daemon loop: {result['mode']} mode, {result['control_rate_hz']:g} Hz, learning {result['learning']}"
     )
     print(f"  latency median {lat['median']:8.0f} us")
     print(f"  latency p99    {lat['p99']:8.0f} us")

@@ -80,5 +80,6 @@ def read_step_log(path: Path) -> dict[str, np.ndarray]:
         raise ValueError(f"{path}: empty step log")
     header = lines[0].strip().split(",")
     rows = [line.rstrip("\n").split(",") for line in lines[1:] if line.strip()]
-    table = np.array([[float(v) if v else np.nan for v in row] for row in rows]).reshape(len(rows), len(header))
+    values = [[float(v) if v else np.nan for v in row] for row in rows]
+    table = np.array(values, dtype=np.float64).reshape(len(rows), len(header))
     return {name: table[:, i] for i, name in enumerate(header)}

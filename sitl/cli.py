@@ -1,0 +1,171 @@
+"""`a2cpid-sitl`: run the bundled SITL quadrotor on UDP, or `a2cpid-sitl bench` to time it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+
+from .airframe import load_airframe
+from .bench import best_of
+from .clock import ClockConfig, Sitl
+from .errors import SitlError
+from .params import ParamStore
+from .scenario import Scenario, load_scenario
+from .transport import DEFAULT_OUTPUTS, UdpTransport, parse_output
+from .vehicle import Vehicle
+
+__all__ = ["build_sitl", "main", "run_parser"]
+
+_EPILOG = """\
+The vehicle is the paper's quadrotor with an ArduCopter-like flight controller (sysid 1, compid 1, MAVLink 2):
+modes STABILIZE 0, ALT_HOLD 2, GUIDED 4, LAND 9, GUIDED_NOGPS 20. Offboard control in GUIDED/GUIDED_NOGPS:
+SET_ATTITUDE_TARGET (type_mask 128: body rates + thrust; else quaternion + thrust; thrust is a climb rate
+request, 0.5 = hold, unless GUID_OPTIONS bit 3 (8) makes it raw thrust) and SET_ACTUATOR_CONTROL_TARGET
+group 0 (normalised roll, pitch, yaw torque -1..1 and thrust 0..1; full scales in the read-only params
+SIM_ACT_THR_N, SIM_ACT_RLL_N, SIM_ACT_PIT_N, SIM_ACT_YAW_NM).
+
+Clock: real time by default; --speedup N runs N times faster; --lockstep advances the simulation by one
+control period (--lockstep-period-ms) per control message received, sends the telemetry due, and resends
+the current telemetry every 100 ms of wall time while no control message arrives (deterministic).
+
+Parameters persist in --params FILE (default ./eeprom.params). See docs/sitl.md for everything else.
+Exit codes: 0 clean stop (SIGINT/SIGTERM), 2 bad configuration or command line.
+"""
+
+
+def run_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="a2cpid-sitl",
+        description="Bundled SITL quadrotor speaking MAVLink over UDP. Subcommand: 'bench' ('bench --help').",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--airframe", metavar="FILE", help="airframe YAML or a name in configs/airframes (default: paper)"
+    )
+    p.add_argument(
+        "--scenario", metavar="FILE", type=Path, help="scenario YAML (seed, disturbances, airframe)"
+    )
+    p.add_argument(
+        "--out",
+        metavar="URL",
+        action="append",
+        help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen, reply to last sender); repeatable; "
+        f"default {' and '.join(DEFAULT_OUTPUTS)}",
+    )
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument(
+        "--lockstep", action="store_true", help="advance one control period per control message"
+    )
+    clock.add_argument(
+        "--speedup", type=float, default=1.0, metavar="N", help="run N times real time (default 1)"
+    )
+    p.add_argument(
+        "--lockstep-period-ms", type=int, default=10, metavar="MS", help="lockstep period (default 10)"
+    )
+    p.add_argument(
+        "--params", type=Path, default=Path("eeprom.params"), metavar="FILE", help="parameter file"
+    )
+    p.add_argument("--physics-hz", type=int, default=1000, metavar="HZ", help="physics rate (default 1000)")
+    p.add_argument(
+        "--bind-all", action="store_true", help="bind udpout sockets to 0.0.0.0 (default loopback)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no status line on stderr")
+    return p
+
+
+def bench_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="a2cpid-sitl bench",
+        description="Time plant + onboard controller + telemetry encoding (1 kHz physics, 100 Hz telemetry), "
+        "no sockets. Prints physics steps/s and the real-time factor.",
+    )
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds (default 10)")
+    p.add_argument("--airframe", default="paper", help="airframe name or file")
+    p.add_argument(
+        "--parse", action="store_true", help="also parse one MAVLink command per period (lockstep cost)"
+    )
+    p.add_argument("--repeat", type=int, default=3, help="report the fastest of this many runs (default 3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def build_sitl(args: argparse.Namespace) -> Sitl:
+    scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    airframe = load_airframe(args.airframe or scenario.airframe)
+    if args.physics_hz <= 0 or 1_000_000 % args.physics_hz:
+        raise SitlError(f"--physics-hz {args.physics_hz}: must divide 1000000")
+    step_us = 1_000_000 // args.physics_hz
+    period_us = args.lockstep_period_ms * 1000
+    if period_us <= 0 or period_us % step_us:
+        raise SitlError(
+            f"--lockstep-period-ms {args.lockstep_period_ms}: must be a positive multiple of the step"
+        )
+    if not args.speedup > 0:
+        raise SitlError(f"--speedup {args.speedup}: must be positive")
+    params = ParamStore(args.params)
+    params.load()
+    vehicle = Vehicle(airframe, params, scenario, physics_hz=args.physics_hz, period_us=period_us)
+    specs = [parse_output(u) for u in (args.out or list(DEFAULT_OUTPUTS))]
+    transport = UdpTransport(specs, bind_all=args.bind_all)
+    clock = ClockConfig(lockstep=args.lockstep, speedup=args.speedup, period_us=period_us)
+    return Sitl(vehicle, transport, clock, status=None if args.quiet else sys.stderr)
+
+
+def _bench(argv: list[str]) -> int:
+    a = bench_parser().parse_args(argv)
+    try:
+        r = best_of(a.repeat, seconds=a.seconds, airframe=a.airframe, parse=a.parse)
+    except (SitlError, ValueError) as exc:
+        print(f"a2cpid-sitl bench: error: {exc}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(json.dumps(r.as_dict()))
+    else:
+        print(
+            f"physics {r.physics_steps_per_s:,.0f} steps/s at {r.physics_hz} Hz: real-time factor "
+            f"{r.realtime_factor:.1f} ({r.sim_seconds:g} s simulated in {r.wall_seconds:.3f} s, "
+            f"{r.messages_per_s:,.0f} MAVLink messages/s encoded)"
+        )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["bench"]:
+        return _bench(argv[1:])
+    args = run_parser().parse_args(argv)
+    try:
+        sitl = build_sitl(args)
+    except SitlError as exc:
+        print(f"a2cpid-sitl: error: {exc}", file=sys.stderr)
+        return 2
+    stop = False
+
+    def _stop(signum: int, frame: FrameType | None) -> None:
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    outs = ", ".join(f"{s} (local {sitl.t.local_address(i)[1]})" for i, s in enumerate(sitl.t.specs))
+    mode = "lockstep" if args.lockstep else f"speedup {args.speedup:g}"
+    if not args.quiet:
+        print(f"a2cpid-sitl: airframe {sitl.v.af.name}, {mode}, outputs {outs}", file=sys.stderr)
+    try:
+        sitl.serve(lambda: stop)
+    finally:
+        sitl.t.close()
+        try:
+            sitl.v.params.save()
+        except OSError as exc:
+            print(f"a2cpid-sitl: warning: cannot save parameters: {exc}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

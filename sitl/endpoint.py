@@ -1,0 +1,382 @@
+"""The vehicle's MAVLink endpoint as a pure state object: bytes in, bytes out, no sockets.
+
+`receive(link, data)` parses a datagram from output `link` and queues replies; `poll()` queues every
+stream due at the vehicle's current sim time; the transport drains `Link.out`. Stream rates are per link
+(SET_MESSAGE_INTERVAL changes only the link the command came on), defaults from the SR_*_HZ params.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from . import messages as M  # noqa: N812
+from .vehicle import Vehicle
+from .wire import pack
+
+__all__ = ["CONTROL_MSG_IDS", "STREAM_GROUPS", "Counters", "Endpoint", "Link"]
+
+SYSID = 1
+COMPID = 1
+FORCE_MAGIC = 21196
+CONTROL_MSG_IDS = (
+    mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
+    mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET,
+)
+
+# msgid -> param giving its default rate [Hz]
+STREAM_GROUPS: dict[int, str] = {
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: "SR_ATT_HZ",
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "SR_ATT_HZ",
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "SR_POS_HZ",
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "SR_POS_HZ",
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: "SR_EXT_HZ",
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "SR_EXT_HZ",
+    mavlink.MAVLINK_MSG_ID_PID_TUNING: "SR_EXT_HZ",  # only for the axes in GCS_PID_MASK
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SR_STAT_HZ",
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "SR_STAT_HZ",
+}
+_ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
+_DENIED: int = mavlink.MAV_RESULT_DENIED
+_FAILED: int = mavlink.MAV_RESULT_FAILED
+_UNSUPPORTED: int = mavlink.MAV_RESULT_UNSUPPORTED
+
+
+@dataclass
+class Counters:
+    rx_msgs: int = 0
+    rx_bad: int = 0  # CRC failures, malformed frames, parser exceptions
+    rx_unknown: int = 0  # well-framed messages of ids this dialect does not know
+    rx_other_target: int = 0  # addressed to another system/component
+    rx_control: int = 0
+    rx_control_refused: int = 0  # control messages the current mode does not accept
+    tx_msgs: int = 0
+
+
+def _new_parser() -> mavlink.MAVLink:
+    p = mavlink.MAVLink(None, srcSystem=SYSID, srcComponent=COMPID)
+    p.robust_parsing = True
+    return p
+
+
+@dataclass
+class Link:
+    """One output: its own encoder (sequence numbers), stream intervals and outgoing queue."""
+
+    name: str
+    mav: Any = field(default_factory=lambda: mavlink.MAVLink(None, srcSystem=SYSID, srcComponent=COMPID))
+    overrides: dict[int, int] = field(default_factory=dict)  # msgid -> interval us, -1 = off
+    next_due: dict[int, int] = field(default_factory=dict)
+    out: list[bytes] = field(default_factory=list)
+
+
+class Endpoint:
+    def __init__(
+        self, vehicle: Vehicle, link_names: list[str], on_control: Callable[[], None] | None = None
+    ) -> None:
+        self.v = vehicle
+        self.ap = vehicle.autopilot
+        self.params = vehicle.params
+        self.links = [Link(n) for n in link_names]
+        self.on_control = on_control
+        self.count = Counters()
+        self._defaults: dict[int, int] = {}
+        self._defaults_ver = -1
+        self._next_any = 0
+        self._last_state = (self.ap.armed, self.ap.mode)
+
+    # ------------------------------------------------------------------ output helpers
+    def _send(self, link: Link, msg: Any) -> None:
+        """Queue a message object (framed here), an already framed `bytes`, or a list of frames."""
+        if isinstance(msg, list):
+            for frame in msg:
+                self._send(link, frame)
+            return
+        link.out.append(msg if isinstance(msg, bytes) else pack(link.mav, msg))
+        self.count.tx_msgs += 1
+
+    def _send_all(self, build: Callable[[Any], Any]) -> None:
+        for link in self.links:
+            self._send(link, build(link.mav))
+
+    def heartbeat(self) -> None:
+        self._send_all(lambda mav: M.heartbeat(mav, self.ap))
+        self._last_state = (self.ap.armed, self.ap.mode)
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        self._send_all(lambda mav: mav.statustext_encode(severity, text.encode()[:50]))
+
+    def _flush_events(self) -> None:
+        for severity, text in self.ap.texts:
+            self.statustext(text, severity)
+        self.ap.texts.clear()
+        if (self.ap.armed, self.ap.mode) != self._last_state:
+            self.heartbeat()
+
+    # ------------------------------------------------------------------ streams
+    def _default_interval(self, msgid: int) -> int:
+        if self._defaults_ver != self.params.version:
+            self._defaults_ver = self.params.version
+            self._defaults = {}
+            for mid, name in STREAM_GROUPS.items():
+                hz = self.params[name]
+                self._defaults[mid] = round(1e6 / hz) if hz > 0 else -1
+            self._next_any = 0  # rates may have changed: re-evaluate at once
+        return self._defaults[msgid]
+
+    def interval_us(self, link: Link, msgid: int) -> int:
+        """Current interval of a stream on a link [us]; -1 = off."""
+        iv = link.overrides.get(msgid, 0)
+        return iv if iv != 0 else self._default_interval(msgid)
+
+    def _build(self, mav: Any, msgid: int) -> Any:
+        v = self.v
+        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            return M.attitude(mav, v.snapshot())
+        if msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return M.local_position_ned(mav, v.snapshot())
+        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return M.attitude_quaternion(mav, v.snapshot())
+        if msgid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            return M.global_position_int(mav, v.snapshot())
+        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            return M.attitude_target(mav, v)
+        if msgid == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
+            return M.servo_output_raw(mav, v)
+        if msgid == mavlink.MAVLINK_MSG_ID_PID_TUNING:
+            return M.pid_tuning(mav, v, int(self.params["GCS_PID_MASK"]))
+        if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            return M.sys_status(mav)
+        if msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return M.extended_sys_state(mav, v)
+        if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return M.heartbeat(mav, self.ap)
+        if msgid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return M.autopilot_version(mav)
+        if msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            return M.home_position(mav, v.time_us)
+        return None
+
+    def poll(self) -> None:
+        """Queue every stream due at the current sim time (and events: STATUSTEXT, state-change heartbeat)."""
+        if self.ap.texts or (self.ap.armed, self.ap.mode) != self._last_state:
+            self._flush_events()
+        now = self.v.time_us
+        if now < self._next_any and self._defaults_ver == self.params.version:
+            return
+        nxt = 1 << 62
+        for link in self.links:
+            due = link.next_due
+            for msgid in STREAM_GROUPS:
+                iv = self.interval_us(link, msgid)
+                if iv < 0:
+                    continue
+                t = due.get(msgid, 0)
+                if now >= t:
+                    self._send(link, self._build(link.mav, msgid))
+                    t += iv
+                    if t <= now:
+                        t = now + iv
+                    due[msgid] = t
+                nxt = min(nxt, t)
+        self._next_any = nxt
+
+    def resend(self) -> None:
+        """Send every enabled stream once, without touching the schedule (lockstep idle resend)."""
+        for link in self.links:
+            for msgid in STREAM_GROUPS:
+                if self.interval_us(link, msgid) >= 0:
+                    self._send(link, self._build(link.mav, msgid))
+
+    # ------------------------------------------------------------------ input
+    def receive(self, link_index: int, data: bytes) -> None:
+        """Handle one datagram. A datagram holds whole frames, so each one gets a fresh parser: a truncated
+        or hostile frame can never swallow the start of the next datagram."""
+        link = self.links[link_index]
+        parser = _new_parser()
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises assorted errors on hostile bytes; never let them out
+            self.count.rx_bad += 1
+            return
+        if parser.buf_len() > 0:  # an incomplete frame at the end
+            self.count.rx_bad += 1
+        for msg in msgs:
+            try:
+                self._dispatch(link, msg)
+            except Exception:  # a well-framed message with nonsense fields must not stop the vehicle
+                self.count.rx_bad += 1
+        self._flush_events()
+
+    def _dispatch(self, link: Link, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.count.rx_bad += 1
+            return
+        if isinstance(msg, mavlink.MAVLink_unknown):
+            self.count.rx_unknown += 1
+            return
+        self.count.rx_msgs += 1
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if ts not in (0, SYSID) or tc not in (0, COMPID):
+            self.count.rx_other_target += 1
+            return
+        handler = _HANDLERS.get(mtype)
+        if handler is not None:
+            handler(self, link, msg)
+
+    def _on_control(self, accepted: bool) -> None:
+        self.count.rx_control += 1
+        if not accepted:
+            self.count.rx_control_refused += 1
+        if self.on_control is not None:
+            self.on_control()
+
+    def _set_attitude_target(self, link: Link, m: Any) -> None:
+        ok = self.ap.offboard_attitude(
+            self.v.time_us,
+            int(m.type_mask),
+            (float(m.q[0]), float(m.q[1]), float(m.q[2]), float(m.q[3])),
+            (float(m.body_roll_rate), float(m.body_pitch_rate), float(m.body_yaw_rate)),
+            float(m.thrust),
+        )
+        self._on_control(ok)
+
+    def _set_actuator_control_target(self, link: Link, m: Any) -> None:
+        ok = m.group_mlx == 0 and self.ap.offboard_actuator(
+            self.v.time_us, tuple(float(c) for c in m.controls)
+        )
+        self._on_control(ok)
+
+    # ------------------------------------------------------------------ params
+    def _param_value(self, link: Link | None, index: int) -> None:
+        spec = self.params.spec(index)
+        value = self.params[spec.name]
+        n = len(self.params)
+
+        def build(mav: Any) -> Any:
+            return mav.param_value_encode(spec.name.encode(), value, spec.ptype, n, index)
+
+        if link is None:
+            self._send_all(build)
+        else:
+            self._send(link, build(link.mav))
+
+    def _param_request_list(self, link: Link, m: Any) -> None:
+        for i in range(len(self.params)):
+            self._param_value(link, i)
+
+    def _param_request_read(self, link: Link, m: Any) -> None:
+        idx = int(m.param_index)
+        if idx < 0:
+            found = self.params.index_of(_name(m.param_id))
+            if found is None:
+                return
+            idx = found
+        if idx < len(self.params):
+            self._param_value(link, idx)
+
+    def _param_set(self, link: Link, m: Any) -> None:
+        name = _name(m.param_id)
+        idx = self.params.index_of(name)
+        if idx is None:
+            return  # ArduPilot stays silent on unknown names
+        res = self.params.set(name, float(m.param_value))
+        if not res.ok:
+            self.statustext(f"Param {res.reason}"[:50], mavlink.MAV_SEVERITY_WARNING)
+        else:
+            try:
+                self.params.save()
+            except OSError as exc:
+                self.statustext(f"Param save failed: {exc.strerror}"[:50], mavlink.MAV_SEVERITY_ERROR)
+        self._param_value(None, idx)  # echo (new value, or the old one when refused) to every link
+
+    # ------------------------------------------------------------------ commands
+    def _ack(self, link: Link, m: Any, command: int, result: int) -> None:
+        self._send(
+            link, link.mav.command_ack_encode(command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+        )
+
+    def _command(self, link: Link, m: Any) -> None:
+        cmd = int(m.command)
+        # NaN / inf mean "unset" or garbage: treat as 0 so no command path ever sees them.
+        p = [v if math.isfinite(v) else 0.0 for v in map(float, (m.param1, m.param2, m.param3, m.param4))]
+        self._ack(link, m, cmd, self._run_command(link, cmd, p))
+
+    def _run_command(self, link: Link, cmd: int, p: list[float]) -> int:
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = round(p[1]) == FORCE_MAGIC
+            if p[0] == 1.0:
+                ok, why = self.ap.arm(force)
+            elif p[0] == 0.0:
+                ok, why = self.ap.disarm(force, self.v.landed)
+            else:
+                return _DENIED
+            if not ok:
+                self.statustext(why, mavlink.MAV_SEVERITY_CRITICAL)
+                return _FAILED
+            return _ACCEPTED
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return _DENIED
+            return _ACCEPTED if self.ap.set_mode(int(p[1])) else _FAILED
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msgid, iv = int(p[0]), p[1]
+            if msgid not in STREAM_GROUPS:
+                return _DENIED
+            link.overrides[msgid] = -1 if iv < 0 else int(iv)
+            link.next_due[msgid] = self.v.time_us  # apply from now
+            self._next_any = 0
+            return _ACCEPTED
+        if cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            return _UNSUPPORTED
+        if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            msg = self._build(link.mav, int(p[0]))
+            if msg is None:
+                return _DENIED
+            self._send(link, msg)
+            return _ACCEPTED
+        if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self._send(link, M.autopilot_version(link.mav))
+            return _ACCEPTED
+        if cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
+            self._send(link, M.home_position(link.mav, self.v.time_us))
+            return _ACCEPTED
+        return _UNSUPPORTED
+
+    def _set_mode(self, link: Link, m: Any) -> None:
+        if int(m.base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.ap.set_mode(int(m.custom_mode))
+
+    def _mission_request_list(self, link: Link, m: Any) -> None:
+        mtype = int(getattr(m, "mission_type", 0))
+        self._send(link, link.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(), 0, mtype))
+
+    def _timesync(self, link: Link, m: Any) -> None:
+        if int(m.tc1) == 0:
+            self._send(link, link.mav.timesync_encode(self.v.time_us * 1000, int(m.ts1)))
+
+
+def _name(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\x00", 1)[0].strip()
+
+
+_HANDLERS: dict[str, Callable[[Endpoint, Link, Any], None]] = {
+    "SET_ATTITUDE_TARGET": Endpoint._set_attitude_target,
+    "SET_ACTUATOR_CONTROL_TARGET": Endpoint._set_actuator_control_target,
+    "PARAM_REQUEST_LIST": Endpoint._param_request_list,
+    "PARAM_REQUEST_READ": Endpoint._param_request_read,
+    "PARAM_SET": Endpoint._param_set,
+    "COMMAND_LONG": Endpoint._command,
+    "COMMAND_INT": Endpoint._command,
+    "SET_MODE": Endpoint._set_mode,
+    "MISSION_REQUEST_LIST": Endpoint._mission_request_list,
+    "TIMESYNC": Endpoint._timesync,
+}

@@ -1,0 +1,208 @@
+"""MAVLink message builders: the only place where the paper frame meets NED/FRD.
+
+Paper frame: x north, y west, z up; phi, theta, psi. On the wire::
+
+    LOCAL_POSITION_NED  x = x,  y = -y,  z = -z   (velocities likewise)
+    ATTITUDE            roll = phi, pitch = -theta, yaw = wrap(-psi)
+    rates               rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .autopilot import Autopilot, Mode
+from .vehicle import Snapshot, Vehicle
+from .wire import pack, pack_fields
+
+__all__ = [
+    "CAPABILITIES",
+    "HOME_ALT_M",
+    "HOME_LAT_DEG",
+    "HOME_LON_DEG",
+    "attitude",
+    "attitude_quaternion",
+    "attitude_target",
+    "autopilot_version",
+    "euler_to_quat",
+    "extended_sys_state",
+    "global_position_int",
+    "heartbeat",
+    "home_position",
+    "local_position_ned",
+    "pid_tuning",
+    "servo_output_raw",
+    "sys_status",
+    "wrap_pi",
+]
+
+_ATT = mavlink.MAVLink_attitude_message
+_LPOS = mavlink.MAVLink_local_position_ned_message
+_AQ = mavlink.MAVLink_attitude_quaternion_message
+_GPI = mavlink.MAVLink_global_position_int_message
+
+HOME_LAT_DEG = -35.363262  # ArduPilot's default SITL home (CMAC), for ground stations' maps
+HOME_LON_DEG = 149.165237
+HOME_ALT_M = 584.0
+_EARTH_R_M = 6_378_137.0
+
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+)
+_SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+)
+
+
+def wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """ZYX Euler angles -> unit quaternion (w, x, y, z), the MAVLink convention."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def heartbeat(mav: Any, ap: Autopilot) -> bytes:
+    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if ap.armed else 0)
+    status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
+    return pack(
+        mav,
+        mav.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(ap.mode), status
+        ),
+    )
+
+
+def attitude(mav: Any, s: Snapshot) -> bytes:
+    return pack_fields(
+        mav,
+        _ATT,
+        (s.time_us // 1000) & 0xFFFFFFFF,
+        s.phi,
+        -s.theta,
+        wrap_pi(-s.psi),
+        s.dphi,
+        -s.dtheta,
+        -s.dpsi,
+    )
+
+
+def attitude_quaternion(mav: Any, s: Snapshot) -> bytes:
+    q = euler_to_quat(s.phi, -s.theta, -s.psi)
+    return pack_fields(
+        mav, _AQ, (s.time_us // 1000) & 0xFFFFFFFF, *q, s.dphi, -s.dtheta, -s.dpsi, 0.0, 0.0, 0.0, 0.0
+    )
+
+
+def local_position_ned(mav: Any, s: Snapshot) -> bytes:
+    return pack_fields(mav, _LPOS, (s.time_us // 1000) & 0xFFFFFFFF, s.x, -s.y, -s.z, s.vx, -s.vy, -s.vz)
+
+
+def global_position_int(mav: Any, s: Snapshot) -> bytes:
+    lat = HOME_LAT_DEG + math.degrees(s.x / _EARTH_R_M)
+    lon = HOME_LON_DEG + math.degrees(-s.y / (_EARTH_R_M * math.cos(math.radians(HOME_LAT_DEG))))
+    hdg = round(math.degrees(-s.psi) % 360.0 * 100.0) % 36000
+    return pack_fields(
+        mav,
+        _GPI,
+        (s.time_us // 1000) & 0xFFFFFFFF,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        round((HOME_ALT_M + s.z) * 1000.0),
+        round(s.z * 1000.0),
+        _i16(s.vx * 100.0),
+        _i16(-s.vy * 100.0),
+        _i16(-s.vz * 100.0),
+        hdg,
+    )
+
+
+def _i16(v: float) -> int:
+    return max(-32768, min(32767, round(v)))
+
+
+def home_position(mav: Any, time_us: int) -> bytes:
+    return pack(mav, mav.home_position_encode(
+        round(HOME_LAT_DEG * 1e7), round(HOME_LON_DEG * 1e7), round(HOME_ALT_M * 1000.0),
+        0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, time_us,
+    ))  # fmt: skip
+
+
+def sys_status(mav: Any) -> bytes:
+    return pack(mav, mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 0, 12600, -1, 100, 0, 0, 0, 0, 0, 0))
+
+
+def extended_sys_state(mav: Any, v: Vehicle) -> bytes:
+    if v.landed:
+        landed = mavlink.MAV_LANDED_STATE_ON_GROUND
+    elif v.autopilot.mode == Mode.LAND:
+        landed = mavlink.MAV_LANDED_STATE_LANDING
+    else:
+        landed = mavlink.MAV_LANDED_STATE_IN_AIR
+    return pack(mav, mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed))
+
+
+def attitude_target(mav: Any, v: Vehicle) -> bytes:
+    ap = v.autopilot
+    phi, theta, psi = ap.target_angles
+    p, q, r = ap.target_rates
+    quat = euler_to_quat(phi, -theta, -psi)
+    return pack(
+        mav, mav.attitude_target_encode((v.time_us // 1000) & 0xFFFFFFFF, 0, quat, p, -q, -r, ap.last.thrust)
+    )
+
+
+def servo_output_raw(mav: Any, v: Vehicle) -> bytes:
+    """PWM 1000..2000 proportional to rotor thrust (Omega^2 / Omega_max^2); motors in paper order 1..4."""
+    m = v.motors
+    pwm = [1000 + round(1000.0 * min(o * o / m.w2_max, 1.0)) for o in m.omega]
+    return pack(mav, mav.servo_output_raw_encode(v.time_us & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0))
+
+
+def pid_tuning(mav: Any, v: Vehicle, mask: int) -> list[bytes]:
+    """ArduPilot-style PID_TUNING per axis in `mask` (1 roll, 2 pitch, 4 yaw).
+
+    Rates in deg/s, terms normalised, FRD signs (pitch and yaw negated from the paper's).
+    """
+    out = []
+    for k, sign in enumerate((1.0, -1.0, -1.0)):
+        if mask & (1 << k):
+            pid = v.autopilot.pids[k]
+            msg = mav.pid_tuning_encode(
+                k + 1, sign * math.degrees(pid.target), sign * math.degrees(pid.actual), 0.0,
+                sign * pid.p_term, sign * pid.integ, sign * pid.d_term,
+            )  # fmt: skip
+            out.append(pack(mav, msg))
+    return out
+
+
+def autopilot_version(mav: Any) -> bytes:
+    # flight_sw_version 4.5.0 official (major << 24 | minor << 16 | patch << 8 | type 255)
+    msg = mav.autopilot_version_encode(
+        CAPABILITIES, (4 << 24) | (5 << 16) | 255, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x5A2C_01D0
+    )
+    return pack(mav, msg)

@@ -1,0 +1,109 @@
+"""UDP outputs: the only code of the SITL that touches sockets.
+
+`udpout:HOST:PORT` sends to HOST:PORT from an ephemeral local port and takes replies arriving there.
+`udpin:HOST:PORT` listens on HOST:PORT and replies to whoever sent last (nothing is sent before that).
+Local sockets bind to loopback unless `bind_all` is set.
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+from dataclasses import dataclass
+
+from .errors import SitlError
+
+__all__ = ["DEFAULT_OUTPUTS", "OutputSpec", "UdpTransport", "parse_output"]
+
+DEFAULT_OUTPUTS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    kind: str  # "udpout" or "udpin"
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def parse_output(url: str) -> OutputSpec:
+    parts = url.split(":")
+    if len(parts) != 3 or parts[0] not in ("udpout", "udpin"):
+        raise SitlError(f"--out {url!r}: expected udpout:HOST:PORT or udpin:HOST:PORT")
+    kind, host, port_txt = parts
+    try:
+        port = int(port_txt)
+    except ValueError:
+        raise SitlError(f"--out {url!r}: port {port_txt!r} is not a number") from None
+    if not 0 <= port <= 65535 or (kind == "udpout" and port == 0):
+        raise SitlError(f"--out {url!r}: port out of range")
+    return OutputSpec(kind, host or "127.0.0.1", port)
+
+
+class UdpTransport:
+    def __init__(self, specs: list[OutputSpec], bind_all: bool = False) -> None:
+        self.specs = specs
+        self.socks: list[socket.socket] = []
+        self.peers: list[tuple[str, int] | None] = []
+        self.tx_errors = 0
+        local = "0.0.0.0" if bind_all else "127.0.0.1"
+        try:
+            for spec in specs:
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                s.setblocking(False)
+                self.socks.append(s)
+                if spec.kind == "udpout":
+                    s.bind((local, 0))
+                    self.peers.append((socket.gethostbyname(spec.host), spec.port))
+                else:
+                    if spec.host in ("0.0.0.0", "") and not bind_all:
+                        raise SitlError(f"{spec}: listening on all interfaces needs --bind-all")
+                    s.bind((spec.host, spec.port))
+                    self.peers.append(None)
+        except OSError as exc:
+            self.close()
+            raise SitlError(f"cannot open {spec}: {exc.strerror or exc}") from exc
+        except SitlError:
+            self.close()
+            raise
+
+    def local_address(self, i: int) -> tuple[str, int]:
+        addr = self.socks[i].getsockname()
+        return (str(addr[0]), int(addr[1]))
+
+    def send(self, i: int, data: bytes) -> None:
+        peer = self.peers[i]
+        if peer is None:
+            return
+        try:
+            self.socks[i].sendto(data, peer)
+        except OSError:  # peer not listening (ICMP refused) or buffer full: UDP is lossy anyway
+            self.tx_errors += 1
+
+    def recv(self, timeout_s: float) -> list[tuple[int, bytes]]:
+        """Every datagram that arrives within timeout_s (returns as soon as something is readable)."""
+        try:
+            ready, _, _ = select.select(self.socks, [], [], max(0.0, timeout_s))
+        except (OSError, ValueError):
+            return []
+        got: list[tuple[int, bytes]] = []
+        for s in ready:
+            i = self.socks.index(s)
+            while True:
+                try:
+                    data, addr = s.recvfrom(65535)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:  # e.g. ECONNREFUSED reported on a later recv
+                    break
+                if self.specs[i].kind == "udpin":
+                    self.peers[i] = (str(addr[0]), int(addr[1]))
+                got.append((i, data))
+        return got
+
+    def close(self) -> None:
+        for s in self.socks:
+            s.close()
+        self.socks = []

@@ -1,0 +1,107 @@
+"""Strict reading of small YAML config files: one clear ConfigError naming file, key and expectation."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+__all__ = ["Section", "load_mapping"]
+
+
+def load_mapping(path: Path) -> dict[str, Any]:
+    """Parse `path` as a YAML mapping (top level must be a mapping)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+class Section:
+    """A mapping being consumed key by key; `done()` rejects whatever was not consumed or ignored."""
+
+    def __init__(self, data: Mapping[str, Any], path: Path, prefix: str = "") -> None:
+        self.data = dict(data)
+        self.path = path
+        self.prefix = prefix
+        self._seen: set[str] = set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.prefix}{key}"
+
+    def error(self, key: str, expectation: str) -> ConfigError:
+        return ConfigError(f"{self.path}: key '{self._key(key)}': {expectation}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def ignore(self, *keys: str) -> None:
+        self._seen.update(keys)
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        self._seen.add(key)
+        return self.data.get(key, default)
+
+    def number(self, key: str, default: float | None, lo: float, hi: float, unit: str = "") -> float:
+        self._seen.add(key)
+        if key not in self.data:
+            if default is None:
+                raise self.error(key, f"required, a number in [{lo:g}, {hi:g}] {unit}".rstrip())
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.error(key, f"expected a number in [{lo:g}, {hi:g}] {unit}, got {v!r}".rstrip())
+        fv = float(v)
+        if not math.isfinite(fv) or not lo <= fv <= hi:
+            raise self.error(key, f"expected a number in [{lo:g}, {hi:g}] {unit}, got {v!r}".rstrip())
+        return fv
+
+    def integer(self, key: str, default: int, lo: int, hi: int) -> int:
+        self._seen.add(key)
+        if key not in self.data:
+            return default
+        v = self.data[key]
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise self.error(key, f"expected an integer in [{lo}, {hi}], got {v!r}")
+        return v
+
+    def string(self, key: str, default: str | None, choices: tuple[str, ...] = ()) -> str:
+        self._seen.add(key)
+        if key not in self.data:
+            if default is None:
+                raise self.error(key, "required, a string")
+            return default
+        v = self.data[key]
+        if not isinstance(v, str) or (choices and v not in choices):
+            want = "one of " + ", ".join(choices) if choices else "a string"
+            raise self.error(key, f"expected {want}, got {v!r}")
+        return v
+
+    def section(self, key: str) -> Section:
+        """A nested mapping (absent or null = empty)."""
+        self._seen.add(key)
+        v = self.data.get(key)
+        if v is None:
+            v = {}
+        if not isinstance(v, dict):
+            raise self.error(key, f"expected a mapping, got {v!r}")
+        return Section(v, self.path, self._key(key) + ".")
+
+    def done(self) -> None:
+        for key in self.data:
+            if key not in self._seen:
+                raise self.error(str(key), "unknown key")

@@ -1,0 +1,161 @@
+"""The daemon against the bundled SITL process over real UDP, plus a small ground station.
+
+The SITL runs as its own process (as a flight controller is its own hardware); the ground station is
+the product's own MAVLink connection on a second SITL output, used to arm, change modes and watch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.config import Config, ReferenceConfig
+from a2cpid_mav.daemon import Daemon, RunOptions
+from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.daemon.loop import RunSummary
+from a2cpid_mav.daemon.vehicle_setup import ARDUCOPTER_MODES
+from a2cpid_mav.errors import LinkError
+from a2cpid_mav.mavlink.codec import Codec
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink
+from a2cpid_mav.sitl_process import SitlProcess, free_udp_port, start_sitl
+from a2cpid_mav.transport import open_transport
+
+
+def flight_config(
+    mode: str = "rates", *, reference: ReferenceConfig | None = None, arm: bool = True, **sections: Any
+) -> Config:
+    base = Config()
+    config = dataclasses.replace(
+        base,
+        control=dataclasses.replace(base.control, mode=mode),
+        flight=dataclasses.replace(base.flight, take_control=arm, arm=arm),
+        logging=dataclasses.replace(base.logging, status_interval_s=0.0),
+        reference=reference or base.reference,
+    )
+    return dataclasses.replace(config, **sections) if sections else config
+
+
+class GroundStation:
+    """A GCS on the SITL's second output (a udpin there): arm, set modes, read heartbeats."""
+
+    def __init__(self, port: int) -> None:
+        transport = open_transport(f"udpout:127.0.0.1:{port}")
+        self.conn = Connection(transport, Codec(255, 190), adopt_vehicle_sysid=False)
+        self.last_heartbeat: Heartbeat | None = None
+
+    def hello(self, timeout_s: float = 10.0) -> None:
+        """Announce ourselves until the vehicle answers (its udpin output learns our address)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.conn.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+            try:
+                self.last_heartbeat = self.conn.wait_heartbeat(1.0)
+                return
+            except LinkError:  # keep knocking until the deadline
+                continue
+        raise TimeoutError("the SITL never answered the ground station")
+
+    def set_mode(self, name: str) -> None:
+        self.conn.command(mavlink2.MAV_CMD_DO_SET_MODE, [1.0, float(ARDUCOPTER_MODES[name])])
+
+    def arm(self) -> None:
+        self.conn.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, [1.0])
+
+    def wait_for(self, predicate: Any, timeout_s: float = 10.0) -> Heartbeat:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for msg in self.conn.poll(0.1):
+                hb = from_mavlink(msg)
+                if isinstance(hb, Heartbeat) and hb.compid == 1:
+                    self.last_heartbeat = hb
+                    if predicate(hb):
+                        return hb
+        raise TimeoutError("heartbeat condition not met")
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+@dataclass
+class Flight:
+    sitl: SitlProcess
+    gcs_port: int
+    tmp: Path
+    summary: RunSummary | None = None
+    daemon: Daemon | None = None
+    thread: threading.Thread | None = None
+    errors: list[BaseException] = field(default_factory=list)
+
+    def fly(self, config: Config, options: RunOptions) -> RunSummary:
+        """Run the daemon to the end in this thread."""
+        config = _connect(config, self.sitl)
+        connection = open_connection(config, options.log_dir)
+        try:
+            self.daemon = Daemon(config, connection, options, out=None)
+            self.summary = self.daemon.run()
+        finally:
+            connection.close()
+        return self.summary
+
+    def start(self, config: Config, options: RunOptions) -> None:
+        """Run the daemon in a background thread (stop it with ``stop``)."""
+
+        def target() -> None:
+            try:
+                self.fly(config, options)
+            except BaseException as err:  # reported by stop()
+                self.errors.append(err)
+
+        self.thread = threading.Thread(target=target, daemon=True)
+        self.thread.start()
+        deadline = time.monotonic() + 10.0
+        while self.daemon is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+    def stop(self) -> RunSummary:
+        assert self.thread is not None and self.daemon is not None
+        self.daemon.request_stop()
+        self.thread.join(30.0)
+        if self.errors:
+            raise self.errors[0]
+        assert self.summary is not None
+        return self.summary
+
+    def restart_sitl(self, extra_args: tuple[str, ...] = ()) -> None:
+        self.sitl = start_sitl(
+            port=self.sitl.port,
+            params_path=self.sitl.params_path,
+            extra_args=["--out", f"udpin:127.0.0.1:{self.gcs_port}", *extra_args],
+        )
+
+
+def _connect(config: Config, sitl: SitlProcess) -> Config:
+    return dataclasses.replace(config, link=dataclasses.replace(config.link, connect=sitl.companion_url))
+
+
+@contextmanager
+def sitl_flight(tmp_path: Path, *extra_args: str) -> Iterator[Flight]:
+    """A SITL process with a ground-station output; yields a :class:`Flight` to run the daemon against."""
+    gcs_port = free_udp_port()
+    sitl = start_sitl(
+        params_path=tmp_path / "eeprom.params",
+        extra_args=["--out", f"udpin:127.0.0.1:{gcs_port}", *extra_args],
+        stderr_path=tmp_path / "sitl.err",
+    )
+    flight = Flight(sitl, gcs_port, tmp_path)
+    try:
+        yield flight
+    finally:
+        if flight.daemon is not None and flight.thread is not None and flight.thread.is_alive():
+            flight.daemon.request_stop()
+            flight.thread.join(10.0)
+        flight.sitl.stop()

@@ -1,0 +1,111 @@
+"""Safety over real UDP: SIGTERM saves and a second run resumes; link cut; a ground station takes over."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.daemon import RunOptions
+from a2cpid_mav.daemon.loop import Phase
+from a2cpid_mav.state_file import load_state
+
+from .daemon_harness import GroundStation, flight_config, sitl_flight
+
+pytestmark = pytest.mark.slow
+
+
+def _wait(predicate, timeout_s: float, what: str) -> float:  # type: ignore[no-untyped-def]
+    start = time.monotonic()
+    while not predicate():
+        if time.monotonic() - start > timeout_s:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.005)
+    return time.monotonic() - start
+
+
+def _run_cli(url: str, state: Path, log_dir: Path, *extra: str) -> subprocess.Popen[bytes]:
+    command = [sys.executable, "-m", "a2cpid_mav", "run", "--connect", url, "--arm", "--state", str(state)]
+    command += ["--log-dir", str(log_dir), "--quiet", *extra]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def test_sigterm_writes_state_and_the_next_run_resumes(tmp_path: Path) -> None:
+    state = tmp_path / "learner.a2s"
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        first = _run_cli(flight.sitl.companion_url, state, tmp_path / "logs")
+        time.sleep(4.0)
+        first.send_signal(signal.SIGTERM)
+        _, err = first.communicate(timeout=20)
+        assert first.returncode == 0, err.decode()
+        assert b"handing back: daemon stopping" in err
+    steps_first = load_state(state).steps
+    assert steps_first > 200
+
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        second = _run_cli(flight.sitl.companion_url, state, tmp_path / "logs", "--duration", "3")
+        _, err = second.communicate(timeout=60)
+        assert second.returncode == 0, err.decode()
+    resumed = load_state(state)
+    assert resumed.steps >= steps_first + 250, "the step count continues from the saved state"
+
+
+def test_link_cut_is_detected_commands_stop_and_control_resumes(tmp_path: Path) -> None:
+    with sitl_flight(tmp_path) as flight:
+        flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
+        daemon = flight.daemon
+        assert daemon is not None
+        _wait(lambda: daemon.summary.steps > 150, 15.0, "the daemon to fly")
+
+        os.kill(flight.sitl.process.pid, signal.SIGKILL)
+        flight.sitl.process.wait()
+        detected_s = _wait(lambda: daemon.phase is Phase.LINK_LOST, 5.0, "link loss detection")
+        assert detected_s < 1.5
+        steps_at_loss = daemon.summary.steps
+        time.sleep(1.0)
+        assert daemon.summary.steps == steps_at_loss, "no command while the link is down"
+
+        flight.restart_sitl()
+        _wait(lambda: daemon.phase is Phase.WAITING, 10.0, "the daemon to see the vehicle again")
+        gcs = GroundStation(flight.gcs_port)
+        try:
+            gcs.hello()
+            gcs.set_mode("GUIDED_NOGPS")
+            gcs.arm()
+            _wait(lambda: daemon.summary.steps > steps_at_loss + 50, 10.0, "control to resume")
+        finally:
+            gcs.close()
+        summary = flight.stop()
+    texts = [e.text for e in summary.events]
+    assert any("link lost" in t for t in texts) and any("link back" in t for t in texts)
+
+
+def test_mode_change_from_ground_station_hands_back_at_once(tmp_path: Path) -> None:
+    with sitl_flight(tmp_path) as flight:
+        flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
+        daemon = flight.daemon
+        assert daemon is not None
+        _wait(lambda: daemon.summary.steps > 200, 15.0, "the daemon to fly")
+        gcs = GroundStation(flight.gcs_port)
+        try:
+            gcs.hello()
+            gcs.set_mode("ALT_HOLD")
+            gcs.wait_for(lambda hb: hb.custom_mode == 2)
+            _wait(lambda: daemon.phase is Phase.HANDED_BACK, 2.0, "hand-back")
+            time.sleep(0.5)
+            still = gcs.wait_for(lambda hb: True).custom_mode
+            assert still == 2, "the daemon does not fight the pilot's mode"
+        finally:
+            gcs.close()
+        summary = flight.stop()
+    (handback,) = [e for e in summary.events if "pilot took control" in e.text]
+    assert "ALT_HOLD" in handback.text
+    # Not one command after the heartbeat that announced the new mode.
+    stop_event = [e for e in summary.events if "daemon stopping" in e.text]
+    assert not stop_event, "already handed back: stopping needs no second hand-back"
+    assert summary.steps == handback.steps

@@ -1,0 +1,124 @@
+"""Params table and file, airframe and scenario validation, and the CLI's error handling."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sitl.airframe import load_airframe
+from sitl.cli import main
+from sitl.errors import ConfigError, ParamFileError
+from sitl.params import ParamStore
+from sitl.scenario import load_scenario, paper_mass_schedule
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_param_store_ranges_types_and_read_only(tmp_path: Path) -> None:
+    p = ParamStore(tmp_path / "e.params")
+    assert p.set("ATC_RAT_RLL_P", 0.3).ok
+    bad = p.set("ATC_RAT_RLL_P", 2.5)
+    assert not bad.ok and bad.value == pytest.approx(0.3) and "outside" in bad.reason
+    assert not p.set("ATC_RAT_RLL_P", float("nan")).ok
+    assert not p.set("GUID_OPTIONS", 8.5).ok and p.set("GUID_OPTIONS", 8.0).ok
+    assert not p.set("SIM_ACT_THR_N", 3.0).ok
+    assert not p.set("NOPE", 1.0).ok
+    p.force("SIM_GUST_RHO", 5.0)  # session override: not persisted
+    p.save()
+    q = ParamStore(tmp_path / "e.params")
+    q.load()
+    assert q["ATC_RAT_RLL_P"] == pytest.approx(0.3) and q["GUID_OPTIONS"] == 8.0
+    assert q["SIM_GUST_RHO"] == 0.0
+
+
+@pytest.mark.parametrize(
+    "text", ["ATC_RAT_RLL_P\n", "NOT_A_PARAM 1\n", "ATC_RAT_RLL_P abc\n", "ATC_RAT_RLL_P 99\n"]
+)
+def test_corrupt_param_file_is_a_clear_error(tmp_path: Path, text: str) -> None:
+    f = tmp_path / "e.params"
+    f.write_text("# header\n" + text)
+    with pytest.raises(ParamFileError, match=r"e\.params:2"):
+        ParamStore(f).load()
+
+
+def test_airframes_load_with_units() -> None:
+    paper = load_airframe("paper")
+    assert paper.drag_coeff_n_m_s2 == 7.5e-7 and paper.mass_kg == 0.65
+    luk = load_airframe("luukkonen")
+    assert luk.thrust_coeff_n_s2 == 2.980e-6 and luk.jz_kg_m2 == 8.801e-3
+    for name in ("paper", "luukkonen"):
+        for line in (ROOT / "configs" / "airframes" / f"{name}.yaml").read_text().splitlines():
+            if ":" in line and not line.startswith("#") and not line.startswith("name"):
+                assert "#" in line and "[" in line, f"{name}: no unit comment on {line!r}"
+
+
+def test_airframe_errors_name_file_and_key(tmp_path: Path) -> None:
+    f = tmp_path / "af.yaml"
+    f.write_text((ROOT / "configs/airframes/paper.yaml").read_text() + "wingspan_m: 3\n")
+    with pytest.raises(ConfigError, match=r"af\.yaml: key 'wingspan_m': unknown key"):
+        load_airframe(str(f))
+    f.write_text(
+        (ROOT / "configs/airframes/paper.yaml").read_text().replace("mass_kg: 0.65", "mass_kg: heavy")
+    )
+    with pytest.raises(ConfigError, match=r"key 'mass_kg': expected a number"):
+        load_airframe(str(f))
+
+
+def test_example_scenario_and_presets() -> None:
+    sc = load_scenario(ROOT / "configs/scenarios/sitl_example.yaml")
+    assert sc.seed == 7 and sc.gusts is not None and sc.gusts.k_yaw == 5.0
+    assert sc.mass_schedule == paper_mass_schedule(100.0)
+    assert [sc.mass_schedule.factor(t) for t in (0, 19.9, 20, 45, 70, 99)] == [1, 1, 2, 3, 2, 1]
+
+
+@pytest.mark.parametrize(("body", "match"), [
+    ("seed: -1\n", "key 'seed': expected an integer"),
+    ("colour: red\n", "key 'colour': unknown key"),
+    ("disturbances: {gusts: {preset: hurricane}}\n", "key 'disturbances.gusts.preset': expected one of"),
+    ("disturbances: {gusts: {rho: -1}}\n", "key 'disturbances.gusts.rho'"),
+    ("disturbances: {mass_schedule: [[0, 1], [0, 2]]}\n", "key 'disturbances.mass_schedule'"),
+    ("disturbances: {sensor_noise: {attitude_deg: 1}}\n", "key 'disturbances.sensor_noise.attitude_deg'"),
+    ("disturbances: {telemetry_latency_periods: 2.5}\n", "key 'disturbances.telemetry_latency_periods'"),
+    ("- a\n- b\n", "expected a mapping"),
+])  # fmt: skip
+def test_scenario_errors(tmp_path: Path, body: str, match: str) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text(body)
+    with pytest.raises(ConfigError, match=match):
+        load_scenario(f)
+
+
+def test_companion_sections_ignored(tmp_path: Path) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text("name: x\ndescription: y\nreference: {kind: square}\ncontroller: {kp: 1}\nseed: 3\n")
+    assert load_scenario(f).seed == 3
+
+
+def test_cli_bad_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text("seed: 1\nbogus: 2\n")
+    assert main(["--scenario", str(f), "--params", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "s.yaml" in err and "bogus" in err and err.count("\n") == 1
+    (tmp_path / "p").write_text("garbage line here\n")
+    assert main(["--params", str(tmp_path / "p"), "--out", "udpout:127.0.0.1:9"]) == 2
+    assert main(["--params", str(tmp_path / "q"), "--out", "tcp:1.2.3.4:5"]) == 2
+
+
+def test_cli_help_and_bench_json() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "sitl.cli", "--help"], capture_output=True, text=True, check=True, cwd=ROOT
+    ).stdout
+    for word in ("--lockstep", "--speedup", "--out", "--params", "GUID_OPTIONS", "SIM_ACT_YAW_NM", "bench"):
+        assert word in out
+    res = subprocess.run(
+        [sys.executable, "-m", "sitl.cli", "bench", "--seconds", "1", "--json"],
+        capture_output=True, text=True, check=True, cwd=ROOT,
+    )  # fmt: skip
+    data = json.loads(res.stdout)
+    assert data["realtime_factor"] > 1.0 and data["physics_steps_per_s"] > 1000.0
+    assert data["final_altitude_m"] > 0.5

@@ -1,0 +1,286 @@
+"""The MAVLink endpoint as a pure state object: bytes in, bytes out (no sockets)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl import messages as msgs
+from sitl.airframe import load_airframe
+from sitl.autopilot import Mode
+from sitl.endpoint import Endpoint
+from sitl.params import INT32, REAL32, ParamStore
+from sitl.vehicle import Vehicle
+from sitl.wire import pack_fields
+
+
+class Peer:
+    """In-memory ground station attached to link 0 of an endpoint."""
+
+    def __init__(self, ep: Endpoint, sysid: int = 255) -> None:
+        self.ep = ep
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=190)
+        self.rx = mavlink.MAVLink(None)
+        self.rx.robust_parsing = True
+
+    def send(self, msg: Any) -> list[Any]:
+        data = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return self.send_raw(data)
+
+    def send_raw(self, data: bytes) -> list[Any]:
+        self.ep.receive(0, data)
+        return self.drain()
+
+    def drain(self) -> list[Any]:
+        out = []
+        for frame in self.ep.links[0].out:
+            out += self.rx.parse_buffer(frame) or []
+        self.ep.links[0].out.clear()
+        assert all(m.get_type() != "BAD_DATA" for m in out)
+        return out
+
+
+def make(tmp_path: Path | None = None) -> tuple[Endpoint, Peer]:
+    params = ParamStore(tmp_path / "eeprom.params" if tmp_path else None)
+    ep = Endpoint(Vehicle(load_airframe("paper"), params), ["test"])
+    return ep, Peer(ep)
+
+
+def of_type(messages: list[Any], mtype: str) -> list[Any]:
+    return [m for m in messages if m.get_type() == mtype]
+
+
+def test_param_list_complete_and_consistent() -> None:
+    ep, peer = make()
+    values = of_type(peer.send(peer.mav.param_request_list_encode(1, 1)), "PARAM_VALUE")
+    n = len(ep.params)
+    assert len(values) == n
+    assert sorted(v.param_index for v in values) == list(range(n))
+    assert {v.param_count for v in values} == {n}
+    names = [v.param_id for v in values]
+    assert len(set(names)) == n
+    for name in ("ATC_RAT_RLL_P", "ATC_ANG_YAW_P", "PSC_ACCZ_I", "GUID_OPTIONS", "SIM_ACT_YAW_NM"):
+        assert name in names
+    by = {v.param_id: v for v in values}
+    assert by["ATC_RAT_RLL_P"].param_type == REAL32
+    assert by["ATC_RAT_RLL_P"].param_value == pytest.approx(0.135)
+    assert by["GUID_OPTIONS"].param_type == INT32
+    assert by["SIM_ACT_THR_N"].param_value == pytest.approx(2 * 0.65 * 9.81, rel=1e-6)
+
+
+def test_param_read_by_name_and_index() -> None:
+    _, peer = make()
+    (v,) = peer.send(peer.mav.param_request_read_encode(1, 1, b"ATC_RAT_YAW_P", -1))
+    assert v.param_id == "ATC_RAT_YAW_P" and v.param_value == pytest.approx(0.18)
+    (w,) = peer.send(peer.mav.param_request_read_encode(1, 1, b"", v.param_index))
+    assert w.param_id == "ATC_RAT_YAW_P"
+    assert peer.send(peer.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1)) == []
+
+
+def test_param_set_echo_refusal_and_persistence(tmp_path: Path) -> None:
+    ep, peer = make(tmp_path)
+    (echo,) = of_type(
+        peer.send(peer.mav.param_set_encode(1, 1, b"ATC_RAT_RLL_P", 0.2, REAL32)), "PARAM_VALUE"
+    )
+    assert echo.param_id == "ATC_RAT_RLL_P" and echo.param_value == pytest.approx(0.2)
+    assert echo.param_type == REAL32
+    out = peer.send(peer.mav.param_set_encode(1, 1, b"ATC_RAT_RLL_P", 50.0, REAL32))
+    (refused,) = of_type(out, "PARAM_VALUE")
+    assert refused.param_value == pytest.approx(0.2)  # old value echoed
+    assert of_type(out, "STATUSTEXT")
+    (ro,) = of_type(peer.send(peer.mav.param_set_encode(1, 1, b"SIM_ACT_THR_N", 1.0, REAL32)), "PARAM_VALUE")
+    assert ro.param_value == pytest.approx(ep.v.full_thrust_n, rel=1e-6)
+    reloaded = ParamStore(tmp_path / "eeprom.params")
+    reloaded.load()
+    assert reloaded["ATC_RAT_RLL_P"] == pytest.approx(0.2)
+
+
+def test_commands_ack_to_sender() -> None:
+    ep, peer = make()
+
+    def cmd(c: int, *p: float) -> tuple[int, list[Any]]:
+        out = peer.send(peer.mav.command_long_encode(1, 1, c, 0, *[*p, 0, 0, 0, 0, 0, 0, 0][:7]))
+        (ack,) = of_type(out, "COMMAND_ACK")
+        assert ack.command == c and ack.target_system == 255 and ack.target_component == 190
+        return ack.result, out
+
+    res, out = cmd(176, 1, 4)
+    assert res == mavlink.MAV_RESULT_ACCEPTED and ep.ap.mode == Mode.GUIDED
+    assert of_type(out, "HEARTBEAT")[0].custom_mode == 4  # heartbeat right after the change
+    assert cmd(176, 1, 99)[0] == mavlink.MAV_RESULT_FAILED
+    ep.v.step()
+    res, out = cmd(400, 1)
+    assert res == mavlink.MAV_RESULT_ACCEPTED and ep.ap.armed
+    assert of_type(out, "HEARTBEAT")[0].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert cmd(400, 0)[0] == mavlink.MAV_RESULT_ACCEPTED and not ep.ap.armed
+    res, out = cmd(512, 148)
+    (ver,) = of_type(out, "AUTOPILOT_VERSION")
+    assert ver.capabilities == msgs.CAPABILITIES
+    for cap in ("MAVLINK2", "SET_ATTITUDE_TARGET", "MISSION_INT", "COMMAND_INT", "PARAM_ENCODE_C_CAST"):
+        assert ver.capabilities & getattr(mavlink, "MAV_PROTOCOL_CAPABILITY_" + cap)
+    assert of_type(cmd(512, 242)[1], "HOME_POSITION")
+    assert of_type(cmd(410)[1], "HOME_POSITION")
+    assert of_type(cmd(520, 1)[1], "AUTOPILOT_VERSION")
+    assert cmd(22, 0)[0] == mavlink.MAV_RESULT_UNSUPPORTED  # NAV_TAKEOFF
+
+
+def test_arm_refused_with_reason() -> None:
+    ep, peer = make()
+    ep.ap.set_mode(Mode.LAND)
+    out = peer.send(peer.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_FAILED
+    assert "Mode not armable" in of_type(out, "STATUSTEXT")[0].text
+    out = peer.send(peer.mav.command_long_encode(1, 1, 400, 0, 1, 21196, 0, 0, 0, 0, 0))
+    assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_set_mode_message_mission_and_timesync() -> None:
+    ep, peer = make()
+    peer.send(peer.mav.set_mode_encode(1, 1, 20))
+    assert ep.ap.mode == Mode.GUIDED_NOGPS
+    (mc,) = peer.send(peer.mav.mission_request_list_encode(1, 1, 2))
+    assert mc.get_type() == "MISSION_COUNT" and mc.count == 0 and mc.mission_type == 2
+    ep.v.advance(5000)
+    (ts,) = peer.send(peer.mav.timesync_encode(0, 12345))
+    assert ts.ts1 == 12345 and ts.tc1 == 5_000_000
+
+
+def test_bad_input_counted_and_ignored() -> None:
+    ep, peer = make()
+    good = bytearray(peer.mav.param_request_read_encode(1, 1, b"ATC_RAT_RLL_P", -1).pack(peer.mav))
+    bad_crc = bytearray(good)
+    bad_crc[-1] ^= 0xFF
+    assert peer.send_raw(bytes(bad_crc)) == []
+    assert ep.count.rx_bad == 1
+    assert peer.send_raw(b"\xfd\x09garbage!!\x00\x01\x02") == []
+    assert peer.send_raw(bytes(range(256)) * 3) == []
+    other = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    assert peer.send_raw(bytes(other.param_request_read_encode(7, 1, b"ATC_RAT_RLL_P", -1).pack(other))) == []
+    assert ep.count.rx_other_target == 1
+    assert ep.count.rx_bad >= 2
+    assert len(peer.send_raw(bytes(good))) == 1  # still answering
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=300))
+def test_never_crashes_on_random_bytes(data: bytes) -> None:
+    ep, _ = make()
+    ep.receive(0, b"\xfd" + data)
+    ep.receive(0, data)
+    ep.v.step()
+
+
+def test_streams_by_default_and_set_message_interval() -> None:
+    ep, peer = make()
+    seen: dict[str, int] = {}
+    ep.poll()
+    peer.drain()
+    for _ in range(100):  # 1 s
+        ep.v.advance(10_000)
+        ep.poll()
+        for m in peer.drain():
+            seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+    assert seen["ATTITUDE"] == 50 and seen["LOCAL_POSITION_NED"] == 50
+    for t in ("ATTITUDE_QUATERNION", "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE",
+              "ATTITUDE_TARGET", "SERVO_OUTPUT_RAW"):  # fmt: skip
+        assert seen[t] >= 1
+    ack = of_type(
+        peer.send(peer.mav.command_long_encode(1, 1, 511, 0, 30, 2500, 0, 0, 0, 0, 0)), "COMMAND_ACK"
+    )
+    assert ack[0].result == mavlink.MAV_RESULT_ACCEPTED
+    peer.send(peer.mav.command_long_encode(1, 1, 511, 0, 32, -1, 0, 0, 0, 0, 0))
+    n_att = n_pos = 0
+    for _ in range(100):
+        ep.v.advance(2_500 * 4)
+        ep.poll()
+        out = peer.drain()
+        n_att += len(of_type(out, "ATTITUDE"))
+        n_pos += len(of_type(out, "LOCAL_POSITION_NED"))
+    assert n_att == 100  # once per poll: polled every 10 ms with a 2.5 ms interval
+    assert n_pos == 0
+
+
+def test_sequence_numbers_advance() -> None:
+    ep, _ = make()
+    ep.poll()
+    ep.heartbeat()
+    frames = ep.links[0].out
+    seqs = [f[4] for f in frames]
+    assert seqs == list(range(len(frames)))
+
+
+def test_fast_framing_identical_to_pymavlink() -> None:
+    a = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    b = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    vals = (123456, 0.1, -0.2, 3.0, 0.0, 0.0, 0.0)
+    assert pack_fields(a, mavlink.MAVLink_attitude_message, *vals) == bytes(b.attitude_encode(*vals).pack(b))
+    b.seq = 1
+    vals2 = (7, 1.5, -2.5, 0.0, 0.0, 0.0, 0.0)
+    got = pack_fields(a, mavlink.MAVLink_local_position_ned_message, *vals2)
+    assert got == bytes(b.local_position_ned_encode(*vals2).pack(b))
+
+
+def test_frame_conversion_on_the_wire() -> None:
+    ep, peer = make()
+    s = ep.v.plant.s
+    s[:] = [1.0, 2.0, 3.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
+    ep.v.time_us = 20_000
+    ep.poll()
+    out = peer.drain()
+    (att,) = of_type(out, "ATTITUDE")
+    assert (att.roll, att.pitch, att.yaw) == pytest.approx((0.1, -0.2, -0.3))
+    assert (att.rollspeed, att.pitchspeed, att.yawspeed) == pytest.approx((0.7, -0.8, -0.9))
+    (pos,) = of_type(out, "LOCAL_POSITION_NED")
+    assert (pos.x, pos.y, pos.z, pos.vx, pos.vy, pos.vz) == pytest.approx((1.0, -2.0, -3.0, 0.4, -0.5, -0.6))
+    (q,) = of_type(out, "ATTITUDE_QUATERNION")
+    assert (q.q1, q.q2, q.q3, q.q4) == pytest.approx(msgs.euler_to_quat(0.1, -0.2, -0.3))
+    (gpi,) = of_type(out, "GLOBAL_POSITION_INT")
+    assert gpi.relative_alt == 3000 and gpi.hdg == round(math.degrees(-0.3) % 360 * 100)
+    assert att.time_boot_ms == 20
+
+
+finite = st.floats(allow_nan=True, allow_infinity=True, width=32)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(finite, min_size=9, max_size=9), st.integers(0, 255), st.sampled_from([0, 4, 20]))
+def test_hostile_field_values_never_crash_or_poison_state(vals: list[float], mask: int, mode: int) -> None:
+    ep, peer = make()
+    ep.ap.set_mode(mode)
+    ep.v.step()
+    ep.ap.arm(force=True)
+    peer.send(peer.mav.set_attitude_target_encode(0, 1, 1, mask, vals[:4], *vals[4:8]))
+    peer.send(peer.mav.set_actuator_control_target_encode(0, 0, 1, 1, vals[:8]))
+    out = peer.send(peer.mav.command_long_encode(1, 1, 400, 0, *vals[:7]))
+    assert of_type(out, "COMMAND_ACK")
+    out = peer.send(peer.mav.command_long_encode(1, 1, 176, 0, *vals[1:8]))
+    assert of_type(out, "COMMAND_ACK")
+    peer.send(peer.mav.param_set_encode(1, 1, b"ATC_RAT_RLL_P", vals[8], REAL32))
+    assert math.isfinite(ep.params["ATC_RAT_RLL_P"])
+    ep.v.advance(50_000)
+    assert all(math.isfinite(x) for x in ep.v.plant.s)
+
+
+def test_pid_tuning_only_for_masked_axes() -> None:
+    ep, peer = make()
+    ep.poll()
+    assert not of_type(peer.drain(), "PID_TUNING")
+    assert ep.params.set("GCS_PID_MASK", 5).ok  # roll and yaw
+    ep.ap.set_mode(Mode.GUIDED)
+    ep.ap.arm(force=True)
+    ep.ap.offboard_attitude(0, 128, (1.0, 0.0, 0.0, 0.0), (0.2, 0.0, -0.3), 0.7)
+    ep.v.advance(200_000)
+    ep.poll()
+    tun = {m.axis: m for m in of_type(peer.drain(), "PID_TUNING")}
+    assert sorted(tun) == [1, 3]
+    assert tun[1].desired == pytest.approx(math.degrees(0.2), rel=1e-5)
+    assert tun[3].desired == pytest.approx(math.degrees(-0.3), rel=1e-5)
+    assert tun[1].achieved == pytest.approx(math.degrees(ep.v.autopilot.pids[0].actual), rel=1e-5)
+    assert tun[1].P != 0.0

@@ -1,0 +1,91 @@
+"""The vehicle in memory: seeded disturbances, mass schedule, sensor noise, latency, unknown messages."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from sitl.airframe import load_airframe
+from sitl.autopilot import Mode
+from sitl.endpoint import Endpoint
+from sitl.params import ParamStore
+from sitl.scenario import MassSchedule, Scenario, SensorNoise
+from sitl.vehicle import Vehicle
+from sitl.wind import GUST_PRESETS
+
+LEVEL = (1.0, 0.0, 0.0, 0.0)
+
+
+def hover_vehicle(scenario: Scenario) -> Vehicle:
+    v = Vehicle(load_airframe("paper"), ParamStore(), scenario)
+    v.autopilot.set_mode(Mode.GUIDED)
+    v.step()
+    v.autopilot.arm(force=False)
+    return v
+
+
+def fly(v: Vehicle, seconds: float, thrust: float = 0.5) -> None:
+    for _ in range(round(seconds * 100)):
+        v.autopilot.offboard_attitude(v.time_us, 128, LEVEL, (0.0, 0.0, 0.0), thrust)
+        v.advance(10_000)
+
+
+def test_same_seed_same_flight_different_seed_different() -> None:
+    def run(seed: int) -> list[float]:
+        v = hover_vehicle(Scenario(seed=seed, gusts=GUST_PRESETS["authors_code"]))
+        fly(v, 1.0, 0.75)
+        fly(v, 1.0)
+        return list(v.plant.s)
+
+    assert run(4) == run(4)
+    assert run(4) != run(5)
+
+
+def test_mass_schedule_and_altitude_integrator() -> None:
+    v = hover_vehicle(Scenario(mass_schedule=MassSchedule((0.0, 4.0), (1.0, 1.3))))
+    fly(v, 2.0, 0.75)
+    fly(v, 2.0)
+    z = v.plant.s[2]
+    fly(v, 0.5)
+    assert v.mass_kg == pytest.approx(1.3 * 0.65)
+    fly(v, 6.0)
+    assert v.plant.s[2] == pytest.approx(z, abs=0.1)  # the accel integrator found the new hover throttle
+    assert v.autopilot.last.thrust == pytest.approx(0.65, abs=0.03)
+
+
+def test_sensor_noise_statistics_and_isolation() -> None:
+    noise = SensorNoise(attitude_rad=0.01, rate_rad_s=0.05, position_m=0.02)
+    v = Vehicle(load_airframe("paper"), ParamStore(), Scenario(seed=2, sensor_noise=noise))
+    samples = []
+    for _ in range(2000):
+        v.time_us += 1000  # distinct instants on the ground: truth is all zeros
+        samples.append(v.snapshot())
+    a = np.array([s[1:] for s in samples])  # (2000, 12) without time
+    assert a[:, 3].std() == pytest.approx(0.01, rel=0.1)
+    assert a[:, 9].std() == pytest.approx(0.05, rel=0.1)
+    assert a[:, 2].std() == pytest.approx(0.02, rel=0.1)
+    assert np.all(a[:, 6:9] == 0.0)  # velocities are not noised
+    assert v.snapshot() is v.snapshot()  # one draw per instant, so resends repeat it
+
+
+def test_telemetry_latency_in_periods() -> None:
+    v = Vehicle(load_airframe("paper"), ParamStore(), Scenario(telemetry_latency_periods=3))
+    v.autopilot.set_mode(Mode.GUIDED)
+    assert v.autopilot.arm(force=False)[0]
+    truth = {}
+    for _ in range(200):
+        v.autopilot.offboard_attitude(v.time_us, 0, LEVEL, (0.0, 0.0, 0.0), 0.8)
+        v.advance(10_000)
+        truth[v.time_us] = v.plant.s[2]
+    snap = v.snapshot()
+    assert snap.time_us == v.time_us - 30_000
+    assert snap.z == truth[snap.time_us] and snap.z < v.plant.s[2]
+
+
+def test_unknown_message_ids_counted() -> None:
+    ep = Endpoint(Vehicle(load_airframe("paper"), ParamStore()), ["t"])
+    frame = struct.pack("<BBBBBBBHB", 253, 4, 0, 0, 0, 255, 190, 0xBEEF, 0x0A) + b"abcd\x00\x00"
+    ep.receive(0, frame)
+    assert ep.count.rx_unknown == 1 and ep.links[0].out == []
