@@ -11,10 +11,13 @@ __all__ = [
     "A2cpidError",
     "CommandError",
     "ConfigError",
+    "GainsRefusedError",
     "LinkError",
     "ParamError",
     "ParamRefusedError",
     "ProtocolError",
+    "PushFailedError",
+    "RollbackFailedError",
     "StateFileError",
     "TransportError",
 ]
@@ -72,3 +75,21 @@ class ParamRefusedError(ParamError):
         self.name = name
         self.requested = requested
         self.echoed = echoed
+
+
+class GainsRefusedError(A2cpidError, ValueError):
+    """``gains push`` / ``revert`` refused before any change (bounds, non-finite, step, armed, no consent)."""
+
+    exit_code = 7
+
+
+class PushFailedError(A2cpidError, RuntimeError):
+    """A parameter set failed during ``gains push`` / ``revert``; all changed ones restored, verified."""
+
+    exit_code = 8
+
+
+class RollbackFailedError(A2cpidError, RuntimeError):
+    """A parameter set failed and restoring the changed parameters was not confirmed: check the vehicle."""
+
+    exit_code = 9

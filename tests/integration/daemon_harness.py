@@ -159,3 +159,84 @@ def sitl_flight(tmp_path: Path, *extra_args: str) -> Iterator[Flight]:
             flight.daemon.request_stop()
             flight.thread.join(10.0)
         flight.sitl.stop()
+
+
+class LossyProxy:
+    """UDP relay between a SITL output (it sends to ``port``) and a companion listening on ``companion_port``.
+
+    Every datagram from the vehicle is decoded and re-framed without the messages ``drop(msg)`` selects
+    (``dropped`` counts them); the companion's datagrams pass unchanged. Runs in a daemon thread.
+    """
+
+    def __init__(self, companion_port: int, drop: Any, on_uplink: Any = None) -> None:
+        import socket
+
+        self.drop = drop
+        self.on_uplink = on_uplink  # sees every message the companion sends
+        self._uplink_parser = mavlink2.MAVLink(None)
+        self._uplink_parser.robust_parsing = True
+        self.dropped = 0
+        self._vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._vehicle_side.bind(("127.0.0.1", 0))
+        self.port: int = self._vehicle_side.getsockname()[1]
+        self._companion_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._companion_side.bind(("127.0.0.1", 0))
+        self._companion = ("127.0.0.1", companion_port)
+        self._vehicle: Any = None
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _filter(self, data: bytes) -> bytes:
+        msgs = self._parser.parse_buffer(data) or []
+        kept = b""
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            if self.drop(msg):
+                self.dropped += 1
+            else:
+                kept += bytes(msg.get_msgbuf())
+        return kept
+
+    def _run(self) -> None:
+        import select
+
+        socks = [self._vehicle_side, self._companion_side]
+        while not self._stop.is_set():
+            ready, _, _ = select.select(socks, [], [], 0.05)
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                    if sock is self._vehicle_side:
+                        self._vehicle = addr
+                        out = self._filter(data)
+                        if out:
+                            self._companion_side.sendto(out, self._companion)
+                    elif self._vehicle is not None:
+                        if self.on_uplink is not None:
+                            for msg in self._uplink_parser.parse_buffer(data) or []:
+                                self.on_uplink(msg)
+                        self._vehicle_side.sendto(data, self._vehicle)
+                except OSError:
+                    continue  # nobody listening yet on the other side
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self._vehicle_side.close()
+        self._companion_side.close()
+
+
+def read_param(gcs: GroundStation, name: str, timeout_s: float = 5.0) -> float:
+    """A parameter's value read by the ground station (its own link, not the one under test)."""
+    from a2cpid_mav.mavlink.exchange import RetryPolicy
+    from a2cpid_mav.mavlink.params import ParamReader
+
+    assert gcs.conn.target_system is not None and gcs.conn.target_component is not None
+    while gcs.conn.poll(0.0):
+        pass  # PARAM_VALUE echoes of earlier sets are queued here too: an old one would answer the read
+    reader = ParamReader(gcs.conn.target_system, gcs.conn.target_component, name, RetryPolicy(0.3, 5))
+    return float(gcs.conn.run(reader, timeout_s).value)

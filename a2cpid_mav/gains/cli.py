@@ -1,0 +1,205 @@
+"""``a2cpid-mav gains dump | push | revert``: wired into the main parser by :func:`add_gains_commands`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.mavlink.exchange import RetryPolicy
+
+__all__ = ["add_gains_commands"]
+
+_CONNECT_HELP = "vehicle link: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/X,BAUD"
+
+
+def add_gains_commands(subparsers: Any) -> None:
+    """Add ``gains`` with its three actions to the ``a2cpid-mav`` sub-command parsers."""
+    gains = subparsers.add_parser("gains", help="show learned gains; push them to the autopilot; revert")
+    actions = gains.add_subparsers(title="gains commands", metavar="ACTION")
+
+    dump = actions.add_parser("dump", help="per axis static, dynamic, averaged and effective gains, health")
+    dump.add_argument("--state", type=Path, required=True, help="learner state file written by 'run'")
+    _log_args(dump)
+    dump.add_argument("--format", choices=("table", "json", "yaml"), default="table", help="default table")
+    dump.set_defaults(handler=_dump)
+
+    push = actions.add_parser(
+        "push",
+        help="convert with a profile, review, back up, set each param with echo, roll back on failure",
+    )
+    push.add_argument("--connect", metavar="URL", required=True, help=_CONNECT_HELP)
+    push.add_argument(
+        "--profile", required=True, metavar="NAME_OR_FILE", help="ardupilot, px4, or a profile YAML file"
+    )
+    source = push.add_mutually_exclusive_group(required=True)
+    source.add_argument("--state", type=Path, help="learner state file: push its effective gains")
+    source.add_argument(
+        "--from",
+        dest="from_file",
+        type=Path,
+        metavar="FILE",
+        help="gains file ('dump' output or docs/gains.md)",
+    )
+    _log_args(push)
+    push.add_argument(
+        "--max-change",
+        type=float,
+        metavar="PCT",
+        help="largest change per param [%%] (default: the profile's)",
+    )
+    _common(push)
+    push.set_defaults(handler=_push)
+
+    revert = actions.add_parser("revert", help="restore a backup written by push (review, set, verify)")
+    revert.add_argument("--connect", metavar="URL", required=True, help=_CONNECT_HELP)
+    revert.add_argument("--backup", type=Path, required=True, help="backup file written by push")
+    _common(revert)
+    revert.set_defaults(handler=_revert)
+
+
+def _log_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--log", type=Path, help="step log (steps-*.csv): average the increments over --window"
+    )
+    parser.add_argument(
+        "--window",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="averaging window [s of vehicle time], default 10",
+    )
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dry-run", action="store_true", help="read and review only; send nothing")
+    parser.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    parser.add_argument("--allow-armed", action="store_true", help="allow changes while the vehicle is armed")
+    parser.add_argument(
+        "--backup-dir", type=Path, default=Path("."), help="where the backup file goes (default: current dir)"
+    )
+    parser.add_argument(
+        "--heartbeat-wait", type=float, default=10.0, metavar="S", help="wait for the vehicle (default 10 s)"
+    )
+
+
+def _report(args: argparse.Namespace) -> Any:
+    from a2cpid_mav.gains.report import build_report
+    from a2cpid_mav.state_file import load_state
+
+    return build_report(
+        load_state(args.state), source=str(args.state), log_path=args.log, window_s=args.window
+    )
+
+
+def _dump(args: argparse.Namespace) -> int:
+    from a2cpid_mav.gains.report import report_mapping, report_table
+
+    report = _report(args)
+    if args.format == "json":
+        print(json.dumps(report_mapping(report), indent=2))
+    elif args.format == "yaml":
+        print(yaml.safe_dump(report_mapping(report), sort_keys=False), end="")
+    else:
+        print(report_table(report))
+    return 0
+
+
+def _confirm(prompt: str) -> bool:
+    if not sys.stdin.isatty():
+        print("no terminal to confirm on: pass --yes to apply without asking", file=sys.stderr)
+        return False
+    try:
+        answer = input(prompt)
+    except EOFError:
+        return False
+    return answer.strip().lower() in ("y", "yes")
+
+
+def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: float, run: Any) -> int:
+    from a2cpid_mav.gains.backup import default_backup_path
+    from a2cpid_mav.gains.session import PushOptions, VehicleInfo
+    from a2cpid_mav.gains.transaction import ConnectionParamLink
+    from a2cpid_mav.mavlink.codec import Codec
+    from a2cpid_mav.mavlink.connection import Connection
+    from a2cpid_mav.mavlink.messages import COMPANION_COMPONENT_ID
+    from a2cpid_mav.transport import open_transport
+
+    max_change = getattr(args, "max_change", None)
+    if max_change is not None and not max_change > 0:
+        raise ConfigError(f"--max-change: expected a positive percentage, got {max_change!r}")
+    connection = Connection(open_transport(args.connect), Codec(1, COMPANION_COMPONENT_ID))
+    try:
+        hb = connection.wait_heartbeat(args.heartbeat_wait)
+        link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)
+        link.last_heartbeat = hb
+
+        def armed() -> bool:
+            return bool(link.last_heartbeat is not None and link.last_heartbeat.armed)
+
+        vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed)
+        options = PushOptions(
+            dry_run=args.dry_run,
+            yes=args.yes,
+            allow_armed=args.allow_armed,
+            max_change_pct=max_change,
+            backup_path=lambda reason: default_backup_path(args.backup_dir, hb.sysid, reason),
+        )
+        code: int = run(link, vehicle, options)
+        return code
+    finally:
+        connection.close()
+
+
+def _push(args: argparse.Namespace) -> int:
+    from a2cpid_mav.gains.gainsfile import load_gains_file
+    from a2cpid_mav.gains.profile import load_profile
+    from a2cpid_mav.gains.session import execute, plan_push
+
+    profile = load_profile(args.profile)
+    gain_set = load_gains_file(args.from_file) if args.from_file is not None else _report(args).gain_set()
+    policy = RetryPolicy(profile.params.timeout_s, profile.params.retries)
+
+    def run(link: Any, vehicle: Any, options: Any) -> int:
+        plan = plan_push(link, vehicle, gain_set, profile, options, print)
+        return execute(
+            link,
+            vehicle,
+            plan,
+            options,
+            reason="push",
+            profile_name=profile.name,
+            confirm=_confirm,
+            out=print,
+        )
+
+    return _session(args, policy, profile.params.probe_timeout_s, run)
+
+
+def _revert(args: argparse.Namespace) -> int:
+    from a2cpid_mav.gains.backup import read_backup
+    from a2cpid_mav.gains.profile import ParamIO
+    from a2cpid_mav.gains.session import execute, plan_revert
+
+    backup = read_backup(args.backup)
+    io = ParamIO()
+
+    def run(link: Any, vehicle: Any, options: Any) -> int:
+        plan = plan_revert(link, vehicle, backup, options)
+        return execute(
+            link,
+            vehicle,
+            plan,
+            options,
+            reason="revert",
+            profile_name=backup.profile,
+            confirm=_confirm,
+            out=print,
+        )
+
+    return _session(args, RetryPolicy(io.timeout_s, io.retries), io.probe_timeout_s, run)

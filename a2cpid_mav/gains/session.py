@@ -1,0 +1,169 @@
+"""The five steps of ``gains push`` and ``gains revert`` against one vehicle, with I/O passed in.
+
+1. read the current values (PARAM_REQUEST_READ) and show the review (param, old, new, change %);
+2. refuse non-finite values, values outside the profile bounds, steps above the maximum, an armed vehicle
+   (unless allowed); ask for confirmation unless told yes;
+3. write a backup of the old values before the first change and print its path;
+4. set each param, confirmed by its PARAM_VALUE echo (timeout and retries);
+5. on any failure restore every param already touched, verify, and fail with a report.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from a2cpid_mav.errors import ConfigError, GainsRefusedError
+from a2cpid_mav.gains.backup import Backup, BackupParam, utc_now, write_backup
+from a2cpid_mav.gains.conversion import ATTITUDE_AXES, Target, convert
+from a2cpid_mav.gains.plan import CurrentValue, Plan, build_plan, review_table
+from a2cpid_mav.gains.profile import Profile
+from a2cpid_mav.gains.report import GainSet
+from a2cpid_mav.gains.transaction import ParamLink, apply_changes
+
+__all__ = ["PushOptions", "VehicleInfo", "execute", "plan_push", "plan_revert", "resolve_full_scales"]
+
+
+@dataclass(frozen=True)
+class VehicleInfo:
+    sysid: int
+    compid: int
+    autopilot: int
+    url: str
+    armed: Callable[[], bool]  # the latest heartbeat's SAFETY_ARMED bit
+
+
+@dataclass(frozen=True)
+class PushOptions:
+    dry_run: bool = False
+    yes: bool = False
+    allow_armed: bool = False
+    max_change_pct: float | None = None  # None: the profile's
+    backup_path: Callable[[str], Path] = lambda reason: Path(f"gains-backup-{reason}.yaml")
+
+
+def resolve_full_scales(
+    link: ParamLink, profile: Profile, gain_set: GainSet, log: Callable[[str], None]
+) -> dict[str, float]:
+    """Torque full scales [N, N, N m]: the vehicle's param if any, else the profile, else the source."""
+    out: dict[str, float] = {}
+    fs = profile.full_scale
+    units = {"roll": "N", "pitch": "N", "yaw": "N m"}
+    for axis in ATTITUDE_AXES:
+        param = getattr(fs, f"{axis}_param")
+        fallback = getattr(fs, "yaw_nm" if axis == "yaw" else f"{axis}_n")
+        value, where = None, ""
+        if param is not None:
+            pv = link.probe(param)
+            if pv is not None and math.isfinite(pv.value) and pv.value > 0:
+                value, where = pv.value, f"vehicle param {param}"
+        if value is None and fallback is not None:
+            value, where = float(fallback), "the profile"
+        if value is None and axis in gain_set.full_scales:
+            value, where = gain_set.full_scales[axis], f"{gain_set.source} (vehicle section)"
+        if value is None:
+            raise ConfigError(
+                f"{axis} torque full scale unknown: the vehicle has no {param or 'full-scale param'}, the "
+                f"profile's full_scale has no value and {gain_set.source} gives none"
+            )
+        log(f"{axis} full scale {value:.6g} {units[axis]} from {where}")
+        out[axis] = value
+    return out
+
+
+def _read_current(link: ParamLink, names: list[str]) -> dict[str, CurrentValue]:
+    current = {}
+    for name in names:
+        pv = link.read(name)
+        current[name] = CurrentValue(pv.value, pv.type)
+    return current
+
+
+def plan_push(
+    link: ParamLink,
+    vehicle: VehicleInfo,
+    gain_set: GainSet,
+    profile: Profile,
+    options: PushOptions,
+    log: Callable[[str], None],
+) -> Plan:
+    """Steps 1 and 2 (without the confirmation): convert, read the current values, review."""
+    full_scales = resolve_full_scales(link, profile, gain_set, log) if gain_set.mode == "torque" else None
+    result = convert(gain_set.mode, gain_set.gains, profile.mode(gain_set.mode), full_scales)
+    current = _read_current(link, [t.param for t in result.targets])
+    step = profile.max_change_pct if options.max_change_pct is None else options.max_change_pct
+    return build_plan(
+        result.targets,
+        current,
+        max_change_pct=step,
+        armed=vehicle.armed(),
+        allow_armed=options.allow_armed,
+        unmapped=result.unmapped,
+    )
+
+
+def plan_revert(link: ParamLink, vehicle: VehicleInfo, backup: Backup, options: PushOptions) -> Plan:
+    """Review of restoring ``backup``: no profile bounds and no step limit, the values were the vehicle's."""
+    if backup.sysid != vehicle.sysid:
+        raise GainsRefusedError(
+            f"the backup is of system {backup.sysid}, this vehicle is system {vehicle.sysid}: "
+            "refusing to revert"
+        )
+    targets = [Target("", "", p.name, "backup", p.value, -math.inf, math.inf) for p in backup.params]
+    current = _read_current(link, [p.name for p in backup.params])
+    types = {p.name: p.type for p in backup.params}
+    # Restore with the type the backup recorded, the one the vehicle reported then.
+    current = {n: CurrentValue(v.value, types[n]) for n, v in current.items()}
+    return build_plan(
+        targets, current, max_change_pct=None, armed=vehicle.armed(), allow_armed=options.allow_armed
+    )
+
+
+def execute(
+    link: ParamLink,
+    vehicle: VehicleInfo,
+    plan: Plan,
+    options: PushOptions,
+    *,
+    reason: str,
+    profile_name: str,
+    confirm: Callable[[str], bool],
+    out: Callable[[str], None],
+) -> int:
+    """Review, refuse or confirm, back up, apply with rollback. Returns 0 or raises the typed error."""
+    out(review_table(plan))
+    if plan.refused:
+        raise GainsRefusedError(f"{reason} refused, nothing changed: " + "; ".join(plan.refusals))
+    changes = plan.to_apply
+    if not changes:
+        out("nothing to change: the vehicle already has these values")
+        return 0
+    if options.dry_run:
+        out(f"dry run: {len(changes)} param(s) would change; nothing was sent")
+        return 0
+    if not options.yes and not confirm(f"apply {len(changes)} change(s) to system {vehicle.sysid}? [y/N] "):
+        raise GainsRefusedError(f"{reason} not confirmed, nothing changed")
+    path = options.backup_path(reason)
+    backup = Backup(
+        params=tuple(BackupParam(c.param, c.old, c.param_type) for c in changes),
+        sysid=vehicle.sysid,
+        compid=vehicle.compid,
+        autopilot=vehicle.autopilot,
+        url=vehicle.url,
+        profile=profile_name,
+        reason=reason,
+        created_utc=utc_now(),
+    )
+    write_backup(path, backup)
+    out(f"backup of the old values: {path}")
+
+    def guard() -> str | None:
+        if vehicle.armed() and not options.allow_armed:
+            return "the vehicle was armed meanwhile"
+        return None
+
+    report = apply_changes(link, changes, guard=guard, log=out, backup_path=str(path))
+    out(f"{reason}: {len(report.applied)} param(s) set, each confirmed by its echo; backup {path}")
+    return 0

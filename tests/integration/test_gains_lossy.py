@@ -1,0 +1,161 @@
+"""gains push over a lossy link (a relay that drops PARAM_VALUE messages), refusals, dry run, rollback.
+
+The SITL sends to a :class:`LossyProxy`, which relays to the companion (the CLI under test); a ground
+station on a second SITL output, which loses nothing, reads back what the vehicle really holds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from a2cpid_mav.cli import main
+from a2cpid_mav.gains.profile import PROFILE_DIR
+from a2cpid_mav.sitl_process import free_udp_port, start_sitl
+
+from .daemon_harness import GroundStation, LossyProxy, read_param
+
+pytestmark = pytest.mark.slow
+
+NAMES = ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P", "ATC_ANG_YAW_P")
+GAINS = (
+    "mode: rates\nroll: {kp: 5.0, ki: 0, kd: 0}\npitch: {kp: 4.0, ki: 0, kd: 0}\n"
+    "yaw: {kp: 3.0, ki: 0, kd: 0}\n"
+)
+
+
+@contextmanager
+def lossy_vehicle(
+    tmp_path: Path, drop: Any, on_uplink: Any = None
+) -> Iterator[tuple[str, LossyProxy, GroundStation]]:
+    companion_port, gcs_port = free_udp_port(), free_udp_port()
+    proxy = LossyProxy(companion_port, drop, on_uplink)
+    sitl = start_sitl(
+        port=proxy.port,
+        params_path=tmp_path / "eeprom.params",
+        extra_args=["--out", f"udpin:127.0.0.1:{gcs_port}", "--lockstep"],
+        stderr_path=tmp_path / "sitl.err",
+    )
+    gcs = GroundStation(gcs_port)
+    try:
+        gcs.hello()
+        yield f"udpin:127.0.0.1:{companion_port}", proxy, gcs
+    finally:
+        gcs.close()
+        sitl.stop()
+        proxy.close()
+
+
+def _profile(tmp_path: Path, **changes: Any) -> Path:
+    """The ArduPilot profile with short timeouts (and any other change), so lost answers cost little time."""
+    data = yaml.safe_load((PROFILE_DIR / "ardupilot.yaml").read_text())
+    data["params"] = {"timeout_s": 0.2, "retries": 3, "probe_timeout_s": 0.2}
+    for dotted, value in changes.items():
+        node = data
+        *parents, leaf = dotted.split("__")
+        for p in parents:
+            node = node[p]
+        node[leaf] = value
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _push(url: str, tmp_path: Path, profile: Path, *extra: str, gains: str = GAINS) -> int:
+    (tmp_path / "gains.yaml").write_text(gains)
+    argv = [
+        "gains",
+        "push",
+        "--connect",
+        url,
+        "--profile",
+        str(profile),
+        "--from",
+        str(tmp_path / "gains.yaml"),
+    ]
+    return main([*argv, "--backup-dir", str(tmp_path / "backups"), "--yes", *extra])
+
+
+def _values(gcs: GroundStation) -> list[float]:
+    return [read_param(gcs, name) for name in NAMES]
+
+
+def test_dropped_echoes_are_retried_and_the_push_succeeds(tmp_path: Path) -> None:
+    count = [0]
+
+    def every_other_param_value(msg: Any) -> bool:
+        if msg.get_type() != "PARAM_VALUE":
+            return False
+        count[0] += 1
+        return count[0] % 2 == 1
+
+    with lossy_vehicle(tmp_path, every_other_param_value) as (url, proxy, gcs):
+        assert _push(url, tmp_path, _profile(tmp_path)) == 0
+        assert proxy.dropped >= 3
+        assert _values(gcs) == pytest.approx([5.0, 4.0, 3.0])
+
+
+def test_all_echoes_lost_everything_changed_is_restored_and_the_exit_code_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    setting = [False]
+
+    def after_first_set(msg: Any) -> bool:
+        return setting[0] and msg.get_type() == "PARAM_VALUE"
+
+    def watch(msg: Any) -> None:
+        if msg.get_type() == "PARAM_SET":
+            setting[0] = True
+
+    with lossy_vehicle(tmp_path, after_first_set, watch) as (url, proxy, gcs):
+        original = _values(gcs)
+        code = _push(url, tmp_path, _profile(tmp_path))
+        err = capsys.readouterr().err
+        # The restore was sent but, with every answer lost, cannot be confirmed: exit 9, not 0 or 8.
+        assert code == 9, err
+        assert "NOT confirmed restored" in err and "gains revert" in err
+        assert proxy.dropped > 0
+        assert _values(gcs) == original  # the vehicle really holds the old values again
+
+
+def test_vehicle_refusal_mid_push_rolls_back_verified(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The profile allows more than the vehicle accepts (SITL ATC_ANG_*_P range 0.5..40): pitch is refused.
+    profile = _profile(tmp_path, rates__pitch__angle_p__max=100.0)
+    gains = "mode: rates\nroll: {kp: 5.0, ki: 0, kd: 0}\npitch: {kp: 60.0, ki: 0, kd: 0}\n"
+    with lossy_vehicle(tmp_path, lambda msg: False) as (url, _proxy, gcs):
+        original = _values(gcs)
+        assert _push(url, tmp_path, profile, "--max-change", "5000", gains=gains) == 8
+        err = capsys.readouterr().err
+        assert "ATC_ANG_PIT_P" in err and "refused" in err
+        assert "restored and verified: ATC_ANG_PIT_P, ATC_ANG_RLL_P" in err
+        assert _values(gcs) == original
+
+
+def test_dry_run_bounds_nan_and_max_step_change_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with lossy_vehicle(tmp_path, lambda msg: False) as (url, _proxy, gcs):
+        original = _values(gcs)
+        profile = _profile(tmp_path)
+        assert _push(url, tmp_path, profile, "--dry-run") == 0
+        assert "dry run" in capsys.readouterr().out
+        cases = [
+            ("mode: rates\nroll: {kp: 9.0, ki: 0, kd: 0}\n", "maximum step 50"),
+            ("mode: rates\nroll: {kp: 0.1, ki: 0, kd: 0}\n", "outside the profile bounds"),
+            ("mode: torque\nroll: {kp: 0.5, ki: 0, kd: 0.0}\n", "non-finite"),
+        ]
+        for gains, reason in cases:
+            assert (
+                _push(url, tmp_path, profile, "--max-change", "60" if "0.1" in gains else "50", gains=gains)
+                == 7
+            )
+            assert reason in capsys.readouterr().err
+        assert _values(gcs) == original
+        assert not (tmp_path / "backups").exists() or not list((tmp_path / "backups").iterdir())

@@ -1,0 +1,148 @@
+"""Push steps against an in-memory vehicle: order, backup before the first set, rollback, refusals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.errors import GainsRefusedError, PushFailedError, RollbackFailedError
+from a2cpid_mav.gains.backup import read_backup
+from a2cpid_mav.gains.conversion import Gains
+from a2cpid_mav.gains.plan import ParamChange
+from a2cpid_mav.gains.profile import load_profile
+from a2cpid_mav.gains.report import GainSet
+from a2cpid_mav.gains.session import PushOptions, VehicleInfo, execute, plan_push
+from a2cpid_mav.gains.transaction import apply_changes
+
+from .fakes import FakeLink
+
+ORIGINAL = {
+    "ATC_ANG_RLL_P": 4.5, "ATC_ANG_PIT_P": 4.5, "ATC_ANG_YAW_P": 4.5,
+    "ATC_RAT_RLL_P": 0.135, "ATC_RAT_PIT_P": 0.135, "ATC_RAT_YAW_P": 0.18,
+    "ATC_RAT_RLL_I": 0.135, "ATC_RAT_PIT_I": 0.135, "ATC_RAT_YAW_I": 0.018,
+    "SIM_ACT_RLL_N": 3.0, "SIM_ACT_PIT_N": 3.0, "SIM_ACT_YAW_NM": 0.15,
+}  # fmt: skip
+RATES = GainSet("rates", {"roll": Gains(5.0, 0.0, 0.05), "pitch": Gains(4.0, 0.0, 0.05)}, {}, "test")
+
+
+def _changes(*names: str) -> list[ParamChange]:
+    return [ParamChange(n, 4.5, 5.0, 9, "test") for n in names]
+
+
+def _vehicle(armed: list[bool] | None = None) -> VehicleInfo:
+    state = armed if armed is not None else [False]
+    return VehicleInfo(1, 1, 3, "mem:", lambda: state[0])
+
+
+def _run(link: FakeLink, tmp_path: Path, gain_set: GainSet = RATES, **kw: object) -> int:
+    options = PushOptions(backup_path=lambda reason: tmp_path / f"{reason}.yaml", **kw)  # type: ignore[arg-type]
+    vehicle = _vehicle()
+    plan = plan_push(link, vehicle, gain_set, load_profile("ardupilot"), options, lambda _: None)
+    return execute(
+        link,
+        vehicle,
+        plan,
+        options,
+        reason="push",
+        profile_name="ardupilot",
+        confirm=lambda _: True,
+        out=print,
+    )
+
+
+def test_push_sets_and_backs_up_first(tmp_path: Path) -> None:
+    link = FakeLink(dict(ORIGINAL))
+    link.on_set = lambda name, value: None if (tmp_path / "push.yaml").exists() else pytest.fail("no backup")
+    assert _run(link, tmp_path, yes=True) == 0
+    assert link.values["ATC_ANG_RLL_P"] == 5.0 and link.values["ATC_ANG_PIT_P"] == 4.0
+    backup = read_backup(tmp_path / "push.yaml")
+    assert {p.name: p.value for p in backup.params} == {"ATC_ANG_RLL_P": 4.5, "ATC_ANG_PIT_P": 4.5}
+
+
+def test_torque_push_reads_the_full_scale_from_the_vehicle(tmp_path: Path) -> None:
+    link = FakeLink(dict(ORIGINAL))
+    gains = GainSet("torque", {"roll": Gains(0.27, 0.06, 0.06)}, {"roll": 99.0}, "test")
+    assert _run(link, tmp_path, gains, yes=True, max_change_pct=100.0) == 0
+    assert link.values["ATC_RAT_RLL_P"] == pytest.approx(0.02)  # 0.06 / 3.0, not / 99
+    assert link.values["ATC_ANG_RLL_P"] == pytest.approx(4.5)
+    assert link.values["ATC_RAT_RLL_I"] == pytest.approx(0.06 / (4.5 * 3.0))
+
+
+def test_dry_run_and_refusals_send_nothing(tmp_path: Path) -> None:
+    link = FakeLink(dict(ORIGINAL))
+    assert _run(link, tmp_path, dry_run=True) == 0
+    big = GainSet("rates", {"roll": Gains(9.0, 0.0, 0.0)}, {}, "test")
+    with pytest.raises(GainsRefusedError, match="maximum step"):
+        _run(link, tmp_path, big, yes=True)
+    nan = GainSet("rates", {"roll": Gains(float("nan"), 0.0, 0.0)}, {}, "test")
+    with pytest.raises(GainsRefusedError, match="non-finite"):
+        _run(link, tmp_path, nan, yes=True)
+    assert link.sets == [] and link.values == ORIGINAL and not (tmp_path / "push.yaml").exists()
+
+
+def test_no_confirmation_refuses(tmp_path: Path) -> None:
+    link = FakeLink(dict(ORIGINAL))
+    options = PushOptions(backup_path=lambda reason: tmp_path / "b.yaml")
+    plan = plan_push(link, _vehicle(), RATES, load_profile("ardupilot"), options, print)
+    with pytest.raises(GainsRefusedError, match="not confirmed"):
+        execute(
+            link,
+            _vehicle(),
+            plan,
+            options,
+            reason="push",
+            profile_name="x",
+            confirm=lambda _: False,
+            out=print,
+        )
+    assert link.sets == []
+
+
+def test_failure_restores_everything_touched_including_the_unconfirmed_one() -> None:
+    link = FakeLink({"A": 4.5, "B": 4.5, "C": 4.5}, fail_sets={"B"})
+    with pytest.raises(PushFailedError) as err:
+        apply_changes(link, _changes("A", "B", "C"))
+    assert link.values == {"A": 4.5, "B": 4.5, "C": 4.5}
+    assert "C" not in [name for name, _ in link.sets]
+    assert "restored and verified: B, A" in str(err.value)
+
+
+def test_refusal_by_the_vehicle_rolls_back() -> None:
+    link = FakeLink({"A": 4.5, "B": 4.5}, refuse={"B"})
+    with pytest.raises(PushFailedError, match="refused"):
+        apply_changes(link, _changes("A", "B"))
+    assert link.values == {"A": 4.5, "B": 4.5}
+
+
+def test_rollback_that_cannot_be_confirmed_is_reported() -> None:
+    link = FakeLink({"A": 4.5, "B": 4.5}, dead_after=1)
+    with pytest.raises(RollbackFailedError, match="NOT confirmed restored"):
+        apply_changes(link, _changes("A", "B"), backup_path="b.yaml")
+
+
+def test_arming_during_the_push_aborts_and_restores() -> None:
+    link = FakeLink({"A": 4.5, "B": 4.5})
+    armed = [False]
+    link.on_set = lambda name, value: armed.__setitem__(0, True)
+    with pytest.raises(PushFailedError, match="armed"):
+        apply_changes(link, _changes("A", "B"), guard=lambda: "armed" if armed[0] else None)
+    assert link.values == {"A": 4.5, "B": 4.5}
+
+
+def test_confirmation_needs_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from a2cpid_mav.gains import cli
+
+    monkeypatch.setattr("sys.stdin", io.StringIO("y\n"))  # not a tty: refuse even if 'y' is piped
+    assert cli._confirm("apply? ") is False
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr("sys.stdin", Tty("y\n"))
+    assert cli._confirm("apply? ") is True
+    monkeypatch.setattr("sys.stdin", Tty("\n"))
+    assert cli._confirm("apply? ") is False
