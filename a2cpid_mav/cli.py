@@ -11,6 +11,7 @@ from pathlib import Path
 from a2cpid_mav import __version__
 from a2cpid_mav.config import default_yaml, field_docs, load_config
 from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.gains.cli import add_gains_commands
 
 __all__ = ["main"]
 
@@ -91,6 +92,55 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no status line")
     run.set_defaults(handler=_run)
 
+    experiment = commands.add_parser("experiment", help="closed-loop experiments against the bundled SITL")
+    experiment_commands = experiment.add_subparsers(title="experiment commands", metavar="ACTION")
+    exp_run = experiment_commands.add_parser(
+        "run",
+        help="fly scenarios with controllers and seeds; write results.md, results.json and figures",
+        description=(
+            "Each run starts the SITL in lock-step with the scenario and flies the daemon against it over "
+            "MAVLink on UDP. Scenarios are names in configs/scenarios (square, helix, mass, gusts) or files."
+        ),
+    )
+    exp_run.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_FILE")
+    exp_run.add_argument(
+        "--controller",
+        default="a2cpid,pid",
+        help="comma-separated: a2cpid, pid, tuned-pid (default a2cpid,pid)",
+    )
+    exp_run.add_argument(
+        "--seeds", type=_positive_int, default=1, help="seeds per scenario (scenario seed + 0..N-1)"
+    )
+    exp_run.add_argument("--jobs", type=_positive_int, default=1, help="runs at once, each its own process")
+    exp_run.add_argument(
+        "--out", type=Path, default=Path("results"), help="output directory (default results/)"
+    )
+    exp_run.add_argument("--duration", type=float, metavar="S", help="override every scenario's duration")
+    exp_run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    exp_run.add_argument("--json", action="store_true", help="print the results list as JSON on stdout")
+    exp_run.set_defaults(handler=_experiment_run)
+
+    tune = experiment_commands.add_parser(
+        "tune",
+        help="optimise the tuned-pid baseline's fixed gains offline (scipy) through the real closed loop",
+    )
+    tune.add_argument(
+        "--scenario", default="square", help="scenario flown, without disturbance (default square)"
+    )
+    tune.add_argument("--duration", type=float, default=40.0, help="seconds per evaluation (default 40)")
+    tune.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    tune.add_argument("--evaluations", type=_positive_int, default=40, help="closed-loop runs (default 40)")
+    tune.add_argument("--out", type=Path, help="overlay file (default configs/tuned_pid.yaml)")
+    tune.set_defaults(handler=_experiment_tune)
+
+    demo = commands.add_parser(
+        "demo",
+        help="the main job: the bundled SITL flies the gusts scenario with A2CPID and PID; table and figures",
+    )
+    demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
+    demo.add_argument("--seeds", type=_positive_int, default=1, help="seeds (default 1)")
+    demo.set_defaults(handler=_demo)
+
     bench = commands.add_parser("bench", help="benchmarks that print figures")
     bench_commands = bench.add_subparsers(title="benchmarks", metavar="BENCH")
     learner = bench_commands.add_parser(
@@ -112,6 +162,7 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--no-learn", action="store_true", help="fly with learning off")
     loop.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     loop.set_defaults(handler=_bench_loop)
+    add_gains_commands(commands)
     return parser
 
 
@@ -179,6 +230,50 @@ def _run(args: argparse.Namespace) -> int:
     print(
         f"a2cpid-mav: {summary.reason.value if summary.reason else 'stopped'}; {summary.steps} control steps"
     )
+    return 0
+
+
+def _experiment_run(args: argparse.Namespace) -> int:
+    from a2cpid_mav.experiments.session import run_experiment
+
+    controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
+    results = run_experiment(
+        args.scenarios,
+        controllers,
+        seeds=args.seeds,
+        jobs=args.jobs,
+        out_dir=args.out,
+        duration_s=args.duration,
+        figures=not args.no_figures,
+        log=sys.stderr,
+    )
+    if args.json:
+        print(json.dumps(results))
+    return 0
+
+
+def _experiment_tune(args: argparse.Namespace) -> int:
+    from a2cpid_mav.experiments.runner import TUNED_PID_FILE
+    from a2cpid_mav.experiments.tuning import tune_pid
+
+    out = args.out or TUNED_PID_FILE
+    summary = tune_pid(
+        out,
+        scenario=args.scenario,
+        duration_s=args.duration,
+        seed=args.seed,
+        max_evaluations=args.evaluations,
+        log=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from a2cpid_mav.experiments.session import run_experiment
+
+    run_experiment(["gusts"], ["a2cpid", "pid"], seeds=args.seeds, jobs=2, out_dir=args.out, log=sys.stdout)
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
@@ -75,6 +76,9 @@ def run_parser() -> argparse.ArgumentParser:
         "--bind-all", action="store_true", help="bind udpout sockets to 0.0.0.0 (default loopback)"
     )
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
+    p.add_argument(
+        "--seed", type=int, metavar="N", help="seed of every random stream (overrides the scenario's)"
+    )
     return p
 
 
@@ -96,6 +100,10 @@ def bench_parser() -> argparse.ArgumentParser:
 
 def build_sitl(args: argparse.Namespace) -> Sitl:
     scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    if args.seed is not None:
+        if args.seed < 0:
+            raise SitlError(f"--seed {args.seed}: must be a non-negative integer")
+        scenario = dataclasses.replace(scenario, seed=args.seed)
     airframe = load_airframe(args.airframe or scenario.airframe)
     if args.physics_hz <= 0 or 1_000_000 % args.physics_hz:
         raise SitlError(f"--physics-hz {args.physics_hz}: must divide 1000000")

@@ -39,6 +39,8 @@ STREAM_GROUPS: dict[int, str] = {
     mavlink.MAVLINK_MSG_ID_PID_TUNING: "SR_EXT_HZ",  # only for the axes in GCS_PID_MASK
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SR_STAT_HZ",
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "SR_STAT_HZ",
+    mavlink.MAVLINK_MSG_ID_DEBUG_VECT: "SR_SIM_HZ",  # SIM_GUST: the gust on phi'', theta'', psi''
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: "SR_SIM_HZ",  # SIM_MASS: the current mass [kg]
 }
 _ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
 _DENIED: int = mavlink.MAV_RESULT_DENIED
@@ -159,6 +161,12 @@ class Endpoint:
             return M.autopilot_version(mav)
         if msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             return M.home_position(mav, v.time_us)
+        if msgid == mavlink.MAVLINK_MSG_ID_DEBUG_VECT:
+            # Simulation truth in the paper's frame [rad/s^2]: what the gusts add to phi'', theta'', psi''.
+            g = v.gust
+            return mav.debug_vect_encode(b"SIM_GUST", v.time_us, g[0], g[1], g[2])
+        if msgid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
+            return mav.named_value_float_encode((v.time_us // 1000) & 0xFFFFFFFF, b"SIM_MASS", v.mass_kg)
         return None
 
     def poll(self) -> None:

@@ -16,7 +16,7 @@ from .yamlcheck import Section, load_mapping
 
 __all__ = ["MassSchedule", "Scenario", "SensorNoise", "load_scenario", "paper_mass_schedule"]
 
-_COMPANION_SECTIONS = ("name", "description", "reference", "controller")
+_COMPANION_SECTIONS = ("name", "description", "reference", "controller", "metrics_from_s")
 
 
 @dataclass(frozen=True)

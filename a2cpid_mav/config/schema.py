@@ -262,3 +262,14 @@ def _yaml_scalar(value: Any) -> str:
     if isinstance(value, int):
         return str(value)
     return json.dumps(value)
+
+
+def deep_merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``overrides`` laid over it, mapping by mapping (plain data, e.g. from YAML)."""
+    out = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out

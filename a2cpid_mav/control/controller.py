@@ -49,7 +49,7 @@ class _Pending(NamedTuple):
 
     trace: TunerTrace
     errors: FloatArray
-    unsaturated: BoolArray
+    gain_slope: FloatArray
     identifier_input: FloatArray
     command: FloatArray
     reference: FloatArray
@@ -149,14 +149,14 @@ class A2CPIDController:
         else:
             dynamic = np.zeros_like(self.static_gains)
             trace = TunerTrace([], dynamic)
-        command, unsaturated = self.pid.output(errors, dynamic)
+        command, _, gain_slope = self.pid.output(errors, dynamic)
         if not all_valid:
             command = np.where(valid, command, last_command)
 
         self._pending = _Pending(
             trace=trace,
             errors=stacked,
-            unsaturated=unsaturated,
+            gain_slope=gain_slope,
             identifier_input=self.learner.identifier_input(command, measured, previous_state),
             command=command,
             reference=safe_reference,
@@ -177,7 +177,7 @@ class A2CPIDController:
         transition = Transition(
             trace=pending.trace,
             errors=pending.errors,
-            unsaturated=pending.unsaturated,
+            gain_slope=pending.gain_slope,
             identifier_input=pending.identifier_input,
             next_identifier_input=next_input,
             measured=measured,

@@ -20,8 +20,10 @@ s(k) arrives:
 Following the paper's gradient (its eqs. for g_st and g_si), delta is the critic's feedback in L_a and
 R and v(k+1) are targets in L_c (held constant), and the tuner's weights receive the gradient only
 through u: dL/dtheta_st = dL/du (e_p dKp/dtheta + e_i dKi/dtheta + e_d dKd/dtheta), with dL/du
-collected from s_m, sigma and v, the errors being constants. The r_track term is the authors' code's
-tracking term (their roll reward); with r_track = 0 the reward is the paper's text. ds_m - ds is the
+collected from s_m, sigma and v, the errors being constants (zero where the command saturates).
+Effective gains K_s + K_d are cut at zero, with the slope passed straight through the cut (see
+:class:`~a2cpid_mav.control.pid.PidOutput`). The r_track term is the authors' code's tracking term
+(their roll reward); with r_track = 0 the reward is the paper's text. ds_m - ds is the
 change of (s_m - s) over one control period. One standard Adam (with bias correction) per axis.
 
 The actor and the critic are two separate networks of the same shape; they are stored side by side
@@ -124,7 +126,7 @@ class TunerTrace(NamedTuple):
 class Transition(NamedTuple):
     """One completed transition k -> k+1 of every axis.
 
-    trace, errors (axes, 3) and unsaturated (axes,) are those of the step that produced u(k);
+    trace, errors (axes, 3) and gain_slope (axes, 3) = du/dK_d are those of the step that produced u(k);
     identifier_input is z(k) = [u(k), s(k-1), s(k-2)] scaled, next_identifier_input
     [u(k), s(k), s(k-1)] scaled; measured is s(k) and reference s_ref of step k (physical units);
     previous_estimate_error is (s_m - s) of the previous transition, scaled (for the r2 term).
@@ -132,7 +134,7 @@ class Transition(NamedTuple):
 
     trace: TunerTrace
     errors: FloatArray
-    unsaturated: BoolArray
+    gain_slope: FloatArray
     identifier_input: FloatArray
     next_identifier_input: FloatArray
     measured: FloatArray
@@ -303,9 +305,9 @@ class A2CPIDLearner:
         d_z = self._identifier.backward([a[0] for a in acts], d_out)
         assert d_z is not None
 
-        # Through u only: u = (K_s + K_d) . e, scaled by command_scale, zero slope when saturated.
-        d_command = d_z[:, 0, 0] * tr.unsaturated / st.command_scale
-        d_tuner_out = (d_command[:, None] * tr.errors) * st.dynamic_domain * (1.0 - tr.trace.squashed**2)
+        # Through u only: du/dK_d is the error of each term (zero where the command saturates).
+        d_command = d_z[:, 0, 0] / st.command_scale
+        d_tuner_out = (d_command[:, None] * tr.gain_slope) * st.dynamic_domain * (1.0 - tr.trace.squashed**2)
         self._tuner.backward(tr.trace.activations, d_tuner_out[:, None, :], input_grad=False)
         self._grads *= self._param_mask
 

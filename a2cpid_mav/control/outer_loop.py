@@ -56,5 +56,5 @@ class PositionLoop:
             measured_rate=np.array(heading_frame(v_xy_m_s)),
             reference_rate=np.array(heading_frame(target_v_xy_m_s)),
         )
-        command, _ = self.pid.output(errors, self._no_dynamic_gains)
+        command = self.pid.output(errors, self._no_dynamic_gains).command
         return (-float(command[1]), float(command[0]))

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["IncrementalPID", "PidErrors", "PidLimits"]
+__all__ = ["IncrementalPID", "PidErrors", "PidLimits", "PidOutput"]
 
 FloatArray = NDArray[np.float64]
 
@@ -48,6 +48,20 @@ class PidErrors(NamedTuple):
     @property
     def derivative(self) -> FloatArray:
         return self.stacked[:, 2]
+
+
+class PidOutput(NamedTuple):
+    """One period's command and what its gradient with respect to the dynamic gains needs.
+
+    command (axes,); unsaturated (axes,) bool; gain_slope (axes, 3): the slope du/dK_d the learner
+    uses, the error of each term while the command is not saturated, else 0. Where an effective gain
+    is cut at zero the slope is passed straight through (as if it were not cut): the true slope there
+    is 0, which would leave an increment that starts below zero stuck there for good.
+    """
+
+    command: FloatArray
+    unsaturated: NDArray[np.bool_]
+    gain_slope: FloatArray
 
 
 class IncrementalPID:
@@ -112,17 +126,20 @@ class IncrementalPID:
         stacked[:, 2] = derivative
         return PidErrors(stacked)
 
-    def output(self, errors: PidErrors, dynamic_gains: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """Command u = (K_s + K_d) . [e_p, e_i, e_d], saturated; also the unsaturated mask (axes,) bool.
+    def output(self, errors: PidErrors, dynamic_gains: FloatArray) -> PidOutput:
+        """Command u = max(K_s + K_d, 0) . [e_p, e_i, e_d], saturated to ±output_limit.
 
-        Anti-windup: when the command saturates and the error would drive it further into the limit,
-        this period's integration is undone, so the integral does not grow against the limit.
+        Effective gains never go negative (a negative P, I or D term is never a PID): a dynamic
+        increment larger than its static gain is cut at zero. Anti-windup: when the command saturates
+        and the error would drive it further into the limit, this period's integration is undone.
         """
-        raw = ((self.static_gains + dynamic_gains) * errors.stacked).sum(axis=1)
+        total = self.static_gains + dynamic_gains
+        gains = np.maximum(total, 0.0)
+        raw = (gains * errors.stacked).sum(axis=1)
         limit = self.limits.output_limit
         command = np.minimum(np.maximum(raw, -limit), limit)
         unsaturated: NDArray[np.bool_] = np.equal(raw, command)
         if not unsaturated.all():
             winding = ~unsaturated & (np.sign(errors.proportional) == np.sign(raw))
             self._integral = np.where(winding, self._integral_before, self._integral)
-        return command, unsaturated
+        return PidOutput(command, unsaturated, errors.stacked * unsaturated[:, None])

@@ -68,6 +68,7 @@ class DaemonEvent(NamedTuple):
 class DaemonExit(enum.Enum):
     DURATION = "duration reached"
     STOPPED = "stop requested"
+    HANDED_BACK = "control handed back"
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,8 @@ class RunOptions:
     duration_s: float | None = None  # on the vehicle's clock, from the first telemetry
     learn: bool = True
     log_dir: Path | None = None
+    extra_streams: tuple[int, ...] = ()  # more message ids to request at the control rate (for the .tlog)
+    stop_on_handback: bool = False  # end the run when control is handed back (experiments: the run failed)
 
 
 @dataclass
@@ -218,7 +221,7 @@ class Daemon:
     def _set_up_vehicle(self) -> None:
         cfg = self.config
         observer = self._on_message
-        vehicle_setup.request_streams(self.conn, cfg.control.rate_hz, observer)
+        vehicle_setup.request_streams(self.conn, cfg.control.rate_hz, observer, self.options.extra_streams)
         if cfg.vehicle.read_full_scales and cfg.control.mode == "torque":
             scales, from_vehicle = vehicle_setup.read_full_scales(self.conn, self.actuation.scales, observer)
             self.actuation.scales = scales
@@ -318,7 +321,9 @@ class Daemon:
                 self._event(f"a2cpid: link back ({detail}); re-requesting streams")
                 self.phase = Phase.WAITING
                 try:
-                    vehicle_setup.request_streams(self.conn, self.config.control.rate_hz, self._on_message)
+                    vehicle_setup.request_streams(
+                        self.conn, self.config.control.rate_hz, self._on_message, self.options.extra_streams
+                    )
                 except A2cpidError as err:
                     self._event(f"a2cpid: stream request failed: {err}", "warning")
                 self._update_phase()
@@ -336,6 +341,8 @@ class Daemon:
 
     def _hand_back(self, reason: str, *, switch_mode: bool) -> None:
         self.phase = Phase.HANDED_BACK
+        if self.options.stop_on_handback and self._stop is None:
+            self._stop = DaemonExit.HANDED_BACK
         self._left_mode_since_handback = False
         self._event(f"a2cpid: handing back: {reason}", "warning")
         mode = self.config.flight.handback_mode

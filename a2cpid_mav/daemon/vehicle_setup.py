@@ -50,10 +50,12 @@ def _command(conn: Connection, command: int, params: list[float], observer: Obse
     conn.run(txn, timeout_s=10.0, observer=observer)
 
 
-def request_streams(conn: Connection, rate_hz: float, observer: Observer) -> None:
-    """Ask for ATTITUDE and LOCAL_POSITION_NED at the control rate (SET_MESSAGE_INTERVAL, 511)."""
+def request_streams(
+    conn: Connection, rate_hz: float, observer: Observer, extra: tuple[int, ...] = ()
+) -> None:
+    """Ask for ATTITUDE, LOCAL_POSITION_NED and ``extra`` message ids at the control rate (511)."""
     interval_us = 1e6 / rate_hz
-    for msg_id in _STREAMED:
+    for msg_id in (*_STREAMED, *extra):
         _command(conn, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), interval_us], observer)
 
 

@@ -61,6 +61,8 @@ def oracle_loss_and_grad(
     tuner = _layers(learner.tuner_spec, params)
     actor_net, critic_net = _actor_and_critic(learner.identifier_spec, params, st.identifier_hidden)
     gains = t(static_gains) + t(st.dynamic_domain) * torch.tanh(_mlp(tuner, tuner_in[:, 0, :]))
+    # Effective gains are never negative; the slope passes straight through the cut.
+    gains = gains + (torch.clamp(gains, min=0.0) - gains).detach()
     errors = t(transition.errors)  # constants: not differentiated
     u_raw = (gains * errors).sum(dim=1)
     limit = t(output_limit)

@@ -91,7 +91,7 @@ def test_saturated_command_blocks_the_tuner_gradient() -> None:
     transition, params = captured[-1]
     learner = controller.learner
     learner.params[...] = params
-    assert not transition.unsaturated.any()
+    assert np.all(transition.gain_slope == 0.0)
     _, grads = learner.gradients(transition, np.zeros(4))
     assert np.all(grads[:, learner.tuner_spec.span] == 0.0)
     limits = np.full(4, 1e-6)

@@ -23,8 +23,7 @@ def _step(
     pid: IncrementalPID, ref: float, meas: float, dt_s: float = 0.1, rate: float | None = None
 ) -> float:
     errors = pid.errors(np.array([ref]), np.array([meas]), dt_s, None if rate is None else np.array([rate]))
-    command, _ = pid.output(errors, np.zeros((1, 3)))
-    return float(command[0])
+    return float(pid.output(errors, np.zeros((1, 3))).command[0])
 
 
 def test_proportional() -> None:
@@ -57,19 +56,29 @@ def test_derivative_from_difference_unfiltered_and_filtered() -> None:
 def test_saturation_and_conditional_integration() -> None:
     pid = _pid([10.0, 1.0, 0.0], u_limit=2.0, i_limit=100.0)
     errors = pid.errors(np.array([1.0]), np.array([0.0]), 0.1)
-    command, unsaturated = pid.output(errors, np.zeros((1, 3)))
+    command, unsaturated, slope = pid.output(errors, np.zeros((1, 3)))
     assert command[0] == 2.0 and not unsaturated[0]
+    assert np.all(slope == 0.0), "no gradient through a saturated command"
     # The integral did not grow while the output was saturated in the error's direction.
     errors = pid.errors(np.array([0.0]), np.array([0.0]), 0.1)
-    command, unsaturated = pid.output(errors, np.zeros((1, 3)))
+    command, unsaturated, _ = pid.output(errors, np.zeros((1, 3)))
     assert command[0] == pytest.approx(0.0) and unsaturated[0]
 
 
 def test_dynamic_gains_add_to_static() -> None:
     pid = _pid([1.0, 0.0, 0.0])
     errors = pid.errors(np.array([2.0]), np.array([0.0]), 0.1)
-    command, _ = pid.output(errors, np.array([[0.5, 0.0, 0.0]]))
-    assert command[0] == pytest.approx(3.0)
+    assert pid.output(errors, np.array([[0.5, 0.0, 0.0]])).command[0] == pytest.approx(3.0)
+
+
+def test_effective_gains_never_negative() -> None:
+    pid = _pid([1.0, 0.0, 0.5])
+    errors = pid.errors(np.array([2.0]), np.array([0.0]), 0.1, np.array([-1.0]))
+    # K_i = 0 - 0.1 and K_d = 0.5 - 0.7 are cut at 0; K_p = 1 + 0.5 stays.
+    out = pid.output(errors, np.array([[0.5, -0.1, -0.7]]))
+    assert out.command[0] == pytest.approx(3.0)
+    # The learner's slope passes straight through the cut: the errors themselves.
+    np.testing.assert_allclose(out.gain_slope[0], errors.stacked[0])
 
 
 @given(
@@ -83,6 +92,6 @@ def test_invariants_output_and_integral_stay_within_limits(
     pid = _pid([3.0, 2.0, 1.0], i_limit=i_limit, u_limit=u_limit, tau_s=0.05)
     for e in errors:
         errs = pid.errors(np.array([e]), np.array([0.0]), 0.01)
-        command, _ = pid.output(errs, np.zeros((1, 3)))
+        command = pid.output(errs, np.zeros((1, 3))).command
         assert abs(command[0]) <= u_limit
         assert abs(errs.integral[0]) <= i_limit

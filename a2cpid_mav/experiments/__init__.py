@@ -1,0 +1,1 @@
+"""Closed-loop experiments: scenarios, runner (lock-step SITL + daemon over MAVLink), metrics, reports."""

@@ -1,0 +1,148 @@
+"""PNG figures like the paper's, from the runs' step logs and .tlogs (the SITL's truth streams)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from a2cpid_mav.daemon.steplog import read_step_log
+from a2cpid_mav.mavlink.tlog import TlogReader
+
+__all__ = ["make_figures"]
+
+
+def _truth(tlog: Path) -> dict[str, np.ndarray]:
+    """The SITL's SIM_GUST (rad/s^2) and SIM_MASS (kg) streams from a run's .tlog."""
+    gust_t, gust, mass_t, mass = [], [], [], []
+    for _, msg in TlogReader(tlog):
+        kind = msg.get_type()
+        if kind == "DEBUG_VECT":
+            gust_t.append(msg.time_usec / 1e6)
+            gust.append((msg.x, msg.y, msg.z))
+        elif kind == "NAMED_VALUE_FLOAT":
+            mass_t.append(msg.time_boot_ms / 1e3)
+            mass.append(msg.value)
+    return {
+        "gust_t": np.asarray(gust_t),
+        "gust": np.asarray(gust).reshape(-1, 3),
+        "mass_t": np.asarray(mass_t),
+        "mass": np.asarray(mass),
+    }
+
+
+def _first(results: list[dict[str, Any]], scenario: str, controller: str) -> dict[str, Any] | None:
+    runs = [r for r in results if r["scenario"] == scenario and r["controller"] == controller]
+    return min(runs, key=lambda r: r["seed"]) if runs else None
+
+
+def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
+    """Write the figures of every scenario that has the runs they need; return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def save(fig: Any, name: str) -> None:
+        path = fig_dir / f"{name}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    for scenario in sorted({r["scenario"] for r in results}):
+        a2c = _first(results, scenario, "a2cpid")
+        pid = _first(results, scenario, "pid")
+        if a2c is not None:
+            log = read_step_log(Path(a2c["step_log"]))
+            t = log["t_s"] - log["t_s"][0]
+            # Roll and pitch tracking with the identifier's estimate and its ±3 sigma band, over the gains.
+            fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+            for row, axis in enumerate(("roll", "pitch")):
+                ax = axes[2 * row]
+                deg = math.degrees(1.0)
+                ax.plot(t, log[f"{axis}_ref"] * deg, "k--", lw=1, label="reference")
+                ax.plot(t, log[axis] * deg, lw=1.2, label=axis)
+                sm, sig = log[f"{axis}_sm"] * deg, log[f"{axis}_sigma"] * deg
+                ax.fill_between(
+                    t, sm - 3 * sig, sm + 3 * sig, color="tab:orange", alpha=0.25, label="s_m ± 3σ"
+                )
+                ax.plot(t, sm, color="tab:orange", lw=0.6, label="s_m")
+                ax.set_ylabel(f"{axis} [deg]")
+                ax.legend(loc="upper right", fontsize=7)
+                gx = axes[2 * row + 1]
+                for gain in ("kp", "ki", "kd"):
+                    gx.plot(t, log[f"{axis}_{gain}_d"], lw=1, label=f"{gain} dynamic")
+                gx.set_ylabel(f"{axis} K_d")
+                gx.legend(loc="upper right", fontsize=7)
+            axes[-1].set_xlabel("t [s]")
+            fig.suptitle(f"{scenario}: A2CPID roll and pitch tracking")
+            save(fig, f"{scenario}_attitude")
+            # x-y path.
+            fig, ax = plt.subplots(figsize=(5.5, 5))
+            ax.plot(log["x_ref_m"], log["y_ref_m"], "k--", lw=1, label="reference")
+            ax.plot(log["x_m"], log["y_m"], lw=1.2, label="A2CPID")
+            if pid is not None:
+                plog = read_step_log(Path(pid["step_log"]))
+                ax.plot(plog["x_m"], plog["y_m"], lw=1, alpha=0.7, label="PID")
+            ax.set_xlabel("x north [m]")
+            ax.set_ylabel("y west [m]")
+            ax.axis("equal")
+            ax.legend(fontsize=8)
+            ax.set_title(f"{scenario}: x-y path")
+            save(fig, f"{scenario}_xy")
+            # Rewards.
+            fig, ax = plt.subplots(figsize=(9, 3.5))
+            for axis in ("roll", "pitch", "yaw", "z"):
+                ax.plot(t, log[f"{axis}_reward"], lw=0.8, label=axis)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("reward")
+            ax.set_yscale("symlog", linthresh=1e-4)
+            ax.legend(fontsize=8)
+            ax.set_title(f"{scenario}: rewards during learning")
+            save(fig, f"{scenario}_rewards")
+        if a2c is None or pid is None:
+            continue
+        alog, plog = read_step_log(Path(a2c["step_log"])), read_step_log(Path(pid["step_log"]))
+        ta, tp = alog["t_s"] - alog["t_s"][0], plog["t_s"] - plog["t_s"][0]
+        truth = _truth(Path(a2c["tlog"])) if a2c.get("tlog") else None
+        if truth is not None and len(truth["mass"]) and np.ptp(truth["mass"]) > 0:
+            fig, (ax, mx) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, height_ratios=(3, 1))
+            ax.plot(ta, alog["z_ref"], "k--", lw=1, label="reference")
+            ax.plot(ta, alog["z"], lw=1.2, label="A2CPID")
+            ax.plot(tp, plog["z"], lw=1, label="PID")
+            ax.set_ylabel("z [m]")
+            ax.legend(fontsize=8)
+            mx.plot(truth["mass_t"] - truth["mass_t"][0], truth["mass"], color="gray")
+            mx.set_ylabel("mass [kg]")
+            mx.set_xlabel("t [s]")
+            fig.suptitle(f"{scenario}: altitude under the mass schedule")
+            save(fig, f"{scenario}_altitude_mass")
+        if truth is not None and len(truth["gust"]) and np.abs(truth["gust"]).max() > 0:
+            fig, ax = plt.subplots(figsize=(9, 3.5))
+            tg = truth["gust_t"] - truth["gust_t"][0]
+            for i, name in enumerate(("d1 (phi)", "d2 (theta)", "d3 (psi)")):
+                ax.plot(tg, truth["gust"][:, i], lw=0.8, label=name)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("gust [rad/s^2]")
+            ax.legend(fontsize=8)
+            ax.set_title(f"{scenario}: Gauss-Markov gust disturbances")
+            save(fig, f"{scenario}_gusts")
+            fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+            for ax, axis in zip(axes, ("roll", "pitch", "yaw"), strict=True):
+                deg = math.degrees(1.0)
+                ax.plot(ta, alog[f"{axis}_ref"] * deg, "k--", lw=1, label="reference")
+                ax.plot(tp, plog[axis] * deg, lw=1, label=f"PID ({pid['rmse_deg'][axis]:.2f} deg RMSE)")
+                ax.plot(ta, alog[axis] * deg, lw=1, label=f"A2CPID ({a2c['rmse_deg'][axis]:.2f} deg RMSE)")
+                ax.set_ylabel(f"{axis} [deg]")
+                ax.legend(fontsize=8, loc="upper right")
+            axes[-1].set_xlabel("t [s]")
+            fig.suptitle(f"{scenario}: A2CPID against PID")
+            save(fig, f"{scenario}_a2cpid_vs_pid")
+    return written

@@ -1,0 +1,81 @@
+"""results.json and results.md of an experiment: every run, and mean ± spread per scenario and controller."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PAPER_GUSTS_RMSE_DEG", "summarise", "write_results"]
+
+# The paper's table (RMSE in degrees under gusts), roll / pitch / yaw.
+PAPER_GUSTS_RMSE_DEG = {"pid": (4.49, 3.85, 2.50), "a2cpid": (1.20, 1.83, 0.35)}
+_AXES = ("roll", "pitch", "yaw")
+
+
+def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (scenario, controller): mean and standard deviation over seeds."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in results:
+        groups[(r["scenario"], r["controller"])].append(r)
+    rows = []
+    for (scenario, controller), runs in groups.items():
+
+        def stat(values: list[float]) -> dict[str, float]:
+            a = np.asarray(values)
+            return {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if len(a) > 1 else 0.0}
+
+        rows.append(
+            {
+                "scenario": scenario,
+                "controller": controller,
+                "seeds": len(runs),
+                "rmse_deg": {axis: stat([r["rmse_deg"][axis] for r in runs]) for axis in _AXES},
+                "rmse_z_m": stat([r["rmse_z_m"] for r in runs]),
+                "rmse_xy_m": stat([r["rmse_xy_m"] for r in runs]),
+                "wall_s": stat([r["wall_s"] for r in runs]),
+                "sim_s": stat([r["sim_s"] for r in runs]),
+                "handed_back": sum(bool(r["handed_back"]) for r in runs),
+            }
+        )
+    return rows
+
+
+def _pm(s: dict[str, float], digits: int) -> str:
+    return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
+
+
+def write_results(out_dir: Path, results: list[dict[str, Any]], figures: list[Path]) -> tuple[Path, Path]:
+    """Write results.json (every run) and results.md (the summary table, the paper's, the figures)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    json_path = out_dir / "results.json"
+    json_path.write_text(json.dumps(results, indent=2) + "\n")
+    rows = summarise(results)
+    lines = [
+        "# Results",
+        "",
+        "RMSE over seeds (mean ± sample standard deviation); attitude in degrees, z and x-y in metres;",
+        "wall is the wall-clock time of one run (SITL in lock-step and the daemon over MAVLink/UDP).",
+        "",
+        "| scenario | controller | seeds | roll | pitch | yaw | z | x-y | sim s | wall s | hand-backs |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        d = r["rmse_deg"]
+        cells = [r["scenario"], r["controller"], str(r["seeds"])]
+        cells += [_pm(d[axis], 2) for axis in _AXES] + [_pm(r["rmse_z_m"], 3), _pm(r["rmse_xy_m"], 3)]
+        cells += [f"{r['sim_s']['mean']:.0f}", f"{r['wall_s']['mean']:.1f}", str(r["handed_back"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "The paper's table under gusts (RMSE, degrees, roll / pitch / yaw): "
+        + "; ".join(f"{k} {' / '.join(str(v) for v in vals)}" for k, vals in PAPER_GUSTS_RMSE_DEG.items()),
+        "",
+    ]
+    lines += [f"![{p.stem}]({p.relative_to(out_dir)})" for p in figures]
+    md_path = out_dir / "results.md"
+    md_path.write_text("\n".join(lines) + "\n")
+    return json_path, md_path

@@ -1,0 +1,141 @@
+"""One experiment run: the SITL in lock-step and the daemon, meeting over MAVLink on UDP.
+
+Each run starts ``a2cpid-sitl --lockstep --scenario FILE --seed N`` as its own process and flies the
+daemon in this process against it for the scenario's duration, with the SITL's truth streams (gusts,
+mass) recorded in the run's .tlog for the figures. Runs are independent, so several can run at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Literal
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.config import Config, to_mapping
+from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
+from a2cpid_mav.daemon import Daemon, DaemonExit, RunOptions
+from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.daemon.steplog import read_step_log
+from a2cpid_mav.errors import ConfigError, LinkError
+from a2cpid_mav.experiments.metrics import run_metrics
+from a2cpid_mav.experiments.scenario import load_scenario
+from a2cpid_mav.sitl_process import running_sitl
+
+__all__ = [
+    "CONTROLLERS",
+    "TUNED_PID_FILE",
+    "ControllerKind",
+    "RunSpec",
+    "controller_config",
+    "run_many",
+    "run_one",
+]
+
+ControllerKind = Literal["a2cpid", "pid", "tuned-pid"]
+CONTROLLERS: tuple[ControllerKind, ...] = ("a2cpid", "pid", "tuned-pid")
+TUNED_PID_FILE = Path(__file__).resolve().parents[2] / "configs" / "tuned_pid.yaml"
+_TRUTH_STREAMS = (mavlink2.MAVLINK_MSG_ID_DEBUG_VECT, mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    scenario_path: Path
+    controller: ControllerKind
+    seed: int
+    out_dir: Path
+    overrides: Mapping[str, Any] | None = None  # a config overlay laid over the controller's config last
+    label: str | None = None  # run directory name (default scenario-controller-seedN)
+
+
+def controller_config(config: Config, controller: ControllerKind, seed: int) -> Config:
+    """The scenario's config flown by ``controller``: a2cpid as is; pid, tuned-pid without dynamic gains."""
+    learner = dataclasses.replace(config.learner, seed=seed)
+    if controller == "a2cpid":
+        return dataclasses.replace(config, learner=learner)
+    learner = dataclasses.replace(learner, dynamic_gains=False)
+    config = dataclasses.replace(config, learner=learner)
+    if controller == "tuned-pid":
+        overlay = load_yaml_mapping(TUNED_PID_FILE)
+        merged = deep_merge(to_mapping(config), {k: v for k, v in overlay.items() if k == "axes"})
+        config = from_mapping(Config, merged, source=str(TUNED_PID_FILE))
+    return config
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Fly one run and return its result record (metrics, wall time, log paths)."""
+    scenario = load_scenario(spec.scenario_path)
+    config = controller_config(scenario.config(Config()), spec.controller, spec.seed)
+    if spec.overrides:
+        config = from_mapping(Config, deep_merge(to_mapping(config), spec.overrides), source="run overrides")
+    run_dir = spec.out_dir / "runs" / (spec.label or f"{scenario.name}-{spec.controller}-seed{spec.seed}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    sitl_args = ["--lockstep", "--scenario", str(scenario.path), "--seed", str(spec.seed)]
+    start = time.perf_counter()
+    with running_sitl(
+        extra_args=sitl_args, params_path=run_dir / "eeprom.params", stderr_path=run_dir / "sitl.err"
+    ) as sitl:
+        config = dataclasses.replace(
+            config,
+            link=dataclasses.replace(config.link, connect=sitl.companion_url),
+            flight=dataclasses.replace(config.flight, take_control=True, arm=True),
+            logging=dataclasses.replace(config.logging, status_interval_s=0.0),
+        )
+        connection = open_connection(config, run_dir)
+        tlog = connection.tlog.path if connection.tlog is not None else None
+        options = RunOptions(
+            duration_s=scenario.duration_s,
+            log_dir=run_dir,
+            extra_streams=_TRUTH_STREAMS,
+            stop_on_handback=True,
+        )
+        try:
+            summary = Daemon(config, connection, options, out=None).run()
+        except LinkError:
+            if sitl.process.poll() is not None:  # the SITL refused the scenario: say why
+                raise ConfigError((run_dir / "sitl.err").read_text().strip()) from None
+            raise
+        finally:
+            connection.close()
+    wall_s = time.perf_counter() - start
+    if summary.step_log_path is None:
+        raise ConfigError(f"{scenario.path}: the run produced no step log")
+    metrics = run_metrics(read_step_log(summary.step_log_path), scenario.metrics_from_s)
+    return {
+        "scenario": scenario.name,
+        "controller": spec.controller,
+        "seed": spec.seed,
+        **metrics,
+        "wall_s": wall_s,
+        "steps": summary.steps,
+        "handed_back": summary.reason is DaemonExit.HANDED_BACK,
+        "step_log": str(summary.step_log_path),
+        "tlog": str(tlog) if tlog else None,
+    }
+
+
+def run_many(
+    specs: Sequence[RunSpec], jobs: int, progress: Callable[[int, int, dict[str, Any]], None] | None = None
+) -> list[dict[str, Any]]:
+    """Run every spec (``jobs`` at a time, each in its own process); results in the order of ``specs``."""
+    results: list[dict[str, Any] | None] = [None] * len(specs)
+    if jobs <= 1:
+        for i, spec in enumerate(specs):
+            results[i] = run_one(spec)
+            if progress is not None:
+                progress(i + 1, len(specs), results[i])  # type: ignore[arg-type]
+    else:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(run_one, spec): i for i, spec in enumerate(specs)}
+            for done, future in enumerate(as_completed(futures), start=1):
+                result = future.result()
+                results[futures[future]] = result
+                if progress is not None:
+                    progress(done, len(specs), result)
+    return [r for r in results if r is not None]

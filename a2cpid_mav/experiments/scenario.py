@@ -1,0 +1,98 @@
+"""The companion's view of a scenario file: name, duration, seed, reference and controller overrides.
+
+A scenario file holds airframe + disturbances + reference + duration + seed + controller overrides.
+The SITL reads ``airframe``, ``seed``, ``duration_s`` and ``disturbances`` (see docs/sitl.md); this
+module reads ``name``, ``description``, ``duration_s``, ``seed``, ``metrics_from_s``, ``reference``
+(the keys of the config's ``reference`` section) and ``controller`` (any part of the daemon's config,
+merged over the defaults). Every key is validated here or by the SITL; an error names file and key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from a2cpid_mav.config import Config, ReferenceConfig, to_mapping
+from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
+from a2cpid_mav.errors import ConfigError
+
+__all__ = ["SCENARIO_DIR", "Scenario", "load_scenario", "resolve_scenario"]
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
+_SITL_KEYS = ("airframe", "disturbances")
+_KEYS = (
+    "name",
+    "description",
+    "duration_s",
+    "seed",
+    "metrics_from_s",
+    "reference",
+    "controller",
+    *_SITL_KEYS,
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    path: Path
+    name: str
+    description: str
+    duration_s: float
+    seed: int
+    metrics_from_s: float  # metrics ignore the take-off before this time [s]
+    reference: ReferenceConfig
+    controller: Mapping[str, Any]  # overrides of the daemon config, validated
+
+    def config(self, base: Config) -> Config:
+        """``base`` with this scenario's controller overrides and reference."""
+        merged = deep_merge(to_mapping(base), self.controller)
+        config = from_mapping(Config, merged, source=f"{self.path} (controller)")
+        return dataclasses.replace(config, reference=self.reference)
+
+
+def resolve_scenario(name_or_path: str) -> Path:
+    """A scenario name in configs/scenarios (``gusts``) or a path to a YAML file."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if candidate.exists():
+        return candidate
+    known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml")))
+    raise ConfigError(f"scenario {name_or_path!r}: no such file, and not one of: {known}")
+
+
+def load_scenario(path: Path) -> Scenario:
+    data = load_yaml_mapping(path)
+    errors = [f"{path}: {key}: unknown key (known: {', '.join(_KEYS)})" for key in data if key not in _KEYS]
+    if errors:
+        raise ConfigError("\n".join(errors))
+
+    def number(key: str, default: float, minimum: float) -> float:
+        value = data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int | float) or value < minimum:
+            raise ConfigError(f"{path}: {key}: expected a number >= {minimum:g}, got {value!r}")
+        return float(value)
+
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{path}: seed: expected a non-negative integer, got {seed!r}")
+    controller = data.get("controller", {}) or {}
+    if not isinstance(controller, Mapping):
+        raise ConfigError(f"{path}: controller: expected a mapping of config sections")
+    reference = from_mapping(ReferenceConfig, data.get("reference", {}) or {}, source=f"{path} (reference)")
+    scenario = Scenario(
+        path=path,
+        name=str(data.get("name", path.stem)),
+        description=str(data.get("description", "")),
+        duration_s=number("duration_s", 100.0, 0.1),
+        seed=seed,
+        metrics_from_s=number("metrics_from_s", 0.0, 0.0),
+        reference=reference,
+        controller=controller,
+    )
+    scenario.config(Config())  # validate the overrides now, not in the middle of a run
+    return scenario

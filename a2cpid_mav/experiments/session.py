@@ -1,0 +1,96 @@
+"""An experiment session: expand scenarios x controllers x seeds, run them, print progress, write reports."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO, cast
+
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.experiments.figures import make_figures
+from a2cpid_mav.experiments.report import summarise, write_results
+from a2cpid_mav.experiments.runner import CONTROLLERS, ControllerKind, RunSpec, run_many
+from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
+
+__all__ = ["run_experiment"]
+
+
+def run_experiment(
+    scenarios: Sequence[str],
+    controllers: Sequence[str],
+    *,
+    seeds: int,
+    jobs: int,
+    out_dir: Path,
+    duration_s: float | None = None,
+    figures: bool = True,
+    log: TextIO | None = None,
+) -> list[dict[str, Any]]:
+    """Fly every scenario with every controller for ``seeds`` seeds; write results.md/json and figures."""
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ConfigError(f"--controller: unknown controller {c!r} (known: {', '.join(CONTROLLERS)})")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    specs: list[RunSpec] = []
+    for name in scenarios:
+        path = resolve_scenario(name)
+        scenario = load_scenario(path)
+        if duration_s is not None:
+            path = _with_duration(path, out_dir, duration_s)
+        for seed in range(scenario.seed, scenario.seed + seeds):
+            specs.extend(RunSpec(path, cast(ControllerKind, c), seed, out_dir) for c in controllers)
+    start = time.perf_counter()
+
+    def progress(done: int, total: int, r: dict[str, Any]) -> None:
+        if log is None:
+            return
+        elapsed = time.perf_counter() - start
+        eta = elapsed / done * (total - done)
+        d = r["rmse_deg"]
+        attitude = f"roll {d['roll']:.2f} pitch {d['pitch']:.2f} yaw {d['yaw']:.2f} deg"
+        print(
+            f"[{done}/{total}] {r['scenario']:8s} {r['controller']:9s} seed {r['seed']}: RMSE {attitude}, "
+            f"z {r['rmse_z_m']:.3f} m; {r['sim_s']:.0f} s in {r['wall_s']:.1f} s (eta {eta:.0f} s)",
+            file=log,
+            flush=True,
+        )
+
+    results = run_many(specs, jobs, progress)
+    written = make_figures(out_dir, results) if figures else []
+    json_path, md_path = write_results(out_dir, results, written)
+    if log is not None:
+        print(_table(results), file=log)
+        print(f"wrote {md_path}, {json_path} and {len(written)} figures in {out_dir / 'figures'}", file=log)
+    return results
+
+
+def _table(results: list[dict[str, Any]]) -> str:
+    heads = ("roll", "pitch", "yaw")
+    lines = [
+        f"{'scenario':9s} {'controller':10s} {'seeds':>5s} "
+        + " ".join(f"{h:>12s}" for h in heads)
+        + "  z [m]"
+    ]
+    for r in summarise(results):
+        d = r["rmse_deg"]
+        cells = [f"{d[a]['mean']:5.2f} ± {d[a]['std']:4.2f}" for a in ("roll", "pitch", "yaw")]
+        z = r["rmse_z_m"]
+        row = f"{r['scenario']:9s} {r['controller']:10s} {r['seeds']:5d} " + " ".join(
+            f"{c:>12s}" for c in cells
+        )
+        lines.append(f"{row}  {z['mean']:6.3f} ± {z['std']:5.3f}")
+    lines.append("(RMSE, attitude in degrees; mean ± standard deviation over seeds)")
+    return "\n".join(lines)
+
+
+def _with_duration(path: Path, out_dir: Path, duration_s: float) -> Path:
+    """A copy of the scenario file with another duration (the SITL reads the file too)."""
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    data["duration_s"] = float(duration_s)
+    copy = out_dir / "scenarios" / path.name
+    copy.parent.mkdir(parents=True, exist_ok=True)
+    copy.write_text(yaml.safe_dump(data, sort_keys=False))
+    return copy

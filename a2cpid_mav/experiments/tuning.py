@@ -1,0 +1,100 @@
+"""The ``tuned-pid`` baseline: fixed gains optimised offline with scipy.optimize, flown through the real loop.
+
+Cost: mean roll, pitch and yaw RMSE [deg] plus 10 x z RMSE [m] of one run of the nominal airframe with
+no disturbance (the ``square`` scenario by default, so steps on every axis), each candidate flown by the
+daemon against the SITL in lock-step over UDP, exactly as the experiments fly. Roll and pitch share
+their gains (the airframe is symmetric); z keeps its static gains. Nelder-Mead on the logarithms of
+the gains keeps them positive. The result is written as a config overlay (``configs/tuned_pid.yaml``)
+with the cost, scenario, seed and evaluations in its header.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.experiments.runner import RunSpec, run_one
+from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
+
+__all__ = ["tune_pid"]
+
+_NAMES = ("roll/pitch kp", "roll/pitch ki", "roll/pitch kd", "yaw kp", "yaw kd")
+
+
+def _overlay(gains: np.ndarray) -> dict[str, Any]:
+    kp, ki, kd, ykp, ykd = (float(g) for g in gains)
+    attitude = {"static": {"kp": kp, "ki": ki, "kd": kd}}
+    return {
+        "axes": {"roll": attitude, "pitch": attitude, "yaw": {"static": {"kp": ykp, "ki": 0.0, "kd": ykd}}}
+    }
+
+
+def _cost(result: dict[str, Any]) -> float:
+    if result["handed_back"]:
+        return 1e3  # unstable or diverging: the worst
+    d = result["rmse_deg"]
+    return float((d["roll"] + d["pitch"] + d["yaw"]) / 3.0 + 10.0 * result["rmse_z_m"])
+
+
+def tune_pid(
+    out_path: Path,
+    *,
+    scenario: str = "square",
+    duration_s: float = 40.0,
+    seed: int = 0,
+    max_evaluations: int = 40,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Optimise the static gains; write the overlay to ``out_path``; return the summary."""
+    import yaml
+
+    path = resolve_scenario(scenario)
+    load_scenario(path)
+    work = Path(tempfile.mkdtemp(prefix="a2cpid-tune-"))
+    data = yaml.safe_load(path.read_text())
+    data.update({"duration_s": float(duration_s), "name": f"{data.get('name', 'scenario')}-tune"})
+    data.setdefault("disturbances", {})["gusts"] = {"preset": "none"}
+    tuning_scenario = work / "scenario.yaml"
+    tuning_scenario.write_text(yaml.safe_dump(data, sort_keys=False))
+    base = Config().axes
+    start = np.log([base.roll.static.kp, 0.05, base.roll.static.kd, base.yaw.static.kp, base.yaw.static.kd])
+    history: list[tuple[float, np.ndarray]] = []
+
+    def objective(log_gains: np.ndarray) -> float:
+        gains = np.exp(log_gains)
+        spec = RunSpec(
+            tuning_scenario, "pid", seed, work, overrides=_overlay(gains), label=f"eval{len(history)}"
+        )
+        cost = _cost(run_one(spec))
+        history.append((cost, gains))
+        log(f"  eval {len(history):3d}: cost {cost:8.4f}  " + " ".join(f"{g:.4g}" for g in gains))
+        return cost
+
+    initial_cost = objective(start)
+    result = minimize(
+        objective, start, method="Nelder-Mead", options={"maxfev": max_evaluations - 1, "xatol": 0.02}
+    )
+    best_cost, best = min(history, key=lambda item: item[0])
+    header = (
+        "# tuned-pid: fixed gains optimised offline by `a2cpid-mav experiment tune` (scipy Nelder-Mead on\n"
+        f"# log gains), scenario '{scenario}' for {duration_s:g} s, seed {seed}, no disturbance, nominal\n"
+        f"# airframe, {len(history)} evaluations. Cost = mean attitude RMSE [deg] + 10 x z RMSE [m]:\n"
+        f"# {initial_cost:.4f} with the static defaults, {best_cost:.4f} tuned. Laid over each scenario's\n"
+        "# config by `--controller tuned-pid` (axes only).\n"
+    )
+    out_path.write_text(header + yaml.safe_dump(_overlay(best), sort_keys=True))
+    return {
+        "cost_initial": initial_cost,
+        "cost_tuned": best_cost,
+        "gains": dict(zip(_NAMES, (float(g) for g in best), strict=True)),
+        "evaluations": len(history),
+        "converged": bool(result.success),
+        "log10_change": [math.log10(b / math.exp(s)) for b, s in zip(best, start, strict=True)],
+    }

@@ -1,0 +1,22 @@
+# A helix (Section IV-B): a 1 m circle every 25 s while climbing 1.5 m over the run; no disturbance.
+name: helix
+description: helix of radius 1 m, 25 s per turn, climbing 1.5 cm/s
+airframe: paper
+seed: 1
+duration_s: 100.0           # [s]
+metrics_from_s: 3.0         # [s]
+disturbances:
+  gusts: {preset: none}
+reference:
+  kind: helix
+  amplitude_m: 1.0          # [m] radius
+  period_s: 25.0            # [s] one turn
+  altitude_m: 1.0           # [m] where the climb starts
+  climb_rate_m_s: 0.015     # [m/s]
+  start_delay_s: 3.0        # [s]
+controller:
+  control: {mode: torque}
+  axes:
+    roll: {learning_rate: 1.0e-3}
+    pitch: {learning_rate: 1.0e-3}
+    yaw: {learning_rate: 1.0e-4}
