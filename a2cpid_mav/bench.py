@@ -6,7 +6,6 @@ reference, so the controller sees realistic, changing inputs; only the controlle
 
 from __future__ import annotations
 
-import dataclasses
 import gc
 import os
 import tempfile
@@ -103,12 +102,7 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
         if pin:
             os.sched_setaffinity(0, {cpus[0]})
         try:
-            run_config = dataclasses.replace(
-                config,
-                link=dataclasses.replace(config.link, connect=sitl.companion_url),
-                flight=dataclasses.replace(config.flight, take_control=True, arm=True),
-                logging=dataclasses.replace(config.logging, status_interval_s=0.0),
-            )
+            run_config = sitl.unattended_config(config)
             connection = open_connection(run_config, log_dir)
             try:
                 daemon = Daemon(

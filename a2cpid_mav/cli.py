@@ -138,7 +138,7 @@ def _parser() -> argparse.ArgumentParser:
         help="the main job: the bundled SITL flies the gusts scenario with A2CPID and PID; table and figures",
     )
     demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
-    demo.add_argument("--seeds", type=_positive_int, default=1, help="seeds (default 1)")
+    demo.add_argument("--seeds", type=_positive_int, default=3, help="seeds per controller (default 3)")
     demo.set_defaults(handler=_demo)
 
     bench = commands.add_parser("bench", help="benchmarks that print figures")
@@ -271,9 +271,19 @@ def _experiment_tune(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    import os
+
     from a2cpid_mav.experiments.session import run_experiment
 
-    run_experiment(["gusts"], ["a2cpid", "pid"], seeds=args.seeds, jobs=2, out_dir=args.out, log=sys.stdout)
+    print(
+        "a2cpid-mav demo: the bundled SITL flies the gusts scenario (100 s, lock-step, MAVLink over UDP) "
+        f"with A2CPID and with the static PID, {args.seeds} seeds each",
+        flush=True,
+    )
+    jobs = min(2, len(os.sched_getaffinity(0))) if hasattr(os, "sched_getaffinity") else 2
+    run_experiment(
+        ["gusts"], ["a2cpid", "pid"], seeds=args.seeds, jobs=jobs, out_dir=args.out, log=sys.stdout
+    )
     return 0
 
 

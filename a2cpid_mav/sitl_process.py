@@ -7,6 +7,7 @@ nothing of what the SITL does inside; the daemon meets it only through MAVLink o
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import signal
 import socket
@@ -16,6 +17,8 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from a2cpid_mav.config import Config
 
 __all__ = ["SitlProcess", "free_udp_port", "running_sitl", "start_sitl"]
 
@@ -36,6 +39,16 @@ class SitlProcess:
     companion_url: str
     params_path: Path
     port: int
+
+    def unattended_config(self, config: Config) -> Config:
+        """``config`` for flying this SITL with nobody at the sticks: connect to it, take control and arm,
+        no status line."""
+        return dataclasses.replace(
+            config,
+            link=dataclasses.replace(config.link, connect=self.companion_url),
+            flight=dataclasses.replace(config.flight, take_control=True, arm=True),
+            logging=dataclasses.replace(config.logging, status_interval_s=0.0),
+        )
 
     def stop(self, timeout_s: float = 5.0) -> int:
         """SIGTERM (the SITL saves its params and exits), SIGKILL if it does not; the exit code."""

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ from a2cpid_mav import __version__
 from a2cpid_mav.config import AXIS_NAMES, Config, to_mapping
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.errors import StateFileError
+from a2cpid_mav.fileio import write_atomic
 
 __all__ = [
     "FORMAT_VERSION",
@@ -162,23 +161,7 @@ def save_state(path: Path, state: LearnerState) -> None:
     }
     header_bytes = json.dumps(header, sort_keys=True).encode("utf-8")
     blob = MAGIC + struct.pack(">Q", len(header_bytes)) + header_bytes + bytes(payload)
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as tmp:
-            tmp.write(blob)
-            tmp.flush()
-            os.fsync(tmp.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    write_atomic(Path(path), blob)
 
 
 def load_state(path: Path) -> LearnerState:

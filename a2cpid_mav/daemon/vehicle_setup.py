@@ -13,7 +13,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from a2cpid_mav.daemon.actuation import FullScales
 from a2cpid_mav.errors import ParamError
 from a2cpid_mav.mavlink.codec import MavMessage
-from a2cpid_mav.mavlink.commands import CommandTransaction
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.params import ParamReader, ParamSetTransaction
@@ -38,16 +37,7 @@ Observer = Callable[[MavMessage], None]
 
 
 def _command(conn: Connection, command: int, params: list[float], observer: Observer) -> None:
-    assert conn.target_system is not None and conn.target_component is not None
-    txn = CommandTransaction(
-        conn.target_system,
-        conn.target_component,
-        command,
-        params,
-        own_system=conn.codec.source_system,
-        own_component=conn.codec.source_component,
-    )
-    conn.run(txn, timeout_s=10.0, observer=observer)
+    conn.command(command, params, timeout_s=10.0, observer=observer)
 
 
 def request_streams(

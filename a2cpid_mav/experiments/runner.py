@@ -81,12 +81,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     with running_sitl(
         extra_args=sitl_args, params_path=run_dir / "eeprom.params", stderr_path=run_dir / "sitl.err"
     ) as sitl:
-        config = dataclasses.replace(
-            config,
-            link=dataclasses.replace(config.link, connect=sitl.companion_url),
-            flight=dataclasses.replace(config.flight, take_control=True, arm=True),
-            logging=dataclasses.replace(config.logging, status_interval_s=0.0),
-        )
+        config = sitl.unattended_config(config)
         connection = open_connection(config, run_dir)
         tlog = connection.tlog.path if connection.tlog is not None else None
         options = RunOptions(

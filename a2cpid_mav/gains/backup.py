@@ -17,8 +17,6 @@ YAML, human readable, written atomically (temporary file, fsync, rename)::
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +26,7 @@ import yaml
 
 from a2cpid_mav.config.schema import load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.fileio import write_atomic
 
 __all__ = ["BACKUP_FORMAT", "Backup", "BackupParam", "default_backup_path", "read_backup", "write_backup"]
 
@@ -92,17 +91,7 @@ def write_backup(path: Path, backup: Backup) -> None:
         f"#   a2cpid-mav gains revert --connect URL --backup {path}\n"
         + yaml.safe_dump(backup.to_mapping(), sort_keys=False, default_flow_style=None)
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, text.encode("utf-8"))
 
 
 def read_backup(path: Path) -> Backup:

@@ -181,11 +181,12 @@ class Connection:
         *,
         policy: RetryPolicy | None = None,
         timeout_s: float = 30.0,
+        observer: Callable[[MavMessage], None] | None = None,
     ) -> CommandAck:
         """Send COMMAND_LONG ``command`` to the target found by :meth:`wait_heartbeat` and wait for the ack.
 
         Raises :class:`~a2cpid_mav.errors.CommandError` (refused / unanswered) or :class:`LinkError`
-        (no target yet, or ``timeout_s`` [s] passed).
+        (no target yet, or ``timeout_s`` [s] passed). ``observer`` sees every message received meanwhile.
         """
         if self.target_system is None or self.target_component is None:
             raise LinkError(f"{self.url}: no vehicle yet; wait_heartbeat() before sending commands")
@@ -198,7 +199,7 @@ class Connection:
             own_component=self.codec.source_component,
             policy=policy,
         )
-        return self.run(txn, timeout_s)
+        return self.run(txn, timeout_s, observer=observer)
 
     def close(self) -> None:
         """Close the transport and the tlog."""

@@ -1,0 +1,74 @@
+"""Short versions of the paper's scenarios through the real system: lock-step SITL + daemon over UDP."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.cli import main
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
+from a2cpid_mav.experiments.session import run_experiment
+
+pytestmark = pytest.mark.slow
+
+SCENARIOS = ("square", "helix", "mass", "gusts")
+
+
+@pytest.fixture(scope="module")
+def ten_second_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[dict]]:  # type: ignore[type-arg]
+    out = tmp_path_factory.mktemp("experiment")
+    results = run_experiment(SCENARIOS, ["a2cpid", "pid"], seeds=1, jobs=2, out_dir=out, duration_s=10.0)
+    return out, results
+
+
+def test_every_scenario_flies_with_finite_results(ten_second_runs) -> None:  # type: ignore[no-untyped-def]
+    out, results = ten_second_runs
+    assert {(r["scenario"], r["controller"]) for r in results} == {
+        (s, c) for s in SCENARIOS for c in ("a2cpid", "pid")
+    }
+    for r in results:
+        values = [*r["rmse_deg"].values(), r["rmse_z_m"], *r["max_error_deg"].values(), r["wall_s"]]
+        assert all(math.isfinite(v) for v in values), r
+        assert r["sim_s"] > 9.0 and not r["handed_back"], r
+    saved = json.loads((out / "results.json").read_text())
+    assert saved == results
+    assert "| gusts | a2cpid |" in (out / "results.md").read_text()
+
+
+def test_figures_are_written_and_not_empty(ten_second_runs) -> None:  # type: ignore[no-untyped-def]
+    out, _ = ten_second_runs
+    figures = {p.name: p.stat().st_size for p in (out / "figures").glob("*.png")}
+    for name in ("gusts_attitude", "gusts_gusts", "gusts_a2cpid_vs_pid", "square_xy", "mass_altitude_mass"):
+        assert figures.get(f"{name}.png", 0) > 10_000, f"{name}.png missing or empty"
+
+
+def test_a2cpid_beats_pid_on_roll_and_pitch_under_gusts(ten_second_runs) -> None:  # type: ignore[no-untyped-def]
+    _, results = ten_second_runs
+    by = {r["controller"]: r for r in results if r["scenario"] == "gusts"}
+    for axis in ("roll", "pitch"):
+        assert by["a2cpid"]["rmse_deg"][axis] < by["pid"]["rmse_deg"][axis], axis
+
+
+def test_scenario_errors_name_file_and_key(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nreference:\n  kind: spiral\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml \(reference\): kind: expected one of"):
+        load_scenario(bad)
+    bad.write_text("name: bad\ncontroller:\n  axes:\n    roll:\n      learning_rate: 7\n")
+    with pytest.raises(ConfigError, match=r"axes.roll.learning_rate: 7 is out of range"):
+        load_scenario(bad)
+    with pytest.raises(ConfigError, match="not one of: gusts, helix, mass"):
+        resolve_scenario("nonexistent")
+
+
+def test_cli_json_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["experiment", "run", "helix", "--controller", "pid", "--duration", "3", "--out", str(tmp_path)]
+    assert main([*args, "--json", "--no-figures"]) == 0
+    (result,) = json.loads(capsys.readouterr().out)
+    assert result["scenario"] == "helix" and result["controller"] == "pid"
+    assert set(result["rmse_deg"]) == {"roll", "pitch", "yaw"}
+    assert {"rmse_z_m", "sim_s", "wall_s", "seed"} <= set(result)
