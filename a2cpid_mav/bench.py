@@ -98,7 +98,8 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     pin = len(cpus) >= 2
     log_dir = Path(tempfile.mkdtemp(prefix="a2cpid-bench-"))
-    with running_sitl(cpu=cpus[1] if pin else None) as sitl:
+    key = config.link.signing_key_file
+    with running_sitl(cpu=cpus[1] if pin else None, extra_args=["--signing-key", key] if key else []) as sitl:
         if pin:
             os.sched_setaffinity(0, {cpus[0]})
         try:
@@ -119,7 +120,7 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
         finally:
             if pin:
                 os.sched_setaffinity(0, set(cpus))
-    latencies = summary.latency_us
+    latencies = list(summary.latency_us)
     settled = latencies[len(latencies) // 10 :]  # skip take-off transients and start-up
     stats = summarise_us([int(us * 1000) for us in settled])
     return {

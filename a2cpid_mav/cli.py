@@ -77,7 +77,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--config", type=Path, help="config file (default: built-in defaults, configs/default.yaml)"
     )
-    run.add_argument("--mode", choices=("rates", "torque"), help="command type (overrides control.mode)")
+    run.add_argument(
+        "--mode",
+        choices=("rates", "torque", "tune"),
+        help="command type (overrides control.mode); tune: tune the rate PIDs (docs/tune_mode.md)",
+    )
     run.add_argument("--state", type=Path, help="learner state file: resumed from if it exists, saved to")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of vehicle time")
     run.add_argument("--no-learn", action="store_true", help="fly the saved (or initial) networks, frozen")
@@ -89,6 +93,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--arm", action="store_true", help="arm the vehicle at start (implies --take-control)")
     run.add_argument("--allow-remote", action="store_true", help="allow udpin on a non-loopback address")
+    _signing_option(run)
     run.add_argument("--quiet", action="store_true", help="no status line")
     run.set_defaults(handler=_run)
 
@@ -161,9 +166,21 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--rate", type=float, metavar="HZ", help="control rate (overrides control.rate_hz)")
     loop.add_argument("--no-learn", action="store_true", help="fly with learning off")
     loop.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    _signing_option(loop, both=True)
     loop.set_defaults(handler=_bench_loop)
     add_gains_commands(commands)
     return parser
+
+
+def _signing_option(parser: argparse.ArgumentParser, *, both: bool = False) -> None:
+    where = "on the SITL and the daemon" if both else "(overrides link.signing_key_file)"
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help=f"MAVLink 2 signing {where}: FILE holds a passphrase on one line, the key is its sha256 "
+        "(as MAVProxy's 'signing setup PASSPHRASE')",
+    )
 
 
 def _positive_int(text: str) -> int:
@@ -205,6 +222,7 @@ def _run(args: argparse.Namespace) -> int:
         config.link,
         connect=args.connect or config.link.connect,
         allow_remote=args.allow_remote or config.link.allow_remote,
+        signing_key_file=str(args.signing_key) if args.signing_key else config.link.signing_key_file,
     )
     flight = dataclasses.replace(
         config.flight,
@@ -213,6 +231,10 @@ def _run(args: argparse.Namespace) -> int:
     )
     logging_ = dataclasses.replace(config.logging, status_interval_s=0.0) if args.quiet else config.logging
     config = dataclasses.replace(config, control=control, link=link, flight=flight, logging=logging_)
+    if args.mode == "tune":
+        from a2cpid_mav.tune_mode.cli import run_tune
+
+        return run_tune(config, args)
     connection = open_connection(config, args.log_dir)
     try:
         daemon = Daemon(
@@ -297,6 +319,10 @@ def _bench_loop(args: argparse.Namespace) -> int:
         config.control, mode=args.mode or config.control.mode, rate_hz=args.rate or config.control.rate_hz
     )
     config = dataclasses.replace(config, control=control)
+    if args.signing_key:
+        config = dataclasses.replace(
+            config, link=dataclasses.replace(config.link, signing_key_file=str(args.signing_key))
+        )
     if not args.json:
         print(f"flying {args.seconds:g} s against the bundled SITL ...", file=sys.stderr)
     result = bench_loop(config, args.seconds, learn=not args.no_learn)

@@ -220,8 +220,9 @@ link:  # MAVLink link
   connect: "udpin:127.0.0.1:14540"  # [1] pymavlink/MAVProxy style URL (udpin:, udpout:, tcp:, /dev/tty...,BAUD); --connect overrides
   allow_remote: false  # [1] allow udpin on a non-loopback address
   heartbeat_wait_s: 10.0  # [s] (0.0, inf] how long start-up waits for the vehicle's heartbeat
-  heartbeat_timeout_s: 1.2  # [s] (0.0, inf] no vehicle heartbeat for this long = link lost
+  heartbeat_timeout_s: 3.5  # [s] (0.0, inf] no vehicle heartbeat (1 Hz) for this long = link lost; a lost stream is caught sooner by the telemetry timeout, so this need not be tight (1.2 s tripped on one lost heartbeat)
   telemetry_timeout_s: 0.5  # [s] (0.0, inf] no attitude telemetry for this long = link lost
+  signing_key_file: ""  # [1] MAVLink 2 signing: file with a passphrase on one line, key = its sha256 (as MAVProxy's 'signing setup'); sign all sent, accept only signed; empty = off; --signing-key overrides
 flight:  # taking and giving back control
   vehicle_mode: "GUIDED_NOGPS"  # [1] one of 'GUIDED_NOGPS', 'GUIDED' the autopilot mode in which the daemon commands
   take_control: false  # [1] switch the vehicle to vehicle_mode at start-up (else wait for the pilot to)
@@ -231,9 +232,30 @@ flight:  # taking and giving back control
 safety:  # safety limits
   max_attitude_error_rad: 0.6  # [rad] (0.0, inf] roll or pitch error above this hands control back
   max_telemetry_age_s: 0.1  # [s] (0.0, inf] position older than this (vehicle clock) than the attitude it goes with is never acted on
+  max_packet_loss: 0.2  # [1] (0.0, 1.0] vehicle packet loss (sequence gaps over the last 300 expected frames) above this = degraded link: hand back and do not take control until it is below again
 persistence:  # learner state saving
   save_interval_s: 10.0  # [s] [0.1, inf] save the learner state this often while learning (and on exit)
 logging:  # logs and status line
   tlog: true  # [1] record all MAVLink traffic to a .tlog in the log directory
   step_log: true  # [1] write the per-step CSV log (see docs/daemon.md)
   status_interval_s: 1.0  # [s] [0.0, inf] status line period on stderr (0 = off)
+tune:  # tune mode: in-flight tuning of the autopilot's rate PIDs
+  axes_mask: 3  # [bitmask] [1, 7] axes tuned: 1 roll, 2 pitch, 4 yaw (the others are watched, never written)
+  rate_hz: 100.0  # [Hz] [10.0, 400.0] ATTITUDE and PID_TUNING stream rate asked of the vehicle (one learner step each)
+  write_rate_hz: 5.0  # [Hz] [0.1, 20.0] at most this many gain-write rounds (PARAM_SET, each echo-confirmed) per second
+  max_step_pct: 5.0  # [%] (0.0, 50.0] largest change of one gain per write, in percent of its original value
+  deadband_pct: 0.5  # [%] [0.0, 10.0] a gain is written only when its target differs from the vehicle's by more than this
+  domain_pct: 60.0  # [%] (0.0, 90.0] K_dom and the written gains' band around the originals, in percent of each original
+  max_decrease_pct: 10.0  # [%] [0.0, 90.0] a written gain never goes more than this below its original (lower gains track worse)
+  yaw_domain_pct: 10.0  # [%] (0.0, 90.0] the same band for yaw (its authority is small and its loop slow)
+  learning_rate: 0.002  # [1] [0.0, 1.0] Adam step size of the rate-loop learner
+  state_scale_rad_s: 1.0  # [rad/s] (0.0, inf] network inputs are rates and rate errors divided by this
+  command_scale: 0.1  # [normalised torque] (0.0, inf] network inputs are rate-loop outputs divided by this
+  derivative_filter_s: 0.008  # [s] [0.0, inf] low-pass time constant on the rate-error difference (ATC_RAT_*_FLTD 20 Hz)
+  integral_limit_rad: 5.0  # [rad] (0.0, inf] clamp on the learner's rate-error integral
+  sigma_domain_rad_s: 0.05  # [rad/s] (0.0, inf] identifier spread bound of the rate-loop learner
+  max_error_slew_rad_s2: 40.0  # [rad/s^2] (0.0, inf] oscillation: low-passed |d(rate error)/dt| above this on any axis aborts
+  slew_filter_s: 0.3  # [s] [0.01, 10.0] time constant of the low-pass on |d(rate error)/dt|
+  max_attitude_error_rad: 0.35  # [rad] (0.0, inf] roll or pitch away from ATTITUDE_TARGET by more than this aborts
+  restore_timeout_s: 30.0  # [s] [1.0, inf] how long restoring the original gains keeps retrying (link loss) before giving up
+  backup_dir: "."  # [1] directory of the backup of the original gains and of the tuned-gains file

@@ -16,6 +16,7 @@ from .clock import ClockConfig, Sitl
 from .errors import SitlError
 from .params import ParamStore
 from .scenario import Scenario, load_scenario
+from .signing import Signer, key_from_file
 from .transport import DEFAULT_OUTPUTS, UdpTransport, parse_output
 from .vehicle import Vehicle
 
@@ -77,6 +78,13 @@ def run_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
     p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: FILE holds a passphrase on one line, the key is its sha256 (as MAVProxy's "
+        "'signing setup PASSPHRASE'); sign everything sent, act only on frames signed with it",
+    )
+    p.add_argument(
         "--seed", type=int, metavar="N", help="seed of every random stream (overrides the scenario's)"
     )
     return p
@@ -119,9 +127,10 @@ def build_sitl(args: argparse.Namespace) -> Sitl:
     params.load()
     vehicle = Vehicle(airframe, params, scenario, physics_hz=args.physics_hz, period_us=period_us)
     specs = [parse_output(u) for u in (args.out or list(DEFAULT_OUTPUTS))]
+    signer = Signer(key_from_file(args.signing_key)) if args.signing_key is not None else None
     transport = UdpTransport(specs, bind_all=args.bind_all)
     clock = ClockConfig(lockstep=args.lockstep, speedup=args.speedup, period_us=period_us)
-    return Sitl(vehicle, transport, clock, status=None if args.quiet else sys.stderr)
+    return Sitl(vehicle, transport, clock, status=None if args.quiet else sys.stderr, signer=signer)
 
 
 def _bench(argv: list[str]) -> int:
@@ -162,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, _stop)
     outs = ", ".join(f"{s} (local {sitl.t.local_address(i)[1]})" for i, s in enumerate(sitl.t.specs))
     mode = "lockstep" if args.lockstep else f"speedup {args.speedup:g}"
+    if sitl.ep.signer is not None:
+        mode += ", MAVLink 2 signing"
     if not args.quiet:
         print(f"a2cpid-sitl: airframe {sitl.v.af.name}, {mode}, outputs {outs}", file=sys.stderr)
     try:

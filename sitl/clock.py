@@ -15,6 +15,7 @@ from typing import TextIO
 
 from .autopilot import Mode
 from .endpoint import Endpoint
+from .signing import Signer
 from .transport import UdpTransport
 from .vehicle import Vehicle
 
@@ -40,12 +41,13 @@ class Sitl:
         transport: UdpTransport,
         clock: ClockConfig,
         status: TextIO | None = None,
+        signer: Signer | None = None,
     ) -> None:
         self.v = vehicle
         self.t = transport
         self.clock = clock
         self.status = status
-        self.ep = Endpoint(vehicle, [str(s) for s in transport.specs])
+        self.ep = Endpoint(vehicle, [str(s) for s in transport.specs], signer=signer)
         self._controls = 0
         self._last_status = (0.0, 0, 0)
 
@@ -64,8 +66,11 @@ class Sitl:
             link.out.clear()
 
     def _receive(self, timeout_s: float) -> None:
-        for i, data in self.t.recv(timeout_s):
-            self.ep.receive(i, data)
+        for i, data, sender in self.t.recv(timeout_s):
+            # With signing, only a verified frame may redirect a udpin output's replies: an unsigned
+            # datagram from anywhere would otherwise steal the ground station's telemetry.
+            if self.ep.receive(i, data) or self.ep.signer is None:
+                self.t.learn_peer(i, sender)
         self._flush()
 
     def _status(self, now: float) -> None:
@@ -86,7 +91,8 @@ class Sitl:
             f"t={self.v.time_us / 1e6:9.2f}s mode={mode:<12} armed={int(ap.armed)} alt={s[2]:7.2f}m "
             f"rx={(c.rx_msgs - rx0) / dt:6.0f}/s tx={(c.tx_msgs - tx0) / dt:6.0f}/s "
             f"bad={c.rx_bad} unknown={c.rx_unknown} other_sys={c.rx_other_target} "
-            f"refused={c.rx_control_refused}\n"
+            f"refused={c.rx_control_refused} unsigned={c.rx_unsigned} badsig={c.rx_bad_signature} "
+            f"replayed={c.rx_replayed}\n"
         )
         self.status.flush()
 

@@ -15,6 +15,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import messages as M  # noqa: N812
+from .signing import Signer
 from .vehicle import Vehicle
 from .wire import pack
 
@@ -56,6 +57,10 @@ class Counters:
     rx_other_target: int = 0  # addressed to another system/component
     rx_control: int = 0
     rx_control_refused: int = 0  # control messages the current mode does not accept
+    rx_unsigned: int = 0  # signing on: frames without a signature (none is acted on)
+    rx_bad_signature: int = 0  # signing on: signed with another key, or altered
+    rx_replayed: int = 0  # signing on: correctly signed, but not newer than the stream's last frame
+    rx_setup_signing: int = 0  # SETUP_SIGNING messages, ignored: the key comes only from --signing-key
     tx_msgs: int = 0
 
 
@@ -77,13 +82,24 @@ class Link:
 
 
 class Endpoint:
+    """The vehicle's MAVLink side. With a ``signer`` everything sent is signed and only frames signed
+    with its key and a fresh timestamp are acted on (all others are counted and dropped)."""
+
     def __init__(
-        self, vehicle: Vehicle, link_names: list[str], on_control: Callable[[], None] | None = None
+        self,
+        vehicle: Vehicle,
+        link_names: list[str],
+        on_control: Callable[[], None] | None = None,
+        signer: Signer | None = None,
     ) -> None:
         self.v = vehicle
         self.ap = vehicle.autopilot
         self.params = vehicle.params
         self.links = [Link(n) for n in link_names]
+        self.signer = signer
+        if signer is not None:
+            for link in self.links:
+                signer.attach(link.mav)
         self.on_control = on_control
         self.count = Counters()
         self._defaults: dict[int, int] = {}
@@ -106,6 +122,8 @@ class Endpoint:
             self._send(link, build(link.mav))
 
     def heartbeat(self) -> None:
+        if self.signer is not None:
+            self.signer.advance()
         self._send_all(lambda mav: M.heartbeat(mav, self.ap))
         self._last_state = (self.ap.armed, self.ap.mode)
 
@@ -171,6 +189,8 @@ class Endpoint:
 
     def poll(self) -> None:
         """Queue every stream due at the current sim time (and events: STATUSTEXT, state-change heartbeat)."""
+        if self.signer is not None:
+            self.signer.advance()
         if self.ap.texts or (self.ap.armed, self.ap.mode) != self._last_state:
             self._flush_events()
         now = self.v.time_us
@@ -195,48 +215,72 @@ class Endpoint:
 
     def resend(self) -> None:
         """Send every enabled stream once, without touching the schedule (lockstep idle resend)."""
+        if self.signer is not None:
+            self.signer.advance()
         for link in self.links:
             for msgid in STREAM_GROUPS:
                 if self.interval_us(link, msgid) >= 0:
                     self._send(link, self._build(link.mav, msgid))
 
     # ------------------------------------------------------------------ input
-    def receive(self, link_index: int, data: bytes) -> None:
-        """Handle one datagram. A datagram holds whole frames, so each one gets a fresh parser: a truncated
-        or hostile frame can never swallow the start of the next datagram."""
+    def receive(self, link_index: int, data: bytes) -> bool:
+        """Handle one datagram; True if it held at least one valid (and, with signing, verified) message.
+
+        A datagram holds whole frames, so each one gets a fresh parser: a truncated or hostile frame can
+        never swallow the start of the next datagram. (The signing state is shared, so a replay is
+        recognised across datagrams.)"""
         link = self.links[link_index]
         parser = _new_parser()
+        signer = self.signer
+        if signer is not None:
+            signer.advance()
+            signer.attach(parser)
+        valid = False
         try:
             msgs = parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises assorted errors on hostile bytes; never let them out
             self.count.rx_bad += 1
-            return
+            msgs = []
         if parser.buf_len() > 0:  # an incomplete frame at the end
             self.count.rx_bad += 1
         for msg in msgs:
             try:
-                self._dispatch(link, msg)
+                valid = self._dispatch(link, msg) or valid
             except Exception:  # a well-framed message with nonsense fields must not stop the vehicle
                 self.count.rx_bad += 1
+        if signer is not None:
+            self.count.rx_bad_signature = signer.bad_signature
+            self.count.rx_replayed = signer.replayed
         self._flush_events()
+        return valid
 
-    def _dispatch(self, link: Link, msg: Any) -> None:
+    def _dispatch(self, link: Link, msg: Any) -> bool:
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
-            self.count.rx_bad += 1
-            return
+            if str(msg.reason) == "Invalid signature":
+                raw = bytes(msg.data)
+                if len(raw) > 2 and not raw[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+                    self.count.rx_unsigned += 1
+                # signed ones are counted by the signer (bad signature or replayed)
+            else:
+                self.count.rx_bad += 1
+            return False
         if isinstance(msg, mavlink.MAVLink_unknown):
             self.count.rx_unknown += 1
-            return
+            return False
         self.count.rx_msgs += 1
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
         if ts not in (0, SYSID) or tc not in (0, COMPID):
             self.count.rx_other_target += 1
-            return
+            return True
+        if mtype == "SETUP_SIGNING":
+            self.count.rx_setup_signing += 1
+            return True
         handler = _HANDLERS.get(mtype)
         if handler is not None:
             handler(self, link, msg)
+        return True
 
     def _on_control(self, accepted: bool) -> None:
         self.count.rx_control += 1

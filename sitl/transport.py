@@ -82,13 +82,19 @@ class UdpTransport:
         except OSError:  # peer not listening (ICMP refused) or buffer full: UDP is lossy anyway
             self.tx_errors += 1
 
-    def recv(self, timeout_s: float) -> list[tuple[int, bytes]]:
-        """Every datagram that arrives within timeout_s (returns as soon as something is readable)."""
+    def learn_peer(self, i: int, addr: tuple[str, int]) -> None:
+        """A udpin output replies to ``addr`` from now on (udpout outputs keep their fixed peer)."""
+        if self.specs[i].kind == "udpin":
+            self.peers[i] = addr
+
+    def recv(self, timeout_s: float) -> list[tuple[int, bytes, tuple[str, int]]]:
+        """Every datagram that arrives within timeout_s (returns as soon as something is readable), with
+        its sender. The caller decides whether a udpin output learns that sender (:meth:`learn_peer`)."""
         try:
             ready, _, _ = select.select(self.socks, [], [], max(0.0, timeout_s))
         except (OSError, ValueError):
             return []
-        got: list[tuple[int, bytes]] = []
+        got: list[tuple[int, bytes, tuple[str, int]]] = []
         for s in ready:
             i = self.socks.index(s)
             while True:
@@ -98,9 +104,7 @@ class UdpTransport:
                     break
                 except OSError:  # e.g. ECONNREFUSED reported on a later recv
                     break
-                if self.specs[i].kind == "udpin":
-                    self.peers[i] = (str(addr[0]), int(addr[1]))
-                got.append((i, data))
+                got.append((i, data, (str(addr[0]), int(addr[1]))))
         return got
 
     def close(self) -> None:

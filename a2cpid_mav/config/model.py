@@ -37,6 +37,7 @@ __all__ = [
     "RateAxesConfig",
     "ReferenceConfig",
     "SafetyConfig",
+    "TuneConfig",
     "VehicleConfig",
 ]
 
@@ -367,10 +368,21 @@ class LinkConfig:
         10.0, unit="s", doc="how long start-up waits for the vehicle's heartbeat", min=0.0, min_exclusive=True
     )
     heartbeat_timeout_s: float = setting(
-        1.2, unit="s", doc="no vehicle heartbeat for this long = link lost", min=0.0, min_exclusive=True
+        3.5,
+        unit="s",
+        doc="no vehicle heartbeat (1 Hz) for this long = link lost; a lost stream is caught sooner by the "
+        "telemetry timeout, so this need not be tight (1.2 s tripped on one lost heartbeat)",
+        min=0.0,
+        min_exclusive=True,
     )
     telemetry_timeout_s: float = setting(
         0.5, unit="s", doc="no attitude telemetry for this long = link lost", min=0.0, min_exclusive=True
+    )
+    signing_key_file: str = setting(
+        "",
+        unit="1",
+        doc="MAVLink 2 signing: file with a passphrase on one line, key = its sha256 (as MAVProxy's "
+        "'signing setup'); sign all sent, accept only signed; empty = off; --signing-key overrides",
     )
 
 
@@ -413,6 +425,15 @@ class SafetyConfig:
         min=0.0,
         min_exclusive=True,
     )
+    max_packet_loss: float = setting(
+        0.2,
+        unit="1",
+        doc="vehicle packet loss (sequence gaps over the last 300 expected frames) above this = "
+        "degraded link: hand back and do not take control until it is below again",
+        min=0.0,
+        max=1.0,
+        min_exclusive=True,
+    )
 
 
 @dataclass(frozen=True)
@@ -434,6 +455,134 @@ class LoggingConfig:
 
 
 @dataclass(frozen=True)
+class TuneConfig:
+    """``run --mode tune``: A2CPID adapts the autopilot's rate PIDs (ATC_RAT_*) in flight, docs/tune_mode.md.
+
+    Rate-loop units: axis unit rad/s (body rate), command unit the autopilot's normalised torque (-1..1),
+    so the gains are ATC_RAT_*_P [1/(rad/s)], _I [1/rad], _D [s/rad], the autopilot's own.
+    """
+
+    axes_mask: int = setting(
+        3,
+        unit="bitmask",
+        doc="axes tuned: 1 roll, 2 pitch, 4 yaw (the others are watched, never written)",
+        min=1,
+        max=7,
+    )
+    rate_hz: float = setting(
+        100.0,
+        unit="Hz",
+        doc="ATTITUDE and PID_TUNING stream rate asked of the vehicle (one learner step each)",
+        min=10.0,
+        max=400.0,
+    )
+    write_rate_hz: float = setting(
+        5.0,
+        unit="Hz",
+        doc="at most this many gain-write rounds (PARAM_SET, each echo-confirmed) per second",
+        min=0.1,
+        max=20.0,
+    )
+    max_step_pct: float = setting(
+        5.0,
+        unit="%",
+        doc="largest change of one gain per write, in percent of its original value",
+        min=0.0,
+        max=50.0,
+        min_exclusive=True,
+    )
+    deadband_pct: float = setting(
+        0.5,
+        unit="%",
+        doc="a gain is written only when its target differs from the vehicle's by more than this",
+        min=0.0,
+        max=10.0,
+    )
+    domain_pct: float = setting(
+        60.0,
+        unit="%",
+        doc="K_dom and the written gains' band around the originals, in percent of each original",
+        min=0.0,
+        max=90.0,
+        min_exclusive=True,
+    )
+    max_decrease_pct: float = setting(
+        10.0,
+        unit="%",
+        doc="a written gain never goes more than this below its original (lower gains track worse)",
+        min=0.0,
+        max=90.0,
+    )
+    yaw_domain_pct: float = setting(
+        10.0,
+        unit="%",
+        doc="the same band for yaw (its authority is small and its loop slow)",
+        min=0.0,
+        max=90.0,
+        min_exclusive=True,
+    )
+    learning_rate: float = setting(
+        2e-3, unit="1", doc="Adam step size of the rate-loop learner", min=0.0, max=1.0
+    )
+    state_scale_rad_s: float = setting(
+        1.0,
+        unit="rad/s",
+        doc="network inputs are rates and rate errors divided by this",
+        min=0.0,
+        min_exclusive=True,
+    )
+    command_scale: float = setting(
+        0.1,
+        unit="normalised torque",
+        doc="network inputs are rate-loop outputs divided by this",
+        min=0.0,
+        min_exclusive=True,
+    )
+    derivative_filter_s: float = setting(
+        0.008,
+        unit="s",
+        doc="low-pass time constant on the rate-error difference (ATC_RAT_*_FLTD 20 Hz)",
+        min=0.0,
+    )
+    integral_limit_rad: float = setting(
+        5.0, unit="rad", doc="clamp on the learner's rate-error integral", min=0.0, min_exclusive=True
+    )
+    sigma_domain_rad_s: float = setting(
+        0.05,
+        unit="rad/s",
+        doc="identifier spread bound of the rate-loop learner",
+        min=0.0,
+        min_exclusive=True,
+    )
+    max_error_slew_rad_s2: float = setting(
+        40.0,
+        unit="rad/s^2",
+        doc="oscillation: low-passed |d(rate error)/dt| above this on any axis aborts",
+        min=0.0,
+        min_exclusive=True,
+    )
+    slew_filter_s: float = setting(
+        0.3, unit="s", doc="time constant of the low-pass on |d(rate error)/dt|", min=0.01, max=10.0
+    )
+    max_attitude_error_rad: float = setting(
+        0.35,
+        unit="rad",
+        doc="roll or pitch away from ATTITUDE_TARGET by more than this aborts",
+        min=0.0,
+        min_exclusive=True,
+    )
+    restore_timeout_s: float = setting(
+        30.0,
+        unit="s",
+        doc="how long restoring the original gains keeps retrying (link loss) before giving up",
+        min=1.0,
+    )
+    backup_dir: str = setting(
+        ".", unit="1", doc="directory of the backup of the original gains and of the tuned-gains file"
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole configuration of a2cpid_mav."""
 
@@ -451,6 +600,7 @@ class Config:
     safety: SafetyConfig = section(SafetyConfig, doc="safety limits")
     persistence: PersistenceConfig = section(PersistenceConfig, doc="learner state saving")
     logging: LoggingConfig = section(LoggingConfig, doc="logs and status line")
+    tune: TuneConfig = section(TuneConfig, doc="tune mode: in-flight tuning of the autopilot's rate PIDs")
 
     def for_mode(self) -> Config:
         """This config with ``axes`` set to the axes flown in ``control.mode`` (rates mode: ``rate_axes``)."""

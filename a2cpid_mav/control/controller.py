@@ -170,6 +170,19 @@ class A2CPIDController:
             self.last_sigma = learned.sigma
         return ControlStep(command, self.static_gains, dynamic, stacked, valid, learned)
 
+    def record_applied_command(self, applied: FloatArray) -> None:
+        """Say that the plant was driven by ``applied`` (axes,) this period, not by the command
+        :meth:`step` returned (e.g. an autopilot's own rate loop flies and reports its output): the
+        identifier then learns from what really acted, and the tuner sees it as u(k-1)."""
+        pending = self._pending
+        if pending is None:
+            return
+        applied = np.asarray(applied, dtype=np.float64)
+        identifier_input = pending.identifier_input.copy()
+        identifier_input[:, 0] = applied / self.learner.settings.command_scale
+        self._pending = pending._replace(command=applied, identifier_input=identifier_input)
+        self._commands = (applied, self._commands[1])
+
     def _learn(
         self, pending: _Pending, measured: FloatArray, previous_state: FloatArray, valid: BoolArray
     ) -> LearnStats:

@@ -6,27 +6,66 @@ import time
 from pathlib import Path
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.mavlink.codec import Codec
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.mavlink.codec import Codec, SigningConfig, signing_key_from_passphrase, signing_timestamp_10us
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.messages import COMPANION_COMPONENT_ID
 from a2cpid_mav.mavlink.tlog import TlogWriter
 from a2cpid_mav.transport import open_transport
 
-__all__ = ["open_connection"]
+__all__ = ["companion_codec", "new_log_path", "open_connection", "read_signing_key"]
 
 # At most this much of the .tlog [us of traffic] waits in the buffer: one flush per 0.2 s instead of
 # one system call per message in the control loop.
 _TLOG_FLUSH_US = 200_000
 
 
+def new_log_path(log_dir: Path, prefix: str, suffix: str) -> Path:
+    """``log_dir/PREFIX-YYYYmmdd-HHMMSS.SUFFIX`` that does not exist yet (``-1``, ``-2``, ... appended
+    when needed): a run restarted within the same second must not overwrite the previous run's log."""
+    stem = f"{prefix}-{time.strftime('%Y%m%d-%H%M%S')}"
+    path = log_dir / f"{stem}{suffix}"
+    n = 0
+    while path.exists():
+        n += 1
+        path = log_dir / f"{stem}-{n}{suffix}"
+    return path
+
+
+def read_signing_key(path: Path) -> bytes:
+    """The MAVLink 2 signing key of a passphrase file: sha256 of its one line, as MAVProxy's
+    ``signing setup PASSPHRASE``. A missing, unreadable, empty or multi-line file is a ConfigError."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"signing key file {path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"signing key file {path}: not UTF-8 text (expected one passphrase line)") from None
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if len(lines) != 1:
+        found = "empty" if not lines else f"{len(lines)} lines"
+        raise ConfigError(f"signing key file {path}: {found} (expected one passphrase line)")
+    return signing_key_from_passphrase(lines[0])
+
+
+def companion_codec(signing_key_file: Path | None) -> Codec:
+    """The companion's codec: system id 1 until the vehicle's heartbeat tells its own, component 191;
+    with a key file it signs everything and drops every unsigned or badly signed frame."""
+    signing = None
+    if signing_key_file is not None:
+        signing = SigningConfig(
+            read_signing_key(signing_key_file), initial_timestamp_10us=signing_timestamp_10us(time.time())
+        )
+    return Codec(1, COMPANION_COMPONENT_ID, signing=signing)
+
+
 def open_connection(config: Config, log_dir: Path | None) -> Connection:
     """A Connection to ``config.link.connect``; records a .tlog in ``log_dir`` when logging.tlog is on."""
+    key_file = config.link.signing_key_file
+    codec = companion_codec(Path(key_file) if key_file else None)  # before any socket is opened
     transport = open_transport(config.link.connect, allow_remote=config.link.allow_remote)
     tlog = None
     if log_dir is not None and config.logging.tlog:
         log_dir.mkdir(parents=True, exist_ok=True)
-        tlog = TlogWriter(
-            log_dir / f"a2cpid-{time.strftime('%Y%m%d-%H%M%S')}.tlog", flush_interval_us=_TLOG_FLUSH_US
-        )
-    # System id 1 until the vehicle's heartbeat tells its own (a companion shares the vehicle's id).
-    return Connection(transport, Codec(1, COMPANION_COMPONENT_ID), tlog=tlog)
+        tlog = TlogWriter(new_log_path(log_dir, "a2cpid", ".tlog"), flush_interval_us=_TLOG_FLUSH_US)
+    return Connection(transport, codec, tlog=tlog)

@@ -18,6 +18,7 @@ import gc
 import math
 import sys
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -33,12 +34,13 @@ from a2cpid_mav.control.outer_loop import PositionLoop
 from a2cpid_mav.control.references import Trajectory
 from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.daemon.actuation import Actuation, FullScales
+from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import VehicleState, YawUnwrapper, vehicle_state
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
-from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
+from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
 from a2cpid_mav.state_file import capture, load_state, restore, save_state
@@ -48,6 +50,7 @@ __all__ = ["Daemon", "DaemonEvent", "DaemonExit", "Phase", "RunOptions", "RunSum
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
+_LATENCY_WINDOW = 100_000  # latency samples kept in the run summary (about 17 minutes at 100 Hz)
 
 
 class Phase(enum.Enum):
@@ -89,7 +92,8 @@ class RunSummary:
     steps: int = 0  # control steps this run
     total_steps: int = 0  # including those of a resumed state file
     events: list[DaemonEvent] = field(default_factory=list)
-    latency_us: list[float] = field(default_factory=list)
+    # The most recent latencies only: memory stays flat however long the flight.
+    latency_us: deque[float] = field(default_factory=lambda: deque(maxlen=_LATENCY_WINDOW))
     stale_position: int = 0
     state_saves: int = 0
     tlog_path: Path | None = None
@@ -125,6 +129,7 @@ class Daemon:
         self.position_loop = PositionLoop((o.kp, o.ki, o.kd), (o.kp, o.ki, o.kd), o.tilt_limit_rad)
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.monitor = LinkMonitor(cfg.link.heartbeat_timeout_s, cfg.link.telemetry_timeout_s)
+        self.quality = LinkQuality(cfg.safety.max_packet_loss)
         self.gate: TelemetryGate | None = None
         self.phase = Phase.WAITING
         self.summary = RunSummary()
@@ -185,6 +190,7 @@ class Daemon:
                     next_save = now + cfg.persistence.save_interval_s
                 for event in self.monitor.update(now):
                     self._on_link_event(event.kind, event.detail)
+                self._check_quality()
                 wait = max(
                     0.0,
                     min(next_heartbeat, next_status if cfg.logging.status_interval_s > 0 else now + 0.05)
@@ -214,7 +220,7 @@ class Daemon:
         if log_dir is None or not self.config.logging.step_log:
             return
         log_dir.mkdir(parents=True, exist_ok=True)
-        path = log_dir / f"steps-{time.strftime('%Y%m%d-%H%M%S')}.csv"
+        path = new_log_path(log_dir, "steps", ".csv")
         self._step_log = StepLog(path, self.controller.static_gains)
         self.summary.step_log_path = path
 
@@ -269,6 +275,8 @@ class Daemon:
             return
         sample = from_mavlink(msg)
         from_target = msg.get_srcSystem() == self.gate.target_system
+        if from_target and msg.get_srcComponent() == self.gate.target_component:
+            self.quality.on_seq(msg.get_seq())
         if from_target and isinstance(sample, Attitude | LocalPositionNed):
             self.monitor.on_telemetry(sample.time_boot_ms, now)
         accepted = self.gate.offer(msg)
@@ -301,7 +309,7 @@ class Daemon:
         ours = self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
         if self.phase is Phase.HANDED_BACK and not self._left_mode_since_handback:
             return
-        if ours and self._armed:
+        if ours and self._armed and not self.quality.degraded:
             self._activate()
 
     def _on_link_event(self, kind: LinkEventKind, detail: str) -> None:
@@ -314,6 +322,7 @@ class Daemon:
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
             if kind is LinkEventKind.RESTART and self.gate is not None:
                 self.gate.reset()
+                self.quality.reset()
                 self._unwrap.reset()
                 self._attitude = self._position = None
                 self._stepped_ms = None
@@ -327,6 +336,21 @@ class Daemon:
                 except A2cpidError as err:
                     self._event(f"a2cpid: stream request failed: {err}", "warning")
                 self._update_phase()
+
+    def _check_quality(self) -> None:
+        change = self.quality.update()
+        if change is None:
+            return
+        if self.quality.degraded:
+            self._event(f"a2cpid: link {change}", "warning")
+            ours = self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
+            # Also when the link dropped out first: the vehicle still sits in our mode with nobody
+            # commanding it, so give it to the hand-back mode rather than leave it to its watchdog.
+            if self.phase is Phase.ACTIVE or (self.phase is not Phase.HANDED_BACK and ours and self._armed):
+                self._hand_back(f"link {change.split(':')[0]}", switch_mode=True)
+        else:
+            self._event(f"a2cpid: link {change}")
+            self._update_phase()
 
     # -- control ---------------------------------------------------------------------------------
 
@@ -392,7 +416,8 @@ class Daemon:
         self.conn.send(msg)
         latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
         self.summary.latency_us.append(latency_us)
-        self._interval_latency_us.append(latency_us)
+        if self.config.logging.status_interval_s > 0:  # cleared by each status line
+            self._interval_latency_us.append(latency_us)
         self.summary.steps += 1
         self._interval_steps += 1
         if self._step_log is not None:
@@ -453,7 +478,8 @@ class Daemon:
             f"{self.phase.value:11s} link {link:10s} {rate_hz:6.1f} Hz"
             f"  latency med {np.median(lat):6.0f} us p99 {np.percentile(lat, 99):6.0f} us"
             f"  Kd_p roll {kd[0, 0]:+.3f} pitch {kd[1, 0]:+.3f} yaw {kd[2, 0]:+.3f} z {kd[3, 0]:+.3f}"
-            f"  steps {self.controller.steps}  bad frames {self.conn.stats.bad_frames}  rejected {rejects}",
+            f"  steps {self.controller.steps}  bad frames {self.conn.stats.bad_frames}  rejected {rejects}"
+            f"  loss {self.quality.tracker.loss_fraction:.0%}",
             file=self.out,
             flush=True,
         )

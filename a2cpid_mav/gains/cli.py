@@ -86,6 +86,12 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--heartbeat-wait", type=float, default=10.0, metavar="S", help="wait for the vehicle (default 10 s)"
     )
+    parser.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing: passphrase file (key = sha256, as MAVProxy's 'signing setup')",
+    )
 
 
 def _report(args: argparse.Namespace) -> Any:
@@ -122,18 +128,18 @@ def _confirm(prompt: str) -> bool:
 
 
 def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: float, run: Any) -> int:
+    from a2cpid_mav.daemon.connect import companion_codec
     from a2cpid_mav.gains.backup import default_backup_path
     from a2cpid_mav.gains.session import PushOptions, VehicleInfo
     from a2cpid_mav.gains.transaction import ConnectionParamLink
-    from a2cpid_mav.mavlink.codec import Codec
     from a2cpid_mav.mavlink.connection import Connection
-    from a2cpid_mav.mavlink.messages import COMPANION_COMPONENT_ID
     from a2cpid_mav.transport import open_transport
 
     max_change = getattr(args, "max_change", None)
     if max_change is not None and not max_change > 0:
         raise ConfigError(f"--max-change: expected a positive percentage, got {max_change!r}")
-    connection = Connection(open_transport(args.connect), Codec(1, COMPANION_COMPONENT_ID))
+    codec = companion_codec(getattr(args, "signing_key", None))
+    connection = Connection(open_transport(args.connect), codec)
     try:
         hb = connection.wait_heartbeat(args.heartbeat_wait)
         link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)

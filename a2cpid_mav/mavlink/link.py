@@ -12,7 +12,7 @@ telemetry within ``telemetry_timeout_s``), ``LOST`` (was up, now one of them is 
 Feed it only messages already checked to be from the target vehicle.
 
 :class:`SequenceTracker` estimates packet loss from the MAVLink sequence numbers of one sender, for a
-"degraded link" report.
+"degraded link" report; :class:`LinkQuality` turns it into degraded / restored transitions.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import enum
 from collections import deque
 from dataclasses import dataclass
 
-__all__ = ["LinkEvent", "LinkEventKind", "LinkMonitor", "LinkState", "SequenceTracker"]
+__all__ = ["LinkEvent", "LinkEventKind", "LinkMonitor", "LinkQuality", "LinkState", "SequenceTracker"]
 
 
 class LinkState(enum.Enum):
@@ -187,3 +187,55 @@ class SequenceTracker:
         if not self._window:
             return 0.0
         return self._window.count(False) / len(self._window)
+
+
+class LinkQuality:
+    """Degraded-link detection from the vehicle's sequence numbers, with hysteresis.
+
+    Degraded when the loss over the last ``window`` expected frames exceeds ``max_loss`` (once at least
+    ``min_expected`` frames were expected); restored when it is back below ``max_loss / 2``.
+
+    Parameters
+    ----------
+    max_loss:
+        Loss fraction 0..1 above which the link is degraded.
+    window, min_expected:
+        Frames [count] the estimate is taken over, and needed before it is trusted.
+    """
+
+    def __init__(self, max_loss: float, window: int = 300, min_expected: int = 150) -> None:
+        if not 0.0 < max_loss <= 1.0:
+            raise ValueError(f"max_loss must be in (0, 1], got {max_loss}")
+        self.max_loss = max_loss
+        self.window = window
+        self.min_expected = min(min_expected, window)
+        self.tracker = SequenceTracker(window)
+        self.degraded = False
+        self.degradations = 0
+
+    def on_seq(self, seq: int) -> None:
+        """Record a valid frame from the vehicle with sequence number ``seq``."""
+        self.tracker.on_seq(seq)
+
+    def reset(self) -> None:
+        """Forget the history (the vehicle restarted: its sequence numbers start again)."""
+        self.tracker = SequenceTracker(self.window)
+        self.degraded = False
+
+    def update(self) -> str | None:
+        """Re-evaluate; a text on a transition (starting "degraded" or "restored"), else None."""
+        t = self.tracker
+        if t.received + t.lost < self.min_expected:
+            return None
+        loss = t.loss_fraction
+        if not self.degraded and loss > self.max_loss:
+            self.degraded = True
+            self.degradations += 1
+            return (
+                f"degraded: packet loss {loss:.0%} over the last {self.window} frames "
+                f"(limit {self.max_loss:.0%})"
+            )
+        if self.degraded and loss < self.max_loss / 2.0:
+            self.degraded = False
+            return f"restored: packet loss {loss:.0%}"
+        return None

@@ -115,3 +115,25 @@ def test_adam_matches_torch_adam() -> None:
             opt.step()
     expected = np.stack([opt.param_groups[0]["params"][0].detach().numpy() for opt in optimisers])
     np.testing.assert_allclose(learner.params, expected, rtol=1e-10, atol=1e-13)
+
+
+def test_recorded_applied_command_is_what_the_identifier_learns_from() -> None:
+    controller = A2CPIDController(Config())
+    ref = np.array([0.1, 0.0, 0.0, 1.0])
+    controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    applied = np.array([0.3, -0.2, 0.01, 2.0])
+    controller.record_applied_command(applied)
+    captured = []
+    learn = controller.learner.learn
+
+    def recording_learn(transition, active):  # type: ignore[no-untyped-def]
+        captured.append(transition)
+        return learn(transition, active)
+
+    controller.learner.learn = recording_learn  # type: ignore[method-assign]
+    step = controller.step(ref, np.full(4, 0.01), 0.01, np.zeros(4))
+    (transition,) = captured
+    scale = controller.learner.settings.command_scale
+    np.testing.assert_array_equal(transition.identifier_input[:, 0], applied / scale)
+    np.testing.assert_array_equal(transition.next_identifier_input[:, 0], applied / scale)
+    assert step.learned is not None

@@ -1,0 +1,342 @@
+"""The tune-mode session: watch the autopilot's rate loops, adapt their gains, always restore them.
+
+1. Wait for the vehicle; read the nine ATC_RAT_*_{P,I,D} and GCS_PID_MASK and write the backup file
+   before anything changes; enable PID_TUNING on all axes; ask for ATTITUDE, PID_TUNING and
+   ATTITUDE_TARGET at ``tune.rate_hz``.
+2. Once the vehicle is armed, in whatever mode the pilot chose, one learner step per PID_TUNING frame
+   (stamped with the newest ATTITUDE time); a write round of bounded gain changes at most
+   ``tune.write_rate_hz`` times per second of vehicle time, each PARAM_SET confirmed by its echo.
+3. Stop on the duration, a stop request (SIGINT / SIGTERM), link loss, the pilot (mode change, disarm,
+   DO_AUTOTUNE_ENABLE 0) or an abnormality (:mod:`.safety`); then restore every original and verify
+   it (retrying while the link is down). After a clean stop the gains that flew last are written to a
+   tuned-gains file that ``a2cpid-mav gains revert --backup FILE`` applies after review.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.daemon import vehicle_setup
+from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.gains.backup import BackupParam, default_backup_path
+from a2cpid_mav.gains.transaction import ConnectionParamLink
+from a2cpid_mav.mavlink.codec import MavMessage
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.exchange import RetryPolicy
+from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
+from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
+from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate, from_mavlink
+from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
+from a2cpid_mav.tune_mode.restore import read_originals, restore_originals, write_param_file
+from a2cpid_mav.tune_mode.safety import OscillationMonitor, attitude_error, is_autotune_off, pilot_abort
+from a2cpid_mav.tune_mode.tuner import RateLoopTuner
+from a2cpid_mav.tune_mode.writer import GainWriter
+
+__all__ = ["TuneExit", "TuneSession", "TuneSummary"]
+
+_PID_MASK_ALL = 7
+_MAX_GAP_PERIODS = 5.0
+_STREAMS = (mavlink2.MAVLINK_MSG_ID_PID_TUNING, mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET)
+_SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
+
+
+class TuneExit(enum.Enum):
+    DURATION = "duration reached"
+    STOPPED = "stop requested"
+    PILOT = "pilot took over"
+    LINK_LOST = "link lost"
+    ABNORMAL = "abnormality"
+
+
+@dataclass
+class TuneSummary:
+    reason: TuneExit | None = None
+    detail: str = ""
+    steps: int = 0
+    writes: int = 0
+    backup_path: Path | None = None
+    tuned_path: Path | None = None
+    restored: bool = False
+    originals: dict[str, float] = field(default_factory=dict)
+    final_gains: dict[str, float] = field(default_factory=dict)  # on the vehicle just before restoring
+    events: list[str] = field(default_factory=list)
+
+
+class TuneSession:
+    """One ``run --mode tune`` against the vehicle on ``connection`` (already open)."""
+
+    def __init__(
+        self,
+        config: Config,
+        connection: Connection,
+        *,
+        duration_s: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        out: TextIO | None = sys.stderr,
+    ) -> None:
+        self.config = config
+        self.tune = config.tune
+        self.conn = connection
+        self.duration_s = duration_s
+        self.clock = clock
+        self.out = out
+        self.summary = TuneSummary()
+        self.monitor = LinkMonitor(config.link.heartbeat_timeout_s, config.link.telemetry_timeout_s)
+        self.frame = RateFrame(_PID_MASK_ALL)
+        self.oscillation = OscillationMonitor(self.tune)
+        self.gate: TelemetryGate | None = None
+        self.link: ConnectionParamLink | None = None
+        self.tuner: RateLoopTuner | None = None
+        self.writer: GainWriter | None = None
+        self._stop: TuneExit | None = None
+        self._heartbeat: Heartbeat | None = None
+        self._started: Heartbeat | None = None  # the vehicle's state when tuning began
+        self._attitude: Attitude | None = None
+        self._target_rp: tuple[float, float] | None = None
+        self._first_ms: int | None = None
+        self._stepped_ms: int | None = None
+        self._originals: list[BackupParam] = []
+
+    def request_stop(self) -> None:
+        """Finish: restore the originals and return (signal handlers call this)."""
+        if self._stop is None:
+            self._stop = TuneExit.STOPPED
+            self.summary.detail = "stop requested"
+
+    def run(self) -> TuneSummary:
+        hb = self.conn.wait_heartbeat(self.config.link.heartbeat_wait_s, observer=self._on_message)
+        self.gate = TelemetryGate(hb.sysid, hb.compid)
+        self._heartbeat = hb
+        self.monitor.on_heartbeat(self.clock())
+        policy = RetryPolicy(0.3, 3)
+        self.link = ConnectionParamLink(self.conn, policy)
+        names = [*gain_params(), "GCS_PID_MASK"]
+        self._originals = read_originals(self.link, names)
+        self.summary.originals = {p.name: p.value for p in self._originals}
+        directory = Path(self.tune.backup_dir)
+        self.summary.backup_path = path = default_backup_path(directory, hb.sysid, "tune")
+        write_param_file(
+            path, self._originals, sysid=hb.sysid, compid=hb.compid, url=self.conn.url, reason="tune"
+        )
+        self._event(f"a2cpid tune: original gains backed up to {path}")
+        try:
+            self._set_up()
+            self._loop()
+        finally:
+            self._finish()
+        return self.summary
+
+    # -- set-up and loop -------------------------------------------------------------------------
+
+    def _set_up(self) -> None:
+        assert self.link is not None
+        originals = self.summary.originals
+        if int(originals["GCS_PID_MASK"]) & _PID_MASK_ALL != _PID_MASK_ALL:
+            mask = float(int(originals["GCS_PID_MASK"]) | _PID_MASK_ALL)
+            self.link.set("GCS_PID_MASK", mask, self._type("GCS_PID_MASK"))
+        vehicle_setup.request_streams(self.conn, self.tune.rate_hz, self._on_message, _STREAMS)
+        gains = np.array([[originals[n] for n in gain_params()[3 * a : 3 * a + 3]] for a in range(3)])
+        self.tuner = RateLoopTuner(gains, self.tune, seed=self.config.learner.seed)
+        self.writer = GainWriter({n: originals[n] for n in gain_params()}, self.tune)
+
+    def _loop(self) -> None:
+        next_heartbeat = self.clock()
+        while self._stop is None:
+            now = self.clock()
+            if now >= next_heartbeat:
+                self.conn.send(companion_heartbeat())
+                next_heartbeat = now + 1.0
+            for event in self.monitor.update(now):
+                if event.kind is LinkEventKind.LOST:
+                    self._abort(TuneExit.LINK_LOST, event.detail)
+            for msg in self.conn.poll(0.02):
+                self._on_message(msg)
+            if self._stop is None and self._started is not None and self.frame.complete:
+                self._step()
+            self._check_duration()
+
+    def _on_message(self, msg: MavMessage) -> None:
+        if self.gate is None:
+            return
+        now = self.clock()
+        if is_autotune_off(msg, self.conn.codec.source_system, self.conn.codec.source_component):
+            self._ack(msg)
+            self._abort(TuneExit.PILOT, "DO_AUTOTUNE_ENABLE 0 received")
+            return
+        if msg.get_srcSystem() != self.gate.target_system:
+            return
+        sample = from_mavlink(msg)
+        if isinstance(sample, Attitude):
+            self.monitor.on_telemetry(sample.time_boot_ms, now)
+        accepted = self.gate.offer(msg)
+        if isinstance(accepted, Heartbeat):
+            if accepted.compid == self.gate.target_component:
+                self.monitor.on_heartbeat(now)
+                self._on_heartbeat(accepted)
+        elif isinstance(accepted, Attitude):
+            self._attitude = accepted
+            if self._first_ms is None:
+                self._first_ms = accepted.time_boot_ms
+        elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            self._target_rp = _quaternion_roll_pitch(tuple(float(q) for q in msg.q))
+        elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_PID_TUNING:
+            rate = rate_sample(msg)
+            if rate is not None:
+                self.frame.offer(rate)
+
+    def _on_heartbeat(self, hb: Heartbeat) -> None:
+        self._heartbeat = hb
+        if self._started is None:
+            if hb.armed and self.tuner is not None:
+                self._started = hb
+                self._event(f"a2cpid tune: vehicle armed in mode {hb.custom_mode}; tuning")
+            return
+        reason = pilot_abort(self._started, hb)
+        if reason is not None:
+            self._abort(TuneExit.PILOT, reason)
+
+    def _step(self) -> None:
+        att = self._attitude
+        assert self.tuner is not None and self.writer is not None
+        samples = self.frame.take()
+        if att is None or att.time_boot_ms == self._stepped_ms:
+            return  # a resent frame (same vehicle time): nothing new happened
+        period_s = 1.0 / self.tune.rate_hz
+        dt_s = period_s if self._stepped_ms is None else (att.time_boot_ms - self._stepped_ms) / 1000.0
+        self._stepped_ms = att.time_boot_ms
+        if dt_s <= 0.0:
+            return
+        if dt_s > _MAX_GAP_PERIODS * period_s:
+            self.tuner.reset_loop()
+            self.oscillation.reset()
+            dt_s = period_s
+        errors = np.array([s.error_rad_s for s in samples])
+        reason = self.oscillation.update(errors, dt_s)
+        if reason is None and self._target_rp is not None:
+            reason = attitude_error(
+                att.roll_rad, att.pitch_rad, *self._target_rp, self.tune.max_attitude_error_rad
+            )
+        if reason is not None:
+            self._abort(TuneExit.ABNORMAL, reason)
+            return
+        step = self.tuner.step(samples, dt_s)
+        self.summary.steps += 1
+        if not step.finite:
+            self._abort(TuneExit.ABNORMAL, "non-finite learner state or gains")
+            return
+        now_s = att.time_boot_ms / 1000.0
+        if self.writer.due(now_s):
+            self._write(self.writer.plan(step.gains, now_s))
+
+    def _write(self, sets: list[tuple[str, float]]) -> None:
+        assert self.link is not None and self.writer is not None
+        for name, value in sets:
+            if self._stop is not None:
+                return
+            try:
+                pv = self.link.set(name, value, self._type(name))
+            except A2cpidError as err:
+                self._abort(TuneExit.ABNORMAL, f"set {name} not confirmed: {err}")
+                return
+            self.writer.confirmed(name, pv.value)
+            self.summary.writes += 1
+
+    def _check_duration(self) -> None:
+        if self.duration_s is None or self._attitude is None or self._first_ms is None:
+            return
+        if (self._attitude.time_boot_ms - self._first_ms) / 1000.0 >= self.duration_s and self._stop is None:
+            self._stop = TuneExit.DURATION
+            self.summary.detail = f"{self.duration_s:g} s of vehicle time"
+
+    # -- shut-down -------------------------------------------------------------------------------
+
+    def _abort(self, reason: TuneExit, detail: str) -> None:
+        if self._stop is None:
+            self._stop = reason
+            self.summary.detail = detail
+            self._event(
+                f"a2cpid tune: stopping ({reason.value}: {detail}); restoring the original gains", "warning"
+            )
+
+    def _finish(self) -> None:
+        self.summary.reason = self._stop
+        if self.link is None or not self._originals:
+            return
+        if self.writer is not None:
+            self.summary.final_gains = dict(self.writer.current)
+        assert self.summary.backup_path is not None
+        restore_originals(
+            self.link,
+            self._originals,
+            timeout_s=self.tune.restore_timeout_s,
+            backup_path=self.summary.backup_path,
+            log=lambda line: self._event(f"a2cpid tune: {line}"),
+        )
+        self.summary.restored = True
+        self._event("a2cpid tune: original gains restored and verified")
+        self._write_tuned()
+
+    def _write_tuned(self) -> None:
+        clean = self._stop in (TuneExit.DURATION, TuneExit.STOPPED)
+        final = self.summary.final_gains
+        if not clean or self.summary.writes == 0 or self.gate is None:
+            return
+        params = [BackupParam(p.name, final[p.name], p.type) for p in self._originals if p.name in final]
+        directory = Path(self.tune.backup_dir)
+        stem = f"tuned-gains-sys{self.gate.target_system}-{time.strftime('%Y%m%d-%H%M%S')}"
+        path = directory / f"{stem}.yaml"
+        n = 1
+        while path.exists():
+            path, n = directory / f"{stem}-{n}.yaml", n + 1
+        write_param_file(
+            path, params, sysid=self.gate.target_system, compid=self.gate.target_component, url=self.conn.url,
+            reason="tune-result",
+        )  # fmt: skip
+        self.summary.tuned_path = path
+        self._event(
+            f"a2cpid tune: tuned gains written to {path}; to keep them after review: "
+            f"a2cpid-mav gains revert --connect URL --backup {path}"
+        )
+
+    # -- helpers ---------------------------------------------------------------------------------
+
+    def _type(self, name: str) -> int:
+        for p in self._originals:
+            if p.name == name:
+                return p.type
+        raise KeyError(name)
+
+    def _ack(self, msg: MavMessage) -> None:
+        ack = mavlink2.MAVLink_command_ack_message(
+            int(msg.command), mavlink2.MAV_RESULT_ACCEPTED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        with contextlib.suppress(OSError):
+            self.conn.send(ack)
+
+    def _event(self, text: str, severity: str = "info") -> None:
+        self.summary.events.append(text)
+        if self.out is not None:
+            print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
+        if self.conn.target_system is not None:
+            with contextlib.suppress(OSError):  # the link may be the very thing that is down
+                self.conn.send_all(statustext(_SEVERITY[severity], text))
+
+
+def _quaternion_roll_pitch(q: tuple[float, ...]) -> tuple[float, float]:
+    """Roll and pitch [rad] of a unit quaternion (w, x, y, z), ZYX Euler as MAVLink."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    return roll, pitch

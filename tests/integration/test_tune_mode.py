@@ -1,0 +1,167 @@
+"""Tune mode against the lock-step SITL over real UDP: lower rate RMSE, and the originals always come back."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.config.model import TuneConfig
+from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.mavlink.params import values_match
+from a2cpid_mav.sitl_process import free_udp_port, start_sitl
+from a2cpid_mav.tune_mode import TuneExit, TuneSession, TuneSummary
+from a2cpid_mav.tune_mode.measure import SCENARIO, fly_once
+from a2cpid_mav.tune_mode.pilot import ScriptedPilot
+from a2cpid_mav.tune_mode.rate_model import gain_params
+
+from .daemon_harness import LossyProxy
+
+pytestmark = pytest.mark.slow
+
+
+def test_tune_mode_lowers_roll_and_pitch_rate_rmse_and_restores_on_sigterm() -> None:
+    # Seed 1; seeds 2 and 4 end worse on roll (docs/tune_mode.md, "Measurements"): the learner's direction
+    # is not guaranteed, and this test would catch a change that loses it on this seed too.
+    base = fly_once(1, tune=False, duration_s=30.0, speed=3.0)
+    tuned = fly_once(1, tune=True, duration_s=30.0, speed=3.0)
+    assert tuned["tuner_exit"] == 0, tuned["tuner"]
+    assert tuned["restored"], "after SIGTERM every ATC_RAT gain reads back equal to its original"
+    assert "tuned_gains" in tuned and tuned["tuned_gains"]["ATC_RAT_PIT_P"] != pytest.approx(0.135)
+    b, t = base["rmse"], tuned["rmse"]
+    assert t[0] < b[0] and t[1] < b[1], (b, t)
+    assert all(tk <= 1.05 * bk for bk, tk in zip(b, t, strict=True)), (b, t)
+
+
+@dataclasses.dataclass
+class _Run:
+    pilot: ScriptedPilot
+    session: TuneSession
+    originals: dict[str, float]
+    thread: threading.Thread
+    errors: list[BaseException]
+
+    def summary(self) -> TuneSummary:
+        self.thread.join(60.0)
+        assert not self.thread.is_alive(), "the session did not finish"
+        if self.errors:
+            raise self.errors[0]
+        return self.session.summary
+
+    def read_back(self) -> dict[str, float]:
+        return {n: self.pilot.read_param(n) for n in gain_params()}
+
+
+@contextmanager
+def _tune_flight(tmp_path: Path, tune: TuneConfig, *, proxy_drop: Any = None) -> Iterator[_Run]:
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text(SCENARIO.read_text())
+    gcs_port, companion_port = free_udp_port(), free_udp_port()
+    proxy = LossyProxy(companion_port, proxy_drop) if proxy_drop is not None else None
+    sitl = start_sitl(
+        port=proxy.port if proxy is not None else companion_port,
+        params_path=tmp_path / "eeprom.params",
+        extra_args=["--lockstep", "--scenario", str(scenario), "--out", f"udpin:127.0.0.1:{gcs_port}"],
+    )
+    config = dataclasses.replace(
+        Config(),
+        tune=dataclasses.replace(tune, backup_dir=str(tmp_path)),
+        link=dataclasses.replace(
+            Config().link,
+            connect=f"udpin:127.0.0.1:{companion_port}",
+            heartbeat_timeout_s=3.0,  # lock-step heartbeats are 1 Hz of wall time, late on a loaded machine
+            telemetry_timeout_s=1.0,
+        ),
+    )
+    pilot = ScriptedPilot(gcs_port)
+    connection = open_connection(config, None)
+    session = TuneSession(config, connection, out=None)
+    errors: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            session.run()
+        except BaseException as err:  # reported by summary()
+            errors.append(err)
+
+    thread = threading.Thread(target=target, daemon=True)
+    try:
+        pilot.hello()
+        originals = {n: pilot.read_param(n) for n in gain_params()}
+        thread.start()
+        deadline = time.monotonic() + 20.0
+        while int(pilot.read_param("GCS_PID_MASK")) != 7:  # the tuner has backed up and enabled PID_TUNING
+            assert time.monotonic() < deadline and thread.is_alive(), errors
+        time.sleep(0.3)
+        pilot.prepare()
+        yield _Run(pilot, session, originals, thread, errors)
+    finally:
+        session.request_stop()
+        thread.join(30.0)
+        connection.close()
+        pilot.close()
+        if proxy is not None:
+            proxy.close()
+        sitl.stop()
+
+
+def _assert_restored(run: _Run, summary: TuneSummary) -> None:
+    assert summary.restored
+    assert summary.writes > 0 and summary.final_gains != run.originals, "the tuner had changed gains"
+    back = run.read_back()
+    assert all(values_match(run.originals[n], back[n]) for n in back), (run.originals, back)
+    assert summary.backup_path is not None and summary.backup_path.exists()
+
+
+def test_duration_stop_restores_and_writes_a_reviewable_tuned_file(tmp_path: Path) -> None:
+    with _tune_flight(tmp_path, TuneConfig()) as run:
+        run.pilot.fly(12.0)
+        run.session.request_stop()
+        summary = run.summary()
+        _assert_restored(run, summary)
+        assert summary.reason is TuneExit.STOPPED
+        assert summary.tuned_path is not None
+        tuned = {p["name"]: p["value"] for p in yaml.safe_load(summary.tuned_path.read_text())["params"]}
+        assert tuned["ATC_RAT_RLL_P"] == pytest.approx(summary.final_gains["ATC_RAT_RLL_P"])
+
+
+def test_link_loss_restores_as_soon_as_the_link_is_back(tmp_path: Path) -> None:
+    cut = threading.Event()
+    with _tune_flight(tmp_path, TuneConfig(), proxy_drop=lambda _msg: cut.is_set()) as run:
+        run.pilot.fly(8.0)
+        cut.set()  # nothing from the vehicle reaches the tuner: its restore sets get no echo
+        run.pilot.fly(6.0)
+        assert run.thread.is_alive(), (run.errors, run.session.summary)
+        cut.clear()
+        run.pilot.fly(2.0)
+        summary = run.summary()
+        assert summary.reason is TuneExit.LINK_LOST
+        _assert_restored(run, summary)
+        assert summary.tuned_path is None, "no tuned-gains file after an abort"
+
+
+def test_pilot_mode_change_aborts_and_restores(tmp_path: Path) -> None:
+    with _tune_flight(tmp_path, TuneConfig()) as run:
+        run.pilot.fly(8.0)
+        run.pilot.set_mode("ALT_HOLD")
+        run.pilot.fly(1.0)
+        summary = run.summary()
+        assert summary.reason is TuneExit.PILOT and "mode" in summary.detail
+        _assert_restored(run, summary)
+
+
+def test_oscillation_limit_aborts_and_restores(tmp_path: Path) -> None:
+    # A limit that the square path's first 10 degree step passes: the abort path, gains already moved.
+    with _tune_flight(tmp_path, TuneConfig(max_error_slew_rad_s2=1.5)) as run:
+        run.pilot.fly(10.0, stop=lambda _t: not run.thread.is_alive())
+        summary = run.summary()
+        assert summary.reason is TuneExit.ABNORMAL and "oscillation" in summary.detail
+        _assert_restored(run, summary)
