@@ -421,7 +421,8 @@ class SafetyConfig:
     max_telemetry_age_s: float = setting(
         0.1,
         unit="s",
-        doc="position older than this (vehicle clock) than the attitude it goes with is never acted on",
+        doc="never act on attitude that arrived this much later than the fastest sample, nor on a "
+        "position this much older (vehicle clock) than the attitude it goes with",
         min=0.0,
         min_exclusive=True,
     )

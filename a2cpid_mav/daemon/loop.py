@@ -37,6 +37,7 @@ from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import VehicleState, YawUnwrapper, vehicle_state
 from a2cpid_mav.daemon.steplog import StepLog
+from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
@@ -95,6 +96,7 @@ class RunSummary:
     # The most recent latencies only: memory stays flat however long the flight.
     latency_us: deque[float] = field(default_factory=lambda: deque(maxlen=_LATENCY_WINDOW))
     stale_position: int = 0
+    stale_attitude: int = 0  # attitude samples that arrived too late to act on
     state_saves: int = 0
     tlog_path: Path | None = None
     step_log_path: Path | None = None
@@ -134,6 +136,7 @@ class Daemon:
         self.phase = Phase.WAITING
         self.summary = RunSummary()
         self._unwrap = YawUnwrapper()
+        self._attitude_age = TelemetryAge()
         self._attitude: Attitude | None = None
         self._attitude_arrival_s = 0.0
         self._stepped_ms: int | None = None
@@ -285,6 +288,9 @@ class Daemon:
                 self.monitor.on_heartbeat(now)
                 self._on_heartbeat(accepted)
         elif isinstance(accepted, Attitude):
+            if self._attitude_age.age_s(accepted.time_boot_ms, now) > self.config.safety.max_telemetry_age_s:
+                self.summary.stale_attitude += 1  # arrived late: never acted on
+                return
             self._attitude = accepted
             self._attitude_arrival_s = now
             if self._first_telemetry_ms is None:
@@ -324,6 +330,7 @@ class Daemon:
                 self.gate.reset()
                 self.quality.reset()
                 self._unwrap.reset()
+                self._attitude_age.reset()
                 self._attitude = self._position = None
                 self._stepped_ms = None
             if self.phase is Phase.LINK_LOST or kind is LinkEventKind.RESTART:
@@ -356,6 +363,8 @@ class Daemon:
 
     def _activate(self) -> None:
         self.phase = Phase.ACTIVE
+        # Ages count from here: before, a lock-step vehicle's clock stands still while ours runs.
+        self._attitude_age.reset()
         self._left_mode_since_handback = False
         self.controller.reset_loop()
         self.position_loop.reset()
@@ -479,7 +488,7 @@ class Daemon:
             f"  latency med {np.median(lat):6.0f} us p99 {np.percentile(lat, 99):6.0f} us"
             f"  Kd_p roll {kd[0, 0]:+.3f} pitch {kd[1, 0]:+.3f} yaw {kd[2, 0]:+.3f} z {kd[3, 0]:+.3f}"
             f"  steps {self.controller.steps}  bad frames {self.conn.stats.bad_frames}  rejected {rejects}"
-            f"  loss {self.quality.tracker.loss_fraction:.0%}",
+            f"  late {self.summary.stale_attitude}  loss {self.quality.tracker.loss_fraction:.0%}",
             file=self.out,
             flush=True,
         )

@@ -5,6 +5,8 @@ its monotonic clock. The smallest ``arrival - stamp`` seen so far is the offset 
 travelled with (nearly) no delay, so ``arrival - stamp - offset`` is each sample's age beyond the
 fastest one: a sample delayed in a buffer, a queue or a congested link shows up as old. A vehicle
 clock that runs faster than ours (lock-step simulation) only lowers the offset: ages stay near zero.
+A vehicle clock that stood still (a lock-step simulation waiting for its first command) looks like a
+delay, so the daemon resets the estimate whenever it takes control.
 """
 
 from __future__ import annotations

@@ -1,0 +1,37 @@
+"""The daemon never acts on attitude that arrived late (a fake clock drives its message handler)."""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.daemon import Daemon, RunOptions
+from a2cpid_mav.mavlink.codec import Codec
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.telemetry import TelemetryGate
+from a2cpid_mav.transport import memory_pair
+
+
+def _attitude(time_boot_ms: int) -> mavlink2.MAVLink_attitude_message:
+    msg = mavlink2.MAVLink_attitude_message(time_boot_ms, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0)
+    vehicle = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    (decoded,) = Codec(1, 191).decode(msg.pack(vehicle))
+    return decoded
+
+
+def test_attitude_delayed_past_the_limit_is_never_the_one_acted_on() -> None:
+    now = [100.0]
+    a, _ = memory_pair()
+    daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None, clock=lambda: now[0])
+    daemon.gate = TelemetryGate(1, 1)
+    for k in range(5):  # on time: 10 ms apart, arriving 10 ms apart
+        now[0] = 100.0 + 0.01 * k
+        daemon._on_message(_attitude(1000 + 10 * k))
+    assert daemon._attitude is not None and daemon._attitude.time_boot_ms == 1040
+    now[0] = 100.05 + 0.25  # stamped 10 ms later, arrives 250 ms late
+    daemon._on_message(_attitude(1050))
+    assert daemon._attitude.time_boot_ms == 1040, "the late sample must not become the one acted on"
+    assert daemon.summary.stale_attitude == 1
+    now[0] = 100.36  # the next one is on time again
+    daemon._on_message(_attitude(1360))
+    assert daemon._attitude.time_boot_ms == 1360
