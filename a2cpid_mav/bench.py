@@ -18,7 +18,7 @@ import numpy as np
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
 
-__all__ = ["bench_learner", "bench_loop", "summarise_us"]
+__all__ = ["bench_learner", "bench_loop", "rss_mb", "summarise_us"]
 
 # Control effectiveness of the synthetic plant per axis: axis unit / s^2 per command unit
 # (the paper airframe's l/Jx, l/Jy, 1/Jz, and 1 for z, whose command is an acceleration).
@@ -79,7 +79,8 @@ def bench_learner(
     }
 
 
-def _rss_mb() -> float:
+def rss_mb() -> float:
+    """Resident memory of this process [MB]."""
     with open("/proc/self/statm") as statm:
         resident_pages = int(statm.read().split()[1])
     return resident_pages * os.sysconf("SC_PAGE_SIZE") / 1e6
@@ -112,15 +113,15 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
                     RunOptions(duration_s=seconds, learn=learn, log_dir=log_dir),
                     out=None,
                 )
-                rss_start = _rss_mb()
+                rss_start = rss_mb()
                 summary = daemon.run()
-                rss_end = _rss_mb()
+                rss_end = rss_mb()
             finally:
                 connection.close()
         finally:
             if pin:
                 os.sched_setaffinity(0, set(cpus))
-    latencies = list(summary.latency_us)
+    latencies = summary.latency_us.latest().tolist()
     settled = latencies[len(latencies) // 10 :]  # skip take-off transients and start-up
     stats = summarise_us([int(us * 1000) for us in settled])
     return {

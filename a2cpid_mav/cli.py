@@ -168,6 +168,18 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     _signing_option(loop, both=True)
     loop.set_defaults(handler=_bench_loop)
+    soak = bench_commands.add_parser(
+        "soak",
+        help="a long flight against the SITL (lock-step or a speed-up): memory and latency per window",
+    )
+    soak.add_argument("--minutes", type=float, default=30.0, help="simulated minutes (default 30)")
+    soak.add_argument("--window", type=float, default=5.0, help="simulated minutes per window (default 5)")
+    soak.add_argument(
+        "--speedup", type=float, help="SITL speed-up factor (default: lock-step, as fast as it goes)"
+    )
+    soak.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
+    soak.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    soak.set_defaults(handler=_bench_soak)
     add_gains_commands(commands)
     return parser
 
@@ -340,6 +352,37 @@ def _bench_loop(args: argparse.Namespace) -> int:
     print(f"  latency max    {lat['max']:8.0f} us")
     print(f"  achieved rate  {result['rate_hz']:8.1f} Hz over {result['steps']} steps")
     print(f"  memory         {rss['start']:8.1f} MB -> {rss['end']:.1f} MB")
+    return 0
+
+
+def _bench_soak(args: argparse.Namespace) -> int:
+    from a2cpid_mav.soak import bench_soak
+
+    def show(w: dict[str, object]) -> None:
+        lat = w["latency_us"]
+        assert isinstance(lat, dict)
+        print(
+            f"  {w['sim_min']:6.1f} min  RSS {w['rss_mb']:6.1f} MB  latency med {lat['median']:6.0f} us "
+            f"p99 {lat['p99']:6.0f} us  {w['steps']} steps  {w['realtime_factor']}x real time",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    result = bench_soak(
+        load_config(args.config),
+        args.minutes,
+        window_minutes=args.window,
+        speedup=args.speedup,
+        progress=show,
+    )
+    if args.json:
+        print(json.dumps(result))
+    else:
+        wall = f"{result['wall_s']:.0f} s ({result['clock']})"
+        print(f"soak: {result['minutes_simulated']} simulated minutes in {wall}")
+        print(f"  RSS MB first / last / max window: {result['rss_mb']}")
+        print(f"  latency p99 us first / last / max window: {result['latency_p99_us']}")
+        print(f"  learner weights finite: {result['learner_finite']}")
     return 0
 
 

@@ -18,7 +18,6 @@ import gc
 import math
 import sys
 import time
-from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import VehicleState, YawUnwrapper, vehicle_state
+from a2cpid_mav.daemon.samples import RecentSamples
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.errors import A2cpidError
@@ -94,7 +94,7 @@ class RunSummary:
     total_steps: int = 0  # including those of a resumed state file
     events: list[DaemonEvent] = field(default_factory=list)
     # The most recent latencies only: memory stays flat however long the flight.
-    latency_us: deque[float] = field(default_factory=lambda: deque(maxlen=_LATENCY_WINDOW))
+    latency_us: RecentSamples = field(default_factory=lambda: RecentSamples(_LATENCY_WINDOW))
     stale_position: int = 0
     stale_attitude: int = 0  # attitude samples that arrived too late to act on
     state_saves: int = 0

@@ -1,0 +1,104 @@
+"""The soak benchmark: a long flight against the SITL at a speed-up, memory and latency per window.
+
+Flat memory and no growth of the loop latency are read off the windows; nothing here asserts timings.
+The SITL runs in lock-step by default (as fast as the loop goes, about 10x real time here) or at a
+fixed ``--speedup``; the daemon flies the square path with learning and logging on, as in a flight.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from a2cpid_mav.bench import rss_mb, summarise_us
+from a2cpid_mav.config import Config, ReferenceConfig
+from a2cpid_mav.daemon import Daemon, RunOptions
+from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.sitl_process import running_sitl
+
+__all__ = ["bench_soak"]
+
+
+def bench_soak(
+    config: Config,
+    minutes: float,
+    *,
+    window_minutes: float = 5.0,
+    speedup: float | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Fly ``minutes`` of simulated time; one record per ``window_minutes`` of it, plus the totals."""
+    sitl_args = ["--lockstep"] if speedup is None else ["--speedup", f"{speedup:g}"]
+    key = config.link.signing_key_file
+    if key:
+        sitl_args += ["--signing-key", key]
+    reference = ReferenceConfig(
+        kind="square", center_x_m=1.0, center_y_m=1.0, period_s=40.0, start_delay_s=3.0
+    )
+    log_dir = Path(tempfile.mkdtemp(prefix="a2cpid-soak-"))
+    windows: list[dict[str, Any]] = []
+    with running_sitl(extra_args=sitl_args) as sitl:
+        run_config = dataclasses.replace(sitl.unattended_config(config), reference=reference)
+        connection = open_connection(run_config, log_dir)
+        daemon = Daemon(
+            run_config, connection, RunOptions(duration_s=minutes * 60.0, log_dir=log_dir), out=None
+        )
+        errors: list[BaseException] = []
+
+        def fly() -> None:
+            try:
+                daemon.run()
+            except BaseException as err:  # reported below, after the thread ends
+                errors.append(err)
+
+        thread = threading.Thread(target=fly, name="a2cpid-soak", daemon=True)
+        wall_start = time.perf_counter()
+        thread.start()
+        window_s = window_minutes * 60.0
+        steps_at, wall_at, vehicle_at, next_edge = 0, wall_start, 0.0, window_s
+        while thread.is_alive():
+            thread.join(0.5)
+            attitude, first = daemon._attitude, daemon._first_telemetry_ms
+            vehicle_s = 0.0 if attitude is None or first is None else (attitude.time_boot_ms - first) / 1000.0
+            if vehicle_s < next_edge and thread.is_alive():
+                continue
+            steps = daemon.summary.steps
+            recent = (
+                daemon.summary.latency_us.latest(steps - steps_at).tolist() if steps > steps_at else [0.0]
+            )
+            now = time.perf_counter()
+            record = {
+                "sim_min": round(vehicle_s / 60.0, 2),
+                "rss_mb": round(rss_mb(), 1),
+                "steps": steps - steps_at,
+                "latency_us": summarise_us([int(us * 1000) for us in recent]),
+                "realtime_factor": round((vehicle_s - vehicle_at) / max(now - wall_at, 1e-9), 1),
+            }
+            windows.append(record)
+            if progress is not None:
+                progress(record)
+            steps_at, wall_at, vehicle_at = steps, now, vehicle_s
+            while next_edge <= vehicle_s:
+                next_edge += window_s
+        connection.close()
+    if errors:
+        raise errors[0]
+    rss = [w["rss_mb"] for w in windows]
+    p99 = [w["latency_us"]["p99"] for w in windows]
+    return {
+        "minutes_simulated": windows[-1]["sim_min"] if windows else 0.0,
+        "wall_s": time.perf_counter() - wall_start,
+        "clock": "lockstep" if speedup is None else f"speedup {speedup:g}",
+        "windows": windows,
+        "rss_mb": {"first_window": rss[0], "last_window": rss[-1], "max": max(rss)} if rss else {},
+        "latency_p99_us": {"first_window": p99[0], "last_window": p99[-1], "max": max(p99)} if p99 else {},
+        "learner_finite": bool(np.all(np.isfinite(daemon.controller.learner.params))),
+        "steps": daemon.summary.steps,
+    }
