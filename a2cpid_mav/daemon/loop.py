@@ -13,29 +13,25 @@ leaves the mode and selects it again. Every event is printed and sent as STATUST
 from __future__ import annotations
 
 import contextlib
-import enum
 import gc
 import math
 import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import NamedTuple, TextIO
+from typing import TextIO
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
-from a2cpid_mav.control.outer_loop import PositionLoop
-from a2cpid_mav.control.references import Trajectory
 from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
-from a2cpid_mav.daemon.frames import VehicleState, YawUnwrapper, vehicle_state
-from a2cpid_mav.daemon.samples import RecentSamples
+from a2cpid_mav.daemon.frames import YawUnwrapper, vehicle_state
+from a2cpid_mav.daemon.guidance import Guidance
+from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions, RunSummary
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.errors import A2cpidError
@@ -46,60 +42,11 @@ from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
 from a2cpid_mav.state_file import capture, load_state, restore, save_state
 
-__all__ = ["Daemon", "DaemonEvent", "DaemonExit", "Phase", "RunOptions", "RunSummary"]
+__all__ = ["Daemon"]
 
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
-_LATENCY_WINDOW = 100_000  # latency samples kept in the run summary (about 17 minutes at 100 Hz)
-
-
-class Phase(enum.Enum):
-    WAITING = "waiting"  # link up, vehicle not (yet) armed in the daemon's mode
-    ACTIVE = "active"  # commanding
-    HANDED_BACK = "handed back"  # latched until the pilot leaves the mode and selects it again
-    LINK_LOST = "link lost"
-
-
-class DaemonEvent(NamedTuple):
-    """Something the daemon reported: when (its monotonic clock, s), after how many commands, what."""
-
-    time_s: float
-    steps: int
-    text: str
-
-
-class DaemonExit(enum.Enum):
-    DURATION = "duration reached"
-    STOPPED = "stop requested"
-    HANDED_BACK = "control handed back"
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """What one ``a2cpid-mav run`` does beyond the config."""
-
-    state_path: Path | None = None
-    duration_s: float | None = None  # on the vehicle's clock, from the first telemetry
-    learn: bool = True
-    log_dir: Path | None = None
-    extra_streams: tuple[int, ...] = ()  # more message ids to request at the control rate (for the .tlog)
-    stop_on_handback: bool = False  # end the run when control is handed back (experiments: the run failed)
-
-
-@dataclass
-class RunSummary:
-    reason: DaemonExit | None = None
-    steps: int = 0  # control steps this run
-    total_steps: int = 0  # including those of a resumed state file
-    events: list[DaemonEvent] = field(default_factory=list)
-    # The most recent latencies only: memory stays flat however long the flight.
-    latency_us: RecentSamples = field(default_factory=lambda: RecentSamples(_LATENCY_WINDOW))
-    stale_position: int = 0
-    stale_attitude: int = 0  # attitude samples that arrived too late to act on
-    state_saves: int = 0
-    tlog_path: Path | None = None
-    step_log_path: Path | None = None
 
 
 class Daemon:
@@ -124,11 +71,7 @@ class Daemon:
         if options.state_path is not None and options.state_path.exists():
             restore(self.controller, load_state(options.state_path), source=str(options.state_path))
         cfg = self.config
-        self.trajectory = Trajectory(
-            **{k: getattr(cfg.reference, k) for k in Trajectory.__dataclass_fields__}
-        )
-        o = cfg.outer_loop
-        self.position_loop = PositionLoop((o.kp, o.ki, o.kd), (o.kp, o.ki, o.kd), o.tilt_limit_rad)
+        self.guidance = Guidance(cfg.reference, cfg.outer_loop)
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.monitor = LinkMonitor(cfg.link.heartbeat_timeout_s, cfg.link.telemetry_timeout_s)
         self.quality = LinkQuality(cfg.safety.max_packet_loss)
@@ -367,7 +310,7 @@ class Daemon:
         self._attitude_age.reset()
         self._left_mode_since_handback = False
         self.controller.reset_loop()
-        self.position_loop.reset()
+        self.guidance.reset()
         self._stepped_ms = None
         self._reference_t0_ms = None
         self._event("a2cpid: taking control")
@@ -402,10 +345,10 @@ class Daemon:
         self._last_step_ms = att.time_boot_ms
         if dt_s > _MAX_GAP_PERIODS * period_s:
             self.controller.reset_loop()
-            self.position_loop.reset()
+            self.guidance.reset()
             dt_s = period_s
         t_s = (att.time_boot_ms - self._reference_t0_ms) / 1000.0
-        reference, reference_rate = self._attitude_reference(state, t_s, dt_s)
+        reference, reference_rate, setpoint_xy = self.guidance.attitude_reference(state, t_s, dt_s)
         error = max(abs(reference[0] - state.phi_rad), abs(reference[1] - state.theta_rad))
         if error > self.config.safety.max_attitude_error_rad:
             self._hand_back(f"attitude error {math.degrees(error):.0f} deg over the limit", switch_mode=True)
@@ -430,30 +373,18 @@ class Daemon:
         self.summary.steps += 1
         self._interval_steps += 1
         if self._step_log is not None:
-            setpoint = self._last_setpoint
             thrust = self.actuation.thrust(float(step.command[3]), state.phi_rad, state.theta_rad)
             self._step_log.write(
-                att.time_boot_ms / 1000.0, (state.x_m, state.y_m), setpoint, thrust, reference, measured, step
+                att.time_boot_ms / 1000.0,
+                (state.x_m, state.y_m),
+                setpoint_xy,
+                thrust,
+                reference,
+                measured,
+                step,
             )
         if self.summary.steps % _GC_EVERY_STEPS == 0:
             gc.collect()
-
-    def _attitude_reference(
-        self, state: VehicleState, t_s: float, dt_s: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        sp = self.trajectory.at(t_s)
-        self._last_setpoint = (sp.x_m, sp.y_m)
-        phi_d, theta_d = self.position_loop.attitude(
-            (sp.x_m, sp.y_m),
-            (sp.vx_m_s, sp.vy_m_s),
-            (state.x_m, state.y_m),
-            (state.vx_m_s, state.vy_m_s),
-            state.psi_rad,
-            dt_s,
-        )
-        # The yaw reference is taken the short way round from the continuous yaw.
-        yaw_ref = state.psi_rad + math.remainder(sp.yaw_rad - state.psi_rad, 2.0 * math.pi)
-        return np.array([phi_d, theta_d, yaw_ref, sp.z_m]), np.array([0.0, 0.0, 0.0, sp.vz_m_s])
 
     # -- persistence, events, status ------------------------------------------------------------
 
@@ -476,24 +407,23 @@ class Daemon:
                 self.conn.send_all(statustext(_SEVERITY[severity], text))
 
     def _print_status(self) -> None:
-        if self.out is None:
-            return
+        if self.out is not None:
+            print(self._status_line(), file=self.out, flush=True)
+        self._interval_latency_us.clear()
+        self._interval_steps = 0
+
+    def _status_line(self) -> str:
         lat = np.array(self._interval_latency_us) if self._interval_latency_us else np.zeros(1)
         kd = self.controller.last_dynamic_gains
         rejects = sum(self.gate.rejects.values()) if self.gate is not None else 0
-        link = self.monitor.state.value
         rate_hz = self._interval_steps / self.config.logging.status_interval_s
-        print(
-            f"{self.phase.value:11s} link {link:10s} {rate_hz:6.1f} Hz"
+        return (
+            f"{self.phase.value:11s} link {self.monitor.state.value:10s} {rate_hz:6.1f} Hz"
             f"  latency med {np.median(lat):6.0f} us p99 {np.percentile(lat, 99):6.0f} us"
             f"  Kd_p roll {kd[0, 0]:+.3f} pitch {kd[1, 0]:+.3f} yaw {kd[2, 0]:+.3f} z {kd[3, 0]:+.3f}"
             f"  steps {self.controller.steps}  bad frames {self.conn.stats.bad_frames}  rejected {rejects}"
-            f"  late {self.summary.stale_attitude}  loss {self.quality.tracker.loss_fraction:.0%}",
-            file=self.out,
-            flush=True,
+            f"  late {self.summary.stale_attitude}  loss {self.quality.tracker.loss_fraction:.0%}"
         )
-        self._interval_latency_us.clear()
-        self._interval_steps = 0
 
 
 def _mode_name(custom_mode: int) -> str:

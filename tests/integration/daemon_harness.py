@@ -18,9 +18,8 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config, ReferenceConfig
-from a2cpid_mav.daemon import Daemon, RunOptions
+from a2cpid_mav.daemon import Daemon, RunOptions, RunSummary
 from a2cpid_mav.daemon.connect import open_connection
-from a2cpid_mav.daemon.loop import RunSummary
 from a2cpid_mav.daemon.vehicle_setup import ARDUCOPTER_MODES
 from a2cpid_mav.errors import LinkError
 from a2cpid_mav.mavlink.codec import Codec

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from a2cpid_mav.daemon import RunOptions
-from a2cpid_mav.daemon.loop import Phase
+from a2cpid_mav.daemon import Phase, RunOptions
 from a2cpid_mav.state_file import load_state
 
 from .daemon_harness import GroundStation, flight_config, sitl_flight

@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.daemon import RunOptions
-from a2cpid_mav.daemon.loop import Phase
+from a2cpid_mav.daemon import Phase, RunOptions
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.daemon.vehicle_setup import ARDUCOPTER_MODES
 from a2cpid_mav.sitl_process import free_udp_port, start_sitl

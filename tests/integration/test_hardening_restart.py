@@ -10,8 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from a2cpid_mav.daemon import RunOptions
-from a2cpid_mav.daemon.loop import Phase
+from a2cpid_mav.daemon import Phase, RunOptions
 
 from .daemon_harness import GroundStation, flight_config
 from .fault_proxy import Faults

@@ -1,0 +1,62 @@
+"""What a daemon run is told and what it reports: options, phases, events, exit reasons, the summary."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+from a2cpid_mav.daemon.samples import RecentSamples
+
+__all__ = ["DaemonEvent", "DaemonExit", "Phase", "RunOptions", "RunSummary"]
+
+_LATENCY_WINDOW = 100_000  # latency samples kept in the run summary (about 17 minutes at 100 Hz)
+
+
+class Phase(enum.Enum):
+    WAITING = "waiting"  # link up, vehicle not (yet) armed in the daemon's mode
+    ACTIVE = "active"  # commanding
+    HANDED_BACK = "handed back"  # latched until the pilot leaves the mode and selects it again
+    LINK_LOST = "link lost"
+
+
+class DaemonEvent(NamedTuple):
+    """Something the daemon reported: when (its monotonic clock, s), after how many commands, what."""
+
+    time_s: float
+    steps: int
+    text: str
+
+
+class DaemonExit(enum.Enum):
+    DURATION = "duration reached"
+    STOPPED = "stop requested"
+    HANDED_BACK = "control handed back"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What one ``a2cpid-mav run`` does beyond the config."""
+
+    state_path: Path | None = None
+    duration_s: float | None = None  # on the vehicle's clock, from the first telemetry
+    learn: bool = True
+    log_dir: Path | None = None
+    extra_streams: tuple[int, ...] = ()  # more message ids to request at the control rate (for the .tlog)
+    stop_on_handback: bool = False  # end the run when control is handed back (experiments: the run failed)
+
+
+@dataclass
+class RunSummary:
+    reason: DaemonExit | None = None
+    steps: int = 0  # control steps this run
+    total_steps: int = 0  # including those of a resumed state file
+    events: list[DaemonEvent] = field(default_factory=list)
+    # The most recent latencies only: memory stays flat however long the flight.
+    latency_us: RecentSamples = field(default_factory=lambda: RecentSamples(_LATENCY_WINDOW))
+    stale_position: int = 0
+    stale_attitude: int = 0  # attitude samples that arrived too late to act on
+    state_saves: int = 0
+    tlog_path: Path | None = None
+    step_log_path: Path | None = None
