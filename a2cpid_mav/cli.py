@@ -121,6 +121,12 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=Path("results"), help="output directory (default results/)"
     )
     exp_run.add_argument("--duration", type=float, metavar="S", help="override every scenario's duration")
+    exp_run.add_argument(
+        "--transport",
+        choices=("udp", "memory"),
+        default="udp",
+        help="udp: the SITL as its own process over UDP (default); memory: in this process, in-memory link",
+    )
     exp_run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     exp_run.add_argument("--json", action="store_true", help="print the results list as JSON on stdout")
     exp_run.set_defaults(handler=_experiment_run)
@@ -280,6 +286,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         figures=not args.no_figures,
         log=sys.stderr,
+        transport=args.transport,
     )
     if args.json:
         print(json.dumps(results))

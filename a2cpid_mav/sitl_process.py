@@ -20,7 +20,18 @@ from pathlib import Path
 
 from a2cpid_mav.config import Config
 
-__all__ = ["SitlProcess", "free_udp_port", "running_sitl", "start_sitl"]
+__all__ = ["SitlProcess", "free_udp_port", "running_sitl", "start_sitl", "unattended"]
+
+
+def unattended(config: Config, url: str) -> Config:
+    """``config`` for flying the bundled SITL at ``url`` with nobody at the sticks: take control and
+    arm at start-up, no status line."""
+    return dataclasses.replace(
+        config,
+        link=dataclasses.replace(config.link, connect=url),
+        flight=dataclasses.replace(config.flight, take_control=True, arm=True),
+        logging=dataclasses.replace(config.logging, status_interval_s=0.0),
+    )
 
 
 def free_udp_port() -> int:
@@ -41,14 +52,8 @@ class SitlProcess:
     port: int
 
     def unattended_config(self, config: Config) -> Config:
-        """``config`` for flying this SITL with nobody at the sticks: connect to it, take control and arm,
-        no status line."""
-        return dataclasses.replace(
-            config,
-            link=dataclasses.replace(config.link, connect=self.companion_url),
-            flight=dataclasses.replace(config.flight, take_control=True, arm=True),
-            logging=dataclasses.replace(config.logging, status_interval_s=0.0),
-        )
+        """``config`` for flying this SITL with nobody at the sticks (see :func:`unattended`)."""
+        return unattended(config, self.companion_url)
 
     def stop(self, timeout_s: float = 5.0) -> int:
         """SIGTERM (the SITL saves its params and exits), SIGKILL if it does not; the exit code."""

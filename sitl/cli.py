@@ -17,7 +17,7 @@ from .errors import SitlError
 from .params import ParamStore
 from .scenario import Scenario, load_scenario
 from .signing import Signer, key_from_file
-from .transport import DEFAULT_OUTPUTS, UdpTransport, parse_output
+from .transport import DEFAULT_OUTPUTS, SitlTransport, UdpTransport, parse_output
 from .vehicle import Vehicle
 
 __all__ = ["build_sitl", "main", "run_parser"]
@@ -106,7 +106,8 @@ def bench_parser() -> argparse.ArgumentParser:
     return p
 
 
-def build_sitl(args: argparse.Namespace) -> Sitl:
+def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None) -> Sitl:
+    """The SITL of a parsed command line; ``transport`` replaces the UDP outputs (an in-process host)."""
     scenario = load_scenario(args.scenario) if args.scenario else Scenario()
     if args.seed is not None:
         if args.seed < 0:
@@ -128,7 +129,8 @@ def build_sitl(args: argparse.Namespace) -> Sitl:
     vehicle = Vehicle(airframe, params, scenario, physics_hz=args.physics_hz, period_us=period_us)
     specs = [parse_output(u) for u in (args.out or list(DEFAULT_OUTPUTS))]
     signer = Signer(key_from_file(args.signing_key)) if args.signing_key is not None else None
-    transport = UdpTransport(specs, bind_all=args.bind_all)
+    if transport is None:
+        transport = UdpTransport(specs, bind_all=args.bind_all)
     clock = ClockConfig(lockstep=args.lockstep, speedup=args.speedup, period_us=period_us)
     return Sitl(vehicle, transport, clock, status=None if args.quiet else sys.stderr, signer=signer)
 

@@ -16,7 +16,7 @@ from typing import TextIO
 from .autopilot import Mode
 from .endpoint import Endpoint
 from .signing import Signer
-from .transport import UdpTransport
+from .transport import SitlTransport
 from .vehicle import Vehicle
 
 __all__ = ["IDLE_RESEND_S", "ClockConfig", "Sitl"]
@@ -38,7 +38,7 @@ class Sitl:
     def __init__(
         self,
         vehicle: Vehicle,
-        transport: UdpTransport,
+        transport: SitlTransport,
         clock: ClockConfig,
         status: TextIO | None = None,
         signer: Signer | None = None,

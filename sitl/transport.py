@@ -10,10 +10,11 @@ from __future__ import annotations
 import select
 import socket
 from dataclasses import dataclass
+from typing import Protocol
 
 from .errors import SitlError
 
-__all__ = ["DEFAULT_OUTPUTS", "OutputSpec", "UdpTransport", "parse_output"]
+__all__ = ["DEFAULT_OUTPUTS", "OutputSpec", "SitlTransport", "UdpTransport", "parse_output"]
 
 DEFAULT_OUTPUTS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")
 
@@ -40,6 +41,22 @@ def parse_output(url: str) -> OutputSpec:
     if not 0 <= port <= 65535 or (kind == "udpout" and port == 0):
         raise SitlError(f"--out {url!r}: port out of range")
     return OutputSpec(kind, host or "127.0.0.1", port)
+
+
+class SitlTransport(Protocol):
+    """What the SITL's run loops need of a transport: UDP here, or an in-process link a host provides."""
+
+    specs: list[OutputSpec]
+
+    def local_address(self, i: int) -> tuple[str, int]: ...
+
+    def send(self, i: int, data: bytes) -> None: ...
+
+    def learn_peer(self, i: int, addr: tuple[str, int]) -> None: ...
+
+    def recv(self, timeout_s: float) -> list[tuple[int, bytes, tuple[str, int]]]: ...
+
+    def close(self) -> None: ...
 
 
 class UdpTransport:

@@ -11,7 +11,7 @@ from a2cpid_mav.mavlink.codec import Codec, SigningConfig, signing_key_from_pass
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.messages import COMPANION_COMPONENT_ID
 from a2cpid_mav.mavlink.tlog import TlogWriter
-from a2cpid_mav.transport import open_transport
+from a2cpid_mav.transport import Transport, open_transport
 
 __all__ = ["companion_codec", "new_log_path", "open_connection", "read_signing_key"]
 
@@ -59,11 +59,13 @@ def companion_codec(signing_key_file: Path | None) -> Codec:
     return Codec(1, COMPANION_COMPONENT_ID, signing=signing)
 
 
-def open_connection(config: Config, log_dir: Path | None) -> Connection:
-    """A Connection to ``config.link.connect``; records a .tlog in ``log_dir`` when logging.tlog is on."""
+def open_connection(config: Config, log_dir: Path | None, transport: Transport | None = None) -> Connection:
+    """A Connection to ``config.link.connect`` (or over ``transport`` if given, e.g. an in-memory link);
+    records a .tlog in ``log_dir`` when logging.tlog is on."""
     key_file = config.link.signing_key_file
     codec = companion_codec(Path(key_file) if key_file else None)  # before any socket is opened
-    transport = open_transport(config.link.connect, allow_remote=config.link.allow_remote)
+    if transport is None:
+        transport = open_transport(config.link.connect, allow_remote=config.link.allow_remote)
     tlog = None
     if log_dir is not None and config.logging.tlog:
         log_dir.mkdir(parents=True, exist_ok=True)

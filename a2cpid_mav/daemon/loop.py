@@ -80,6 +80,7 @@ class Daemon:
         self.summary = RunSummary()
         self._unwrap = YawUnwrapper()
         self._attitude_age = TelemetryAge()
+        self._last_command: MavMessage | None = None
         self._attitude: Attitude | None = None
         self._attitude_arrival_s = 0.0
         self._stepped_ms: int | None = None
@@ -232,7 +233,7 @@ class Daemon:
                 self._on_heartbeat(accepted)
         elif isinstance(accepted, Attitude):
             if self._attitude_age.age_s(accepted.time_boot_ms, now) > self.config.safety.max_telemetry_age_s:
-                self.summary.stale_attitude += 1  # arrived late: never acted on
+                self._on_late_attitude()
                 return
             self._attitude = accepted
             self._attitude_arrival_s = now
@@ -240,6 +241,15 @@ class Daemon:
                 self._first_telemetry_ms = accepted.time_boot_ms
         elif isinstance(accepted, LocalPositionNed):
             self._position = accepted
+
+    def _on_late_attitude(self) -> None:
+        """A sample that arrived late is never acted on: the last command is held for this period
+        (a lock-step vehicle waits for a command to advance at all) and ages count from the next one,
+        so one hiccup costs one period, not every period until the clocks drift back."""
+        self.summary.stale_attitude += 1
+        self._attitude_age.reset()
+        if self.phase is Phase.ACTIVE and self._last_command is not None:
+            self.conn.send(self._last_command)
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         mode_changed = hb.custom_mode != self._mode
@@ -308,6 +318,7 @@ class Daemon:
         self.phase = Phase.ACTIVE
         # Ages count from here: before, a lock-step vehicle's clock stands still while ours runs.
         self._attitude_age.reset()
+        self._last_command = None
         self._left_mode_since_handback = False
         self.controller.reset_loop()
         self.guidance.reset()
@@ -366,6 +377,7 @@ class Daemon:
             att.time_boot_ms,
         )
         self.conn.send(msg)
+        self._last_command = msg
         latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
         self.summary.latency_us.append(latency_us)
         if self.config.logging.status_interval_s > 0:  # cleared by each status line

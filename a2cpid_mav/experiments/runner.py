@@ -20,13 +20,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config, to_mapping
 from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
-from a2cpid_mav.daemon import Daemon, DaemonExit, RunOptions
+from a2cpid_mav.daemon import Daemon, DaemonExit, RunOptions, RunSummary
 from a2cpid_mav.daemon.connect import open_connection
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.errors import ConfigError, LinkError
+from a2cpid_mav.experiments.in_process import in_process_sitl
 from a2cpid_mav.experiments.metrics import run_metrics
 from a2cpid_mav.experiments.scenario import load_scenario
-from a2cpid_mav.sitl_process import running_sitl
+from a2cpid_mav.sitl_process import running_sitl, unattended
 
 __all__ = [
     "CONTROLLERS",
@@ -39,6 +40,7 @@ __all__ = [
 ]
 
 ControllerKind = Literal["a2cpid", "pid", "tuned-pid"]
+Transport = Literal["udp", "memory"]
 CONTROLLERS: tuple[ControllerKind, ...] = ("a2cpid", "pid", "tuned-pid")
 TUNED_PID_FILE = Path(__file__).resolve().parents[2] / "configs" / "tuned_pid.yaml"
 _TRUTH_STREAMS = (mavlink2.MAVLINK_MSG_ID_DEBUG_VECT, mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT)
@@ -52,6 +54,7 @@ class RunSpec:
     out_dir: Path
     overrides: Mapping[str, Any] | None = None  # a config overlay laid over the controller's config last
     label: str | None = None  # run directory name (default scenario-controller-seedN)
+    transport: Transport = "udp"  # udp: the SITL as its own process; memory: in this process
 
 
 def controller_config(config: Config, controller: ControllerKind, seed: int) -> Config:
@@ -77,27 +80,12 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     run_dir = spec.out_dir / "runs" / (spec.label or f"{scenario.name}-{spec.controller}-seed{spec.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
     sitl_args = ["--lockstep", "--scenario", str(scenario.path), "--seed", str(spec.seed)]
+    options = RunOptions(
+        duration_s=scenario.duration_s, log_dir=run_dir, extra_streams=_TRUTH_STREAMS, stop_on_handback=True
+    )
     start = time.perf_counter()
-    with running_sitl(
-        extra_args=sitl_args, params_path=run_dir / "eeprom.params", stderr_path=run_dir / "sitl.err"
-    ) as sitl:
-        config = sitl.unattended_config(config)
-        connection = open_connection(config, run_dir)
-        tlog = connection.tlog.path if connection.tlog is not None else None
-        options = RunOptions(
-            duration_s=scenario.duration_s,
-            log_dir=run_dir,
-            extra_streams=_TRUTH_STREAMS,
-            stop_on_handback=True,
-        )
-        try:
-            summary = Daemon(config, connection, options, out=None).run()
-        except LinkError:
-            if sitl.process.poll() is not None:  # the SITL refused the scenario: say why
-                raise ConfigError((run_dir / "sitl.err").read_text().strip()) from None
-            raise
-        finally:
-            connection.close()
+    fly = _fly_in_process if spec.transport == "memory" else _fly_over_udp
+    summary, tlog = fly(config, sitl_args, run_dir, options)
     wall_s = time.perf_counter() - start
     if summary.step_log_path is None:
         raise ConfigError(f"{scenario.path}: the run produced no step log")
@@ -113,6 +101,38 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         "step_log": str(summary.step_log_path),
         "tlog": str(tlog) if tlog else None,
     }
+
+
+def _fly_over_udp(
+    config: Config, sitl_args: list[str], run_dir: Path, options: RunOptions
+) -> tuple[RunSummary, Path | None]:
+    with running_sitl(
+        extra_args=sitl_args, params_path=run_dir / "eeprom.params", stderr_path=run_dir / "sitl.err"
+    ) as sitl:
+        config = sitl.unattended_config(config)
+        connection = open_connection(config, run_dir)
+        tlog = connection.tlog.path if connection.tlog is not None else None
+        try:
+            return Daemon(config, connection, options, out=None).run(), tlog
+        except LinkError:
+            if sitl.process.poll() is not None:  # the SITL refused the scenario: say why
+                raise ConfigError((run_dir / "sitl.err").read_text().strip()) from None
+            raise
+        finally:
+            connection.close()
+
+
+def _fly_in_process(
+    config: Config, sitl_args: list[str], run_dir: Path, options: RunOptions
+) -> tuple[RunSummary, Path | None]:
+    with in_process_sitl([*sitl_args, "--params", str(run_dir / "eeprom.params")]) as link:
+        config = unattended(config, "memory")
+        connection = open_connection(config, run_dir, transport=link)
+        tlog = connection.tlog.path if connection.tlog is not None else None
+        try:
+            return Daemon(config, connection, options, out=None).run(), tlog
+        finally:
+            connection.close()
 
 
 def run_many(

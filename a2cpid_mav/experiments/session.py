@@ -10,7 +10,7 @@ from typing import Any, TextIO, cast
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.figures import make_figures
 from a2cpid_mav.experiments.report import summarise, write_results
-from a2cpid_mav.experiments.runner import CONTROLLERS, ControllerKind, RunSpec, run_many
+from a2cpid_mav.experiments.runner import CONTROLLERS, ControllerKind, RunSpec, Transport, run_many
 from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
 
 __all__ = ["run_experiment"]
@@ -26,6 +26,7 @@ def run_experiment(
     duration_s: float | None = None,
     figures: bool = True,
     log: TextIO | None = None,
+    transport: Transport = "udp",
 ) -> list[dict[str, Any]]:
     """Fly every scenario with every controller for ``seeds`` seeds; write results.md/json and figures."""
     for c in controllers:
@@ -39,7 +40,10 @@ def run_experiment(
         if duration_s is not None:
             path = _with_duration(path, out_dir, duration_s)
         for seed in range(scenario.seed, scenario.seed + seeds):
-            specs.extend(RunSpec(path, cast(ControllerKind, c), seed, out_dir) for c in controllers)
+            specs.extend(
+                RunSpec(path, cast(ControllerKind, c), seed, out_dir, transport=transport)
+                for c in controllers
+            )
     start = time.perf_counter()
 
     def progress(done: int, total: int, r: dict[str, Any]) -> None:

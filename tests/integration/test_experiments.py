@@ -72,3 +72,17 @@ def test_cli_json_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert result["scenario"] == "helix" and result["controller"] == "pid"
     assert set(result["rmse_deg"]) == {"roll", "pitch", "yaw"}
     assert {"rmse_z_m", "sim_s", "wall_s", "seed"} <= set(result)
+
+
+def test_in_memory_transport_flies_the_same_run_as_udp(tmp_path: Path) -> None:
+    # Lock-step is deterministic, so the same MAVLink bytes over an in-memory link give the same flight.
+    results = {
+        transport: run_experiment(
+            ["gusts"], ["a2cpid"], seeds=1, jobs=1, out_dir=tmp_path / transport, duration_s=5.0,
+            figures=False, transport=transport,
+        )[0]
+        for transport in ("udp", "memory")
+    }  # fmt: skip
+    assert results["memory"]["rmse_deg"] == results["udp"]["rmse_deg"]
+    assert results["memory"]["rmse_z_m"] == results["udp"]["rmse_z_m"]
+    assert results["memory"]["steps"] == results["udp"]["steps"] > 400

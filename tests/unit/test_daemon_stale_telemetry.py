@@ -32,6 +32,7 @@ def test_attitude_delayed_past_the_limit_is_never_the_one_acted_on() -> None:
     daemon._on_message(_attitude(1050))
     assert daemon._attitude.time_boot_ms == 1040, "the late sample must not become the one acted on"
     assert daemon.summary.stale_attitude == 1
-    now[0] = 100.36  # the next one is on time again
-    daemon._on_message(_attitude(1360))
-    assert daemon._attitude.time_boot_ms == 1360
+    # Ages count afresh from the late one: the next sample, on time after it, is used.
+    now[0] = 100.31
+    daemon._on_message(_attitude(1060))
+    assert daemon._attitude.time_boot_ms == 1060
