@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import queue
 import shutil
 import socket
-import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,6 +14,7 @@ import pytest
 from sitl.autopilot import Mode
 
 from .conftest import run_sitl
+from .mavproxy_session import MavProxy
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 
@@ -46,32 +44,8 @@ def test_mavproxy_shows_sets_param_changes_mode_and_arms(tmp_path: Path) -> None
     port = _free_udp_port()
     exe = str(MAVPROXY) if MAVPROXY.exists() else str(found)
     with run_sitl(port, tmp_path / "eeprom.params") as sitl:
-        proc = subprocess.Popen(
-            [sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--no-state",
-             "--default-modules=param,mode,arm,cmdlong"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-        )  # fmt: skip
-        lines: queue.Queue[str] = queue.Queue()
-        seen: list[str] = []
-        threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout or []], daemon=True).start()
-
-        def expect(fragment: str, timeout: float = 15.0) -> str:
-            end = time.monotonic() + timeout
-            while time.monotonic() < end:
-                try:
-                    line = lines.get(timeout=0.2)
-                except queue.Empty:
-                    continue
-                seen.append(line)
-                if fragment in line:
-                    return line
-            raise AssertionError(f"MAVProxy never printed {fragment!r}; output:\n{''.join(seen)}")
-
-        def cmd(text: str) -> None:
-            assert proc.stdin is not None
-            proc.stdin.write(text + "\n")
-            proc.stdin.flush()
-
+        mavproxy = MavProxy(exe, port, tmp_path, "param,mode,arm,cmdlong")
+        expect, cmd = mavproxy.expect, mavproxy.cmd
         try:
             expect("Detected vehicle 1:1")
             cmd("set param_ftp 0")
@@ -88,7 +62,6 @@ def test_mavproxy_shows_sets_param_changes_mode_and_arms(tmp_path: Path) -> None
             expect("ARMED")
             assert sitl.ep.count.rx_bad == 0
         finally:
-            proc.kill()
-            proc.wait(5)
+            mavproxy.close()
     saved = (tmp_path / "eeprom.params").read_text()
     assert "ATC_RAT_RLL_P 0.155" in saved

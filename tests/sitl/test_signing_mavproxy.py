@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import queue
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -14,6 +10,7 @@ import pytest
 from sitl.autopilot import Mode
 
 from .conftest import run_sitl
+from .mavproxy_session import MavProxy
 from .test_mavproxy import MAVPROXY, _free_udp_port, _until
 
 PASSPHRASE = "mavproxy-sitl-secret"
@@ -26,32 +23,8 @@ def test_mavproxy_signing_setup_talks_to_the_signed_sitl(tmp_path: Path) -> None
     key.write_text(PASSPHRASE + "\n")
     port = _free_udp_port()
     with run_sitl(port, tmp_path / "eeprom.params", "--signing-key", str(key)) as sitl:
-        proc = subprocess.Popen(
-            [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}", "--no-state",
-             "--default-modules=param,mode,arm,cmdlong,signing"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-        )  # fmt: skip
-        lines: queue.Queue[str] = queue.Queue()
-        seen: list[str] = []
-        threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout or []], daemon=True).start()
-
-        def expect(fragment: str, timeout: float = 15.0) -> str:
-            end = time.monotonic() + timeout
-            while time.monotonic() < end:
-                try:
-                    line = lines.get(timeout=0.2)
-                except queue.Empty:
-                    continue
-                seen.append(line)
-                if fragment in line:
-                    return line
-            raise AssertionError(f"MAVProxy never printed {fragment!r}; output:\n{''.join(seen)}")
-
-        def cmd(text: str) -> None:
-            assert proc.stdin is not None
-            proc.stdin.write(text + "\n")
-            proc.stdin.flush()
-
+        mavproxy = MavProxy(str(MAVPROXY), port, tmp_path, "param,mode,arm,cmdlong,signing")
+        expect, cmd = mavproxy.expect, mavproxy.cmd
         try:
             expect("Detected vehicle 1:1")  # it reads our signed frames without checking them
             cmd("set param_ftp 0")
@@ -73,5 +46,4 @@ def test_mavproxy_signing_setup_talks_to_the_signed_sitl(tmp_path: Path) -> None
             c = sitl.ep.count
             assert c.rx_bad_signature == 0 and c.rx_replayed == 0 and c.rx_bad == 0
         finally:
-            proc.kill()
-            proc.wait(5)
+            mavproxy.close()
