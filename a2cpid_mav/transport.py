@@ -87,7 +87,27 @@ def _wait_readable(sock: socket.socket, timeout_s: float) -> bool:
     return bool(ready)
 
 
-class UdpInTransport(_Closing):
+class _SocketTransport(_Closing):
+    """A transport over one socket: the descriptor, the local address and closing are the same for all."""
+
+    _sock: socket.socket
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """Our ``(host, port)``: where the peer's datagrams or replies arrive."""
+        host, port = self._sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def fileno(self) -> int:
+        """Socket descriptor, for select()."""
+        return self._sock.fileno()
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        self._sock.close()
+
+
+class UdpInTransport(_SocketTransport):
     """UDP listener on ``(host, port)``; :meth:`send` goes to the last peer a datagram came from.
 
     Before any peer has been heard, sends are dropped and counted in ``dropped_no_peer`` (a vehicle
@@ -106,16 +126,6 @@ class UdpInTransport(_Closing):
             raise TransportError(f"{self.url}: cannot bind: {err.strerror or err}") from err
         self.peer: tuple[Any, ...] | None = None
         self.dropped_no_peer = 0
-
-    @property
-    def local_address(self) -> tuple[str, int]:
-        """The bound ``(host, port)``."""
-        host, port = self._sock.getsockname()[:2]
-        return str(host), int(port)
-
-    def fileno(self) -> int:
-        """Socket descriptor, for select()."""
-        return self._sock.fileno()
 
     def send(self, data: bytes) -> None:
         """Send one datagram to the last peer (dropped if none yet)."""
@@ -138,12 +148,8 @@ class UdpInTransport(_Closing):
         self.peer = addr
         return data
 
-    def close(self) -> None:
-        """Close the socket (idempotent)."""
-        self._sock.close()
 
-
-class UdpOutTransport(_Closing):
+class UdpOutTransport(_SocketTransport):
     """UDP socket connected to ``(host, port)``: sends there, receives only that peer's replies.
 
     "Connection refused" (nobody listening yet) is not an error on a datagram link: such sends are
@@ -165,16 +171,6 @@ class UdpOutTransport(_Closing):
             raise TransportError(f"{self.url}: cannot connect: {err.strerror or err}") from err
         self.refused = 0
 
-    @property
-    def local_address(self) -> tuple[str, int]:
-        """Our ``(host, port)``: where the peer's replies arrive."""
-        host, port = self._sock.getsockname()[:2]
-        return str(host), int(port)
-
-    def fileno(self) -> int:
-        """Socket descriptor, for select()."""
-        return self._sock.fileno()
-
     def send(self, data: bytes) -> None:
         """Send one datagram to the peer."""
         try:
@@ -193,12 +189,8 @@ class UdpOutTransport(_Closing):
         except (BlockingIOError, ConnectionRefusedError):
             return None
 
-    def close(self) -> None:
-        """Close the socket (idempotent)."""
-        self._sock.close()
 
-
-class TcpTransport(_Closing):
+class TcpTransport(_SocketTransport):
     """TCP client connected to ``(host, port)`` within ``connect_timeout_s`` [s]."""
 
     def __init__(
@@ -211,10 +203,6 @@ class TcpTransport(_Closing):
             raise TransportError(f"{self.url}: cannot connect: {err.strerror or err}") from err
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock.settimeout(None)
-
-    def fileno(self) -> int:
-        """Socket descriptor, for select()."""
-        return self._sock.fileno()
 
     def send(self, data: bytes) -> None:
         """Send all of ``data``."""
@@ -234,10 +222,6 @@ class TcpTransport(_Closing):
         if not data:
             raise TransportError(f"{self.url}: connection closed by the peer")
         return data
-
-    def close(self) -> None:
-        """Close the socket (idempotent)."""
-        self._sock.close()
 
 
 class SerialTransport(_Closing):
