@@ -27,6 +27,7 @@ from a2cpid_mav.errors import ConfigError, LinkError
 from a2cpid_mav.experiments.in_process import in_process_sitl
 from a2cpid_mav.experiments.metrics import run_metrics
 from a2cpid_mav.experiments.scenario import load_scenario
+from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.sitl_process import running_sitl, unattended
 
 __all__ = [
@@ -103,6 +104,15 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     }
 
 
+def _fly(config: Config, connection: Connection, options: RunOptions) -> tuple[RunSummary, Path | None]:
+    """Run the daemon to the end over ``connection`` (closed afterwards); the summary and the .tlog."""
+    tlog = connection.tlog.path if connection.tlog is not None else None
+    try:
+        return Daemon(config, connection, options, out=None).run(), tlog
+    finally:
+        connection.close()
+
+
 def _fly_over_udp(
     config: Config, sitl_args: list[str], run_dir: Path, options: RunOptions
 ) -> tuple[RunSummary, Path | None]:
@@ -110,16 +120,12 @@ def _fly_over_udp(
         extra_args=sitl_args, params_path=run_dir / "eeprom.params", stderr_path=run_dir / "sitl.err"
     ) as sitl:
         config = sitl.unattended_config(config)
-        connection = open_connection(config, run_dir)
-        tlog = connection.tlog.path if connection.tlog is not None else None
         try:
-            return Daemon(config, connection, options, out=None).run(), tlog
+            return _fly(config, open_connection(config, run_dir), options)
         except LinkError:
             if sitl.process.poll() is not None:  # the SITL refused the scenario: say why
                 raise ConfigError((run_dir / "sitl.err").read_text().strip()) from None
             raise
-        finally:
-            connection.close()
 
 
 def _fly_in_process(
@@ -127,12 +133,7 @@ def _fly_in_process(
 ) -> tuple[RunSummary, Path | None]:
     with in_process_sitl([*sitl_args, "--params", str(run_dir / "eeprom.params")]) as link:
         config = unattended(config, "memory")
-        connection = open_connection(config, run_dir, transport=link)
-        tlog = connection.tlog.path if connection.tlog is not None else None
-        try:
-            return Daemon(config, connection, options, out=None).run(), tlog
-        finally:
-            connection.close()
+        return _fly(config, open_connection(config, run_dir, transport=link), options)
 
 
 def run_many(
