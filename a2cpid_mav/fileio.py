@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import glob
 import os
 import tempfile
 from pathlib import Path
@@ -13,9 +14,12 @@ def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary file in the same directory: fsync, rename, fsync the dir.
 
     The directory is created if needed. A writer killed at any moment leaves the previous file (or
-    none) plus at most a stray ``.NAME.*.tmp``.
+    none) plus at most a stray ``.NAME.*.tmp``; the next write of the same file removes such strays
+    (a file has one writer, so any temporary of it found here belongs to a writer that died).
     """
     path.parent.mkdir(parents=True, exist_ok=True)
+    for stray in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        stray.unlink(missing_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as tmp:

@@ -62,7 +62,8 @@ def test_kill_minus_nine_never_loses_the_state_or_the_tlog(tmp_path: Path) -> No
                 ours = sum(1 for _ in reader)
                 assert reader.codec.stats.bad_frames == 0, f"{tlog.name}: only the last record may be torn"
                 assert _pymavlink_count(tlog) == ours
-            assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".*.tmp"))
+            # A kill during a write may leave that write's temporary file; the next save removes it.
+            assert len(list(tmp_path.glob("*.tmp"))) <= 1  # pathlib's * matches dot files too
         assert len(list(logs.glob("*.tlog"))) == KILLS, "no run overwrote another's .tlog"
         assert saved_steps[-1] > 0, "some runs lived long enough to save"
 
@@ -70,3 +71,4 @@ def test_kill_minus_nine_never_loses_the_state_or_the_tlog(tmp_path: Path) -> No
         _, err = final.communicate(timeout=60)
         assert final.returncode == 0, err.decode()
     assert load_state(state).steps > saved_steps[-1] + 50, "the step count continues after the kills"
+    assert not list(tmp_path.glob("*.tmp")), "a clean run leaves no temporary file behind"

@@ -127,3 +127,14 @@ def test_writer_killed_mid_save_leaves_a_loadable_file(tmp_path: Path) -> None:
         assert state.steps >= 0
     leftovers = [p for p in tmp_path.iterdir() if p.name != path.name]
     assert all(p.name.endswith(".tmp") for p in leftovers)
+
+
+def test_the_next_save_removes_a_killed_writers_temporary_file(tmp_path: Path) -> None:
+    path = tmp_path / "learner.a2s"
+    stray = tmp_path / ".learner.a2s.abc123.tmp"
+    stray.write_bytes(b"half a file")
+    other = tmp_path / ".other.a2s.abc123.tmp"
+    other.write_bytes(b"another file's")
+    save_state(path, capture(A2CPIDController(Config())))
+    assert not stray.exists() and other.exists()
+    load_state(path)
