@@ -110,6 +110,10 @@ def test_thirty_percent_loss_is_reported_degraded_and_control_is_handed_back(tmp
         _fly_for(flight, flight_config("rates"), 6.0, tmp_path / "logs", then=(proxy, Faults(loss=0.30)))
         daemon = flight.daemon
         assert daemon is not None
+        # At 30 % loss the heartbeat announcing the hand-back mode can itself be lost: wait for one.
+        deadline = time.monotonic() + 5.0
+        while daemon._mode != ARDUCOPTER_MODES["ALT_HOLD"] and time.monotonic() < deadline:
+            time.sleep(0.05)
         phase, mode, degraded = daemon.phase, daemon._mode, daemon.quality.degraded
         steps_then = daemon.summary.steps
         time.sleep(1.0)
