@@ -40,12 +40,13 @@ def summarise_us(samples_ns: list[int]) -> dict[str, float]:
 def bench_learner(
     config: Config, steps: int, warmup: int = 200, progress: Callable[[int], None] | None = None
 ) -> dict[str, object]:
-    """Time ``steps`` full 4-axis control steps (learn from the new measurement, then gains and command)."""
+    """Time ``steps`` full 4-axis control periods: gains and command, then the learning step they queued."""
     controller = A2CPIDController(config)
     dt_s = 1.0 / config.control.rate_hz
     position = np.zeros(4)
     rate = np.zeros(4)
     samples: list[int] = []
+    command_samples: list[int] = []
     gc_was_enabled = gc.isenabled()
     gc.disable()  # a collection inside a timed step measures Python, not the controller
     try:
@@ -54,9 +55,12 @@ def bench_learner(
             reference = _REFERENCE_AMPLITUDE * (1.0 if (t_s % 4.0) < 2.0 else -1.0)
             start = time.perf_counter_ns()
             step = controller.step(reference, position, dt_s, measured_rate=rate)
-            elapsed = time.perf_counter_ns() - start
+            commanded = time.perf_counter_ns()
+            controller.learn_pending()  # what the daemon runs once the command is out
+            done = time.perf_counter_ns()
             if k >= warmup:
-                samples.append(elapsed)
+                samples.append(done - start)
+                command_samples.append(commanded - start)
             acceleration = _PLANT_GAIN * step.command
             rate = rate + acceleration * dt_s
             position = position + rate * dt_s
@@ -67,7 +71,8 @@ def bench_learner(
             gc.enable()
     summary = summarise_us(samples)
     return {
-        "learner_step_us": summary,
+        "learner_step_us": summary,  # the whole period: command, then the learning step it queued
+        "command_us": summarise_us(command_samples),  # the part before the command goes out
         "steps_per_s": 1e6 / summary["mean"],
         "steps": steps,
         "axes": 4,

@@ -410,4 +410,7 @@ def _bench_learner(args: argparse.Namespace) -> int:
     print(f"  p99    {step_us['p99']:8.1f} us")
     print(f"  max    {step_us['max']:8.1f} us")
     print(f"  steps/s {result['steps_per_s']:8.0f}")
+    command_us = result["command_us"]
+    assert isinstance(command_us, dict)
+    print(f"  of which before the command goes out: median {command_us['median']:.1f} us")
     return 0

@@ -86,7 +86,10 @@ def config_fingerprint(config: Config) -> str:
 
 
 def capture(controller: A2CPIDController) -> LearnerState:
-    """Snapshot of the controller's learned state (copies, safe to write while control goes on)."""
+    """Snapshot of the controller's learned state (copies, safe to write while control goes on).
+
+    A learning step still queued runs first, so the snapshot holds every transition seen."""
+    controller.learn_pending()
     learner = controller.learner
     arrays: dict[str, NDArray[Any]] = {
         "params": learner.params.copy(),

@@ -23,8 +23,9 @@ import ipaddress
 import select
 import socket
 import threading
+import time
 from types import TracebackType
-from typing import Any, Protocol, Self, runtime_checkable
+from typing import Any, Protocol, Self, TypeVar, runtime_checkable
 
 from a2cpid_mav.errors import TransportError
 
@@ -82,7 +83,16 @@ class _Closing:
         self.close()
 
 
-def _wait_readable(sock: socket.socket, timeout_s: float) -> bool:
+def _wait_readable(sock: socket.socket, timeout_s: float, spin_s: float = 0.0) -> bool:
+    """Readable within ``timeout_s``? Polled without sleeping for the first ``spin_s`` of it."""
+    if spin_s > 0.0 and timeout_s > 0.0:
+        deadline = time.perf_counter() + min(spin_s, timeout_s)
+        while True:
+            if select.select([sock], [], [], 0.0)[0]:
+                return True
+            if time.perf_counter() >= deadline:
+                break
+        timeout_s -= spin_s
     ready, _, _ = select.select([sock], [], [], max(0.0, timeout_s))
     return bool(ready)
 
@@ -91,6 +101,9 @@ class _SocketTransport(_Closing):
     """A transport over one socket: the descriptor, the local address and closing are the same for all."""
 
     _sock: socket.socket
+    # Busy-poll for up to this long before sleeping in select [s]: a lock-step simulator replies sooner
+    # than a sleeping core wakes up. 0 (sleep at once) on a vehicle, where it would only burn CPU.
+    spin_s: float = 0.0
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -139,7 +152,7 @@ class UdpInTransport(_SocketTransport):
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram, or ``None`` after ``timeout_s`` [s]."""
-        if not _wait_readable(self._sock, timeout_s):
+        if not _wait_readable(self._sock, timeout_s, self.spin_s):
             return None
         try:
             data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
@@ -182,7 +195,7 @@ class UdpOutTransport(_SocketTransport):
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram from the peer, or ``None`` after ``timeout_s`` [s]."""
-        if not _wait_readable(self._sock, timeout_s):
+        if not _wait_readable(self._sock, timeout_s, self.spin_s):
             return None
         try:
             return self._sock.recv(_MAX_DATAGRAM)
@@ -213,7 +226,7 @@ class TcpTransport(_SocketTransport):
 
     def recv(self, timeout_s: float) -> bytes | None:
         """Up to 4 KiB, or ``None`` after ``timeout_s`` [s]; TransportError when the peer closed."""
-        if not _wait_readable(self._sock, timeout_s):
+        if not _wait_readable(self._sock, timeout_s, self.spin_s):
             return None
         try:
             data = self._sock.recv(_TCP_CHUNK)
@@ -335,8 +348,9 @@ def _is_loopback(host: str) -> bool:
     return bool(infos) and all(ipaddress.ip_address(str(i[4][0]).split("%")[0]).is_loopback for i in infos)
 
 
-def open_transport(url: str, *, allow_remote: bool = False) -> Transport:
-    """Open the transport a connection string names (see the module docstring).
+def open_transport(url: str, *, allow_remote: bool = False, spin_s: float = 0.0) -> Transport:
+    """Open the transport a connection string names (see the module docstring); a socket transport
+    busy-polls for up to ``spin_s`` [s] before it sleeps (serial ports ignore it).
 
     Raises
     ------
@@ -370,12 +384,20 @@ def open_transport(url: str, *, allow_remote: bool = False) -> Transport:
                 f"{url}: refusing to listen on non-loopback address {host!r}; pass allow_remote=True "
                 "(the --allow-remote option) to accept vehicles on other interfaces, or use 127.0.0.1"
             )
-        return UdpInTransport(host, port, url=url)
+        return _spinning(UdpInTransport(host, port, url=url), spin_s)
     if not host or port == 0:
         raise TransportError(f"{url}: {scheme} needs a host and a port 1..65535")
     if scheme == "udpout":
-        return UdpOutTransport(host, port, url=url)
-    return TcpTransport(host, port, url=url)
+        return _spinning(UdpOutTransport(host, port, url=url), spin_s)
+    return _spinning(TcpTransport(host, port, url=url), spin_s)
+
+
+_S = TypeVar("_S", bound=_SocketTransport)
+
+
+def _spinning(transport: _S, spin_s: float) -> _S:
+    transport.spin_s = spin_s
+    return transport
 
 
 def _baud(url: str, text: str) -> int:

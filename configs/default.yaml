@@ -223,6 +223,7 @@ link:  # MAVLink link
   heartbeat_timeout_s: 3.5  # [s] (0.0, inf] no vehicle heartbeat (1 Hz) for this long = link lost; a lost stream is caught sooner by the telemetry timeout, so this need not be tight (1.2 s tripped on one lost heartbeat)
   telemetry_timeout_s: 0.5  # [s] (0.0, inf] no attitude telemetry for this long = link lost
   signing_key_file: ""  # [1] MAVLink 2 signing: file with a passphrase on one line, key = its sha256 (as MAVProxy's 'signing setup'); sign all sent, accept only signed; empty = off; --signing-key overrides
+  spin_wait_s: 0.0  # [s] [0.0, 0.01] busy-poll the link this long before sleeping: for lock-step simulation with a core per process (a sleeping core wakes slower than the simulator replies); 0 on a vehicle (burns CPU)
 flight:  # taking and giving back control
   vehicle_mode: "GUIDED_NOGPS"  # [1] one of 'GUIDED_NOGPS', 'GUIDED' the autopilot mode in which the daemon commands
   take_control: false  # [1] switch the vehicle to vehicle_mode at start-up (else wait for the pilot to)
@@ -258,4 +259,9 @@ tune:  # tune mode: in-flight tuning of the autopilot's rate PIDs
   slew_filter_s: 0.3  # [s] [0.01, 10.0] time constant of the low-pass on |d(rate error)/dt|
   max_attitude_error_rad: 0.35  # [rad] (0.0, inf] roll or pitch away from ATTITUDE_TARGET by more than this aborts
   restore_timeout_s: 30.0  # [s] [1.0, inf] how long restoring the original gains keeps retrying (link loss) before giving up
+  guard_window_s: 3.0  # [s] [0.0, 60.0] performance guard window: per axis the rate-error energy per unit of desired-rate energy is compared with the originals' every this long; 0 = no guard
+  guard_min_rate_rad_s: 0.1  # [rad/s] (0.0, inf] a guard window whose RMS desired rate is below this is too quiet to compare and is skipped
+  guard_margin_pct: 0.0  # [%] [0.0, 50.0] a window this much worse than the originals' baseline halves the axis' trust in the learner
+  abort_rc_channel: 0  # [1] [0, 16] RC channel (RC_CHANNELS) of the pilot's abort switch: above abort_rc_pwm_us restores; 0 = off
+  abort_rc_pwm_us: 1800.0  # [us] [900.0, 2200.0] the abort switch is on when its channel reads above this (ArduPilot's switch high)
   backup_dir: "."  # [1] directory of the backup of the original gains and of the tuned-gains file

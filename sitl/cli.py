@@ -70,6 +70,14 @@ def run_parser() -> argparse.ArgumentParser:
         "--lockstep-period-ms", type=int, default=10, metavar="MS", help="lockstep period (default 10)"
     )
     p.add_argument(
+        "--spin-us",
+        type=int,
+        default=0,
+        metavar="US",
+        help="poll the sockets without sleeping for up to US microseconds before blocking (lockstep with a "
+        "core to spare: an idle core wakes up slower than the companion replies); default 0",
+    )
+    p.add_argument(
         "--params", type=Path, default=Path("eeprom.params"), metavar="FILE", help="parameter file"
     )
     p.add_argument("--physics-hz", type=int, default=1000, metavar="HZ", help="physics rate (default 1000)")
@@ -130,7 +138,9 @@ def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None)
     specs = [parse_output(u) for u in (args.out or list(DEFAULT_OUTPUTS))]
     signer = Signer(key_from_file(args.signing_key)) if args.signing_key is not None else None
     if transport is None:
-        transport = UdpTransport(specs, bind_all=args.bind_all)
+        if args.spin_us < 0:
+            raise SitlError(f"--spin-us {args.spin_us}: must not be negative")
+        transport = UdpTransport(specs, bind_all=args.bind_all, spin_s=args.spin_us / 1e6)
     clock = ClockConfig(lockstep=args.lockstep, speedup=args.speedup, period_us=period_us)
     return Sitl(vehicle, transport, clock, status=None if args.quiet else sys.stderr, signer=signer)
 

@@ -40,6 +40,7 @@ STREAM_GROUPS: dict[int, str] = {
     mavlink.MAVLINK_MSG_ID_PID_TUNING: "SR_EXT_HZ",  # only for the axes in GCS_PID_MASK
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SR_STAT_HZ",
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "SR_STAT_HZ",
+    mavlink.MAVLINK_MSG_ID_RC_CHANNELS: "SR_RC_CHAN_HZ",
     mavlink.MAVLINK_MSG_ID_DEBUG_VECT: "SR_SIM_HZ",  # SIM_GUST: the gust on phi'', theta'', psi''
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: "SR_SIM_HZ",  # SIM_MASS: the current mass [kg]
 }
@@ -173,6 +174,8 @@ class Endpoint:
             return M.sys_status(mav)
         if msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return M.extended_sys_state(mav, v)
+        if msgid == mavlink.MAVLINK_MSG_ID_RC_CHANNELS:
+            return M.rc_channels(mav, v)
         if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             return M.heartbeat(mav, self.ap)
         if msgid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
@@ -305,6 +308,10 @@ class Endpoint:
         )
         self._on_control(ok)
 
+    def _rc_channels_override(self, link: Link, m: Any) -> None:
+        values = [int(getattr(m, f"chan{i}_raw")) for i in range(1, 19)]
+        self.v.rc.override(self.v.time_us, m.get_srcSystem(), values)
+
     # ------------------------------------------------------------------ params
     def _param_value(self, link: Link | None, index: int) -> None:
         spec = self.params.spec(index)
@@ -429,6 +436,7 @@ _HANDLERS: dict[str, Callable[[Endpoint, Link, Any], None]] = {
     "COMMAND_LONG": Endpoint._command,
     "COMMAND_INT": Endpoint._command,
     "SET_MODE": Endpoint._set_mode,
+    "RC_CHANNELS_OVERRIDE": Endpoint._rc_channels_override,
     "MISSION_REQUEST_LIST": Endpoint._mission_request_list,
     "TIMESYNC": Endpoint._timesync,
 }

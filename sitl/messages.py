@@ -34,6 +34,7 @@ __all__ = [
     "home_position",
     "local_position_ned",
     "pid_tuning",
+    "rc_channels",
     "servo_output_raw",
     "sys_status",
     "wrap_pi",
@@ -198,6 +199,14 @@ def pid_tuning(mav: Any, v: Vehicle, mask: int) -> list[bytes]:
             )  # fmt: skip
             out.append(pack(mav, msg))
     return out
+
+
+def rc_channels(mav: Any, v: Vehicle) -> bytes:
+    """RC_CHANNELS (65): the 16 channels the vehicle sees (radio or override) [us], rssi SIM_RC_RSSI."""
+    chans = v.rc.channels(v.time_us)
+    return pack(mav, mav.rc_channels_encode(
+        (v.time_us // 1000) & 0xFFFFFFFF, len(chans), *chans, 0xFFFF, 0xFFFF, int(v.params["SIM_RC_RSSI"]),
+    ))  # fmt: skip
 
 
 def autopilot_version(mav: Any) -> bytes:

@@ -82,6 +82,22 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec("GCS_PID_MASK", 0.0, 0.0, 7.0, INT32, "bitmask", "PID_TUNING axes: 1 roll, 2 pitch, 4 yaw"),
     ParamSpec("SR_STAT_HZ", 1.0, 0.0, 50.0, unit="Hz", doc="default rate of SYS_STATUS, EXTENDED_SYS_STATE"),
+    ParamSpec("SR_RC_CHAN_HZ", 4.0, 0.0, 50.0, unit="Hz", doc="default rate of RC_CHANNELS"),
+    ParamSpec(
+        "RC_OVERRIDE_TIME",
+        3.0,
+        -1.0,
+        120.0,
+        unit="s",
+        doc="RC override timeout; 0 = no overrides, -1 = never",
+    ),
+    ParamSpec(
+        "SYSID_MYGCS", 255.0, 1.0, 255.0, INT32, "1", "RC_CHANNELS_OVERRIDE is accepted from this system"
+    ),
+    ParamSpec(
+        "SIM_RC_DEF_PWM", 1000.0, 800.0, 2200.0, INT32, "us", "radio value of channels 5-18 (sticks: 1500)"
+    ),
+    ParamSpec("SIM_RC_RSSI", 254.0, 0.0, 255.0, INT32, "1", "RC_CHANNELS rssi: 0..254, 255 = unknown"),
     ParamSpec(
         "SR_SIM_HZ",
         0.0,

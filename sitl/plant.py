@@ -35,11 +35,15 @@ def derivative(
     af: Airframe,
     mass_kg: float,
     gust: tuple[float, ...],
+    inertia_factor: float = 1.0,
 ) -> list[float]:
-    """Reference (slow, readable) right-hand side, used to test the RK4 against scipy. gust = 4 values."""
+    """Reference (slow, readable) right-hand side, used to test the RK4 against scipy. gust = 4 values.
+
+    ``inertia_factor`` multiplies Jx, Jy and Jz (see :meth:`Plant.scale_inertia`)."""
     _, _, _, ph, th, ps, vx, vy, vz, dph, dth, dps = s
     u1, u2, u3, u4 = u
-    jx, jy, jz, ell = af.jx_kg_m2, af.jy_kg_m2, af.jz_kg_m2, af.arm_length_m
+    f = inertia_factor
+    jx, jy, jz, ell = f * af.jx_kg_m2, f * af.jy_kg_m2, f * af.jz_kg_m2, af.arm_length_m
     t = u1 / mass_kg
     return [
         vx,
@@ -60,18 +64,33 @@ def derivative(
 class Plant:
     """12-state rigid body. `s` is the state list (see module doc); `on_ground` the contact flag."""
 
-    __slots__ = ("_cx", "_cy", "_cz", "_g", "_kx", "_ky", "_kz", "on_ground", "s")
+    __slots__ = ("_af", "_cx", "_cy", "_cz", "_g", "_kx", "_ky", "_kz", "inertia_factor", "on_ground", "s")
 
     def __init__(self, af: Airframe) -> None:
+        self._af = af
         self._cx = (af.jy_kg_m2 - af.jz_kg_m2) / af.jx_kg_m2
         self._cy = (af.jz_kg_m2 - af.jx_kg_m2) / af.jy_kg_m2
         self._cz = (af.jx_kg_m2 - af.jy_kg_m2) / af.jz_kg_m2
-        self._kx = af.arm_length_m / af.jx_kg_m2
-        self._ky = af.arm_length_m / af.jy_kg_m2
-        self._kz = 1.0 / af.jz_kg_m2
         self._g = af.gravity_m_s2
+        self.inertia_factor = 1.0
+        self._kx = self._ky = self._kz = 0.0
+        self.scale_inertia(1.0)
         self.s = [0.0] * 12
         self.on_ground = True
+
+    def scale_inertia(self, factor: float) -> None:
+        """Jx, Jy, Jz = ``factor`` times the airframe's (an added payload distributed like the airframe).
+
+        The gyroscopic ratios (Jy - Jz) / Jx ... do not change under a common factor; the torque gains
+        l / Jx, l / Jy, 1 / Jz divide by it.
+        """
+        if not factor > 0.0:
+            raise ValueError(f"inertia factor {factor!r} must be positive")
+        af = self._af
+        self.inertia_factor = factor
+        self._kx = af.arm_length_m / (factor * af.jx_kg_m2)
+        self._ky = af.arm_length_m / (factor * af.jy_kg_m2)
+        self._kz = 1.0 / (factor * af.jz_kg_m2)
 
     def step(
         self,

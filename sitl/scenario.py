@@ -7,6 +7,7 @@ any other unknown key, wrong type or out-of-range value is a ConfigError naming 
 from __future__ import annotations
 
 import bisect
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,10 +22,16 @@ _COMPANION_SECTIONS = ("name", "description", "reference", "controller", "metric
 
 @dataclass(frozen=True)
 class MassSchedule:
-    """Piecewise-constant mass factor: factor[i] applies from times_s[i] on (before the first: 1)."""
+    """Piecewise-constant mass factor: factor[i] applies from times_s[i] on (before the first: 1).
+
+    ``scale_inertia``: the inertias Jx, Jy, Jz scale with the same factor, as they do when the added
+    mass is distributed like the airframe's own (same radius of gyration); False (the paper's
+    scenarios) changes the translational dynamics only.
+    """
 
     times_s: tuple[float, ...] = ()
     factors: tuple[float, ...] = ()
+    scale_inertia: bool = False
 
     def factor(self, t_s: float) -> float:
         i = bisect.bisect_right(self.times_s, t_s) - 1
@@ -101,7 +108,20 @@ def load_scenario(path: Path) -> Scenario:
 
 
 def _mass_schedule(dist: Section, duration_s: float) -> MassSchedule:
+    """``mass_schedule: STEPS`` or ``mass_schedule: {steps: STEPS, scale_inertia: BOOL}``."""
     raw = dist.raw("mass_schedule")
+    if not isinstance(raw, dict):
+        return _mass_steps(dist, "mass_schedule", raw, duration_s)
+    sub = dist.section("mass_schedule")
+    scale = sub.raw("scale_inertia", False)
+    if not isinstance(scale, bool):
+        raise sub.error("scale_inertia", f"expected true or false, got {scale!r}")
+    steps = _mass_steps(sub, "steps", sub.raw("steps", "none"), duration_s)
+    sub.done()
+    return dataclasses.replace(steps, scale_inertia=scale)
+
+
+def _mass_steps(dist: Section, key: str, raw: object, duration_s: float) -> MassSchedule:
     expect = (
         "'paper', 'none', or a list of [t_s, mass_factor] pairs with increasing t_s and factor in (0, 10]"
     )
@@ -110,7 +130,7 @@ def _mass_schedule(dist: Section, duration_s: float) -> MassSchedule:
     if raw == "paper":
         return paper_mass_schedule(duration_s)
     if not isinstance(raw, list) or not raw:
-        raise dist.error("mass_schedule", f"expected {expect}, got {raw!r}")
+        raise dist.error(key, f"expected {expect}, got {raw!r}")
     times: list[float] = []
     factors: list[float] = []
     for item in raw:
@@ -122,9 +142,7 @@ def _mass_schedule(dist: Section, duration_s: float) -> MassSchedule:
             or float(item[0]) < 0.0
             or (times and item[0] <= times[-1])
         ):
-            raise ConfigError(
-                f"{dist.path}: key '{dist.prefix}mass_schedule': expected {expect}, got {item!r}"
-            )
+            raise ConfigError(f"{dist.path}: key '{dist.prefix}{key}': expected {expect}, got {item!r}")
         times.append(float(item[0]))
         factors.append(float(item[1]))
     return MassSchedule(tuple(times), tuple(factors))

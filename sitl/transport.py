@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import select
 import socket
+import time
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -60,8 +61,9 @@ class SitlTransport(Protocol):
 
 
 class UdpTransport:
-    def __init__(self, specs: list[OutputSpec], bind_all: bool = False) -> None:
+    def __init__(self, specs: list[OutputSpec], bind_all: bool = False, spin_s: float = 0.0) -> None:
         self.specs = specs
+        self.spin_s = spin_s
         self.socks: list[socket.socket] = []
         self.peers: list[tuple[str, int] | None] = []
         self.tx_errors = 0
@@ -106,13 +108,29 @@ class UdpTransport:
 
     def recv(self, timeout_s: float) -> list[tuple[int, bytes, tuple[str, int]]]:
         """Every datagram that arrives within timeout_s (returns as soon as something is readable), with
-        its sender. The caller decides whether a udpin output learns that sender (:meth:`learn_peer`)."""
+        its sender. The caller decides whether a udpin output learns that sender (:meth:`learn_peer`).
+
+        With ``spin_s`` the sockets are polled without sleeping for up to that long first: in lock-step
+        the reply comes within a fraction of a millisecond, sooner than an idle core wakes up."""
+        got: list[tuple[int, bytes, tuple[str, int]]] = []
+        if self.spin_s > 0.0:
+            deadline = time.perf_counter() + min(self.spin_s, timeout_s)
+            while True:
+                self._drain(self.socks, got)
+                if got or time.perf_counter() >= deadline:
+                    break
+            if got:
+                return got
+            timeout_s -= self.spin_s
         try:
             ready, _, _ = select.select(self.socks, [], [], max(0.0, timeout_s))
         except (OSError, ValueError):
             return []
-        got: list[tuple[int, bytes, tuple[str, int]]] = []
-        for s in ready:
+        self._drain(ready, got)
+        return got
+
+    def _drain(self, socks: list[socket.socket], got: list[tuple[int, bytes, tuple[str, int]]]) -> None:
+        for s in socks:
             i = self.socks.index(s)
             while True:
                 try:
@@ -122,7 +140,6 @@ class UdpTransport:
                 except OSError:  # e.g. ECONNREFUSED reported on a later recv
                     break
                 got.append((i, data, (str(addr[0]), int(addr[1]))))
-        return got
 
     def close(self) -> None:
         for s in self.socks:

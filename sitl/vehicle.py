@@ -18,6 +18,7 @@ from .autopilot import Autopilot, Sensed
 from .motors import Motors
 from .params import ParamStore
 from .plant import Plant
+from .rc import RcInput
 from .scenario import Scenario
 from .wind import GustConfig, GustModel
 
@@ -79,6 +80,7 @@ class Vehicle:
         self.plant = Plant(airframe)
         self.motors = Motors(airframe)
         self.autopilot = Autopilot(params)
+        self.rc = RcInput(params)
         self.full_thrust_n = airframe.full_thrust_n
         self.full_roll_n = airframe.full_roll_n
         self.full_yaw_n_m = airframe.full_yaw_n_m
@@ -216,7 +218,10 @@ class Vehicle:
     def _update_mass(self) -> None:
         sched = self.scenario.mass_schedule
         t_s = self.time_us * 1e-6
-        self.mass_kg = self.af.mass_kg * sched.factor(t_s)
+        factor = sched.factor(t_s)
+        self.mass_kg = self.af.mass_kg * factor
+        if sched.scale_inertia:
+            self.plant.scale_inertia(factor)
         later = [t for t in sched.times_s if t > t_s]
         self._mass_next_us = round(later[0] * 1e6) if later else 2**62
 

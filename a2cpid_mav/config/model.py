@@ -384,6 +384,14 @@ class LinkConfig:
         doc="MAVLink 2 signing: file with a passphrase on one line, key = its sha256 (as MAVProxy's "
         "'signing setup'); sign all sent, accept only signed; empty = off; --signing-key overrides",
     )
+    spin_wait_s: float = setting(
+        0.0,
+        unit="s",
+        doc="busy-poll the link this long before sleeping: for lock-step simulation with a core per "
+        "process (a sleeping core wakes slower than the simulator replies); 0 on a vehicle (burns CPU)",
+        min=0.0,
+        max=0.01,
+    )
 
 
 @dataclass(frozen=True)
@@ -577,6 +585,42 @@ class TuneConfig:
         unit="s",
         doc="how long restoring the original gains keeps retrying (link loss) before giving up",
         min=1.0,
+    )
+    guard_window_s: float = setting(
+        3.0,
+        unit="s",
+        doc="performance guard window: per axis the rate-error energy per unit of desired-rate energy is "
+        "compared with the originals' every this long; 0 = no guard",
+        min=0.0,
+        max=60.0,
+    )
+    guard_min_rate_rad_s: float = setting(
+        0.1,
+        unit="rad/s",
+        doc="a guard window whose RMS desired rate is below this is too quiet to compare and is skipped",
+        min=0.0,
+        min_exclusive=True,
+    )
+    guard_margin_pct: float = setting(
+        0.0,
+        unit="%",
+        doc="a window this much worse than the originals' baseline halves the axis' trust in the learner",
+        min=0.0,
+        max=50.0,
+    )
+    abort_rc_channel: int = setting(
+        0,
+        unit="1",
+        doc="RC channel (RC_CHANNELS) of the pilot's abort switch: above abort_rc_pwm_us restores; 0 = off",
+        min=0,
+        max=16,
+    )
+    abort_rc_pwm_us: float = setting(
+        1800.0,
+        unit="us",
+        doc="the abort switch is on when its channel reads above this (ArduPilot's switch high)",
+        min=900.0,
+        max=2200.0,
     )
     backup_dir: str = setting(
         ".", unit="1", doc="directory of the backup of the original gains and of the tuned-gains file"

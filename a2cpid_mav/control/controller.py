@@ -1,9 +1,14 @@
 """A2CPID for the four axes: the incremental PID driven by the learner, one call per control period.
 
 Pure: the caller passes references, measurements and ``dt_s``; nothing here reads a clock or a file.
-Each :meth:`A2CPIDController.step` first learns from the transition the new measurement completes,
-then computes the dynamic gains and the command for this period, so the gradient is exact for the
-weights that produced the previous command.
+Each :meth:`A2CPIDController.step` computes the dynamic gains and the command for this period from
+the weights as they are, and queues the learning step for the transition the new measurement
+completes. :meth:`A2CPIDController.learn_pending` runs it; a caller on a latency budget calls it once
+the command is on its way, otherwise the next :meth:`step` runs it first. Either way the results are
+identical: the command of period k comes from the weights updated up to the transition (k-2, k-1),
+and the learning step for (k-1, k) uses the tuner's activations of period k-1, computed before the
+update that learned (k-2, k-1) — the tuner's gradient is one update late, the critic's and the
+identifier's are exact.
 """
 
 from __future__ import annotations
@@ -41,7 +46,6 @@ class ControlStep(NamedTuple):
     dynamic_gains: FloatArray
     errors: FloatArray
     valid: BoolArray  # False where the inputs were not finite and the previous command was held
-    learned: LearnStats | None  # None on the first step or with learning off
 
 
 class _Pending(NamedTuple):
@@ -53,6 +57,15 @@ class _Pending(NamedTuple):
     identifier_input: FloatArray
     command: FloatArray
     reference: FloatArray
+    valid: BoolArray
+
+
+class _QueuedLearning(NamedTuple):
+    """A transition whose measurement has arrived and whose learning step has not run yet."""
+
+    pending: _Pending
+    measured: FloatArray
+    previous_state: FloatArray
     valid: BoolArray
 
 
@@ -84,13 +97,17 @@ class A2CPIDController:
         self.reset_loop()
 
     def reset_loop(self) -> None:
-        """Forget the loop's history (PID state, previous commands and states), keep what was learned."""
+        """Forget the loop's history (PID state, previous commands and states), keep what was learned
+        (a queued learning step, whose transition is complete, runs first)."""
+        if getattr(self, "_queued", None) is not None:
+            self.learn_pending()
         self.pid.reset()
         n = self._n_axes
         self._commands = (np.zeros(n), np.zeros(n))  # u(k-1), u(k-2)
         self._previous_state: FloatArray | None = None
         self._previous_estimate_error = np.zeros(n)
         self._pending: _Pending | None = None
+        self._queued: _QueuedLearning | None = None
 
     @property
     def health(self) -> Health:
@@ -106,7 +123,11 @@ class A2CPIDController:
         measured_rate: FloatArray | None = None,
         reference_rate: FloatArray | None = None,
     ) -> ControlStep:
-        """One control period: learn from ``measured`` completing the last transition, then command."""
+        """One control period: the command from ``measured``; the learning step it completes is queued.
+
+        A learning step still queued from the previous period runs first (see :meth:`learn_pending`).
+        """
+        self.learn_pending()
         reference = np.asarray(reference, dtype=np.float64)
         measured = np.asarray(measured, dtype=np.float64)
         # One finiteness test over the sum: any NaN or inf among the inputs of an axis makes it non-finite.
@@ -132,9 +153,8 @@ class A2CPIDController:
             if reference_rate is not None:
                 reference_rate = np.where(valid, reference_rate, 0.0)
 
-        learned = None
         if self._pending is not None and self.learning:
-            learned = self._learn(self._pending, measured, previous_state, valid)
+            self._queued = _QueuedLearning(self._pending, measured, previous_state, valid)
 
         errors = self.pid.errors(
             safe_reference, measured, dt_s, measured_rate, reference_rate, active=None if all_valid else valid
@@ -166,9 +186,18 @@ class A2CPIDController:
         self._previous_state = measured
         self.steps += 1
         self.last_dynamic_gains = dynamic
-        if learned is not None:
-            self.last_sigma = learned.sigma
-        return ControlStep(command, self.static_gains, dynamic, stacked, valid, learned)
+        return ControlStep(command, self.static_gains, dynamic, stacked, valid)
+
+    def learn_pending(self) -> LearnStats | None:
+        """Run the learning step the last :meth:`step` queued; its statistics, None if there was none
+        (the first period, learning off, or already run)."""
+        queued = self._queued
+        if queued is None:
+            return None
+        self._queued = None
+        stats = self._learn(queued.pending, queued.measured, queued.previous_state, queued.valid)
+        self.last_sigma = stats.sigma
+        return stats
 
     def record_applied_command(self, applied: FloatArray) -> None:
         """Say that the plant was driven by ``applied`` (axes,) this period, not by the command

@@ -65,7 +65,9 @@ def open_connection(config: Config, log_dir: Path | None, transport: Transport |
     key_file = config.link.signing_key_file
     codec = companion_codec(Path(key_file) if key_file else None)  # before any socket is opened
     if transport is None:
-        transport = open_transport(config.link.connect, allow_remote=config.link.allow_remote)
+        transport = open_transport(
+            config.link.connect, allow_remote=config.link.allow_remote, spin_s=config.link.spin_wait_s
+        )
     tlog = None
     if log_dir is not None and config.logging.tlog:
         log_dir.mkdir(parents=True, exist_ok=True)

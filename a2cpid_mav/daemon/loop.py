@@ -18,7 +18,6 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TextIO
 
 import numpy as np
@@ -31,7 +30,9 @@ from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import YawUnwrapper, vehicle_state
 from a2cpid_mav.daemon.guidance import Guidance
+from a2cpid_mav.daemon.persistence import StateSaver
 from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions, RunSummary
+from a2cpid_mav.daemon.status import StatusFigures, status_line
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.errors import A2cpidError
@@ -40,7 +41,7 @@ from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
-from a2cpid_mav.state_file import capture, load_state, restore, save_state
+from a2cpid_mav.state_file import load_state, restore
 
 __all__ = ["Daemon"]
 
@@ -91,8 +92,7 @@ class Daemon:
         self._reference_t0_ms: int | None = None
         self._first_telemetry_ms: int | None = None
         self._stop: DaemonExit | None = None
-        self._saver = ThreadPoolExecutor(max_workers=1, thread_name_prefix="a2cpid-save")
-        self._pending_save: Future[None] | None = None
+        self._saver = StateSaver(options.state_path)
         self._step_log: StepLog | None = None
         self._interval_latency_us: list[float] = []
         self._interval_steps = 0
@@ -174,7 +174,9 @@ class Daemon:
     def _set_up_vehicle(self) -> None:
         cfg = self.config
         observer = self._on_message
-        vehicle_setup.request_streams(self.conn, cfg.control.rate_hz, observer, self.options.extra_streams)
+        vehicle_setup.request_streams(
+            self.conn, cfg.control.rate_hz, observer, other_rates_hz=self.options.stream_rates_hz
+        )
         if cfg.vehicle.read_full_scales and cfg.control.mode == "torque":
             scales, from_vehicle = vehicle_setup.read_full_scales(self.conn, self.actuation.scales, observer)
             self.actuation.scales = scales
@@ -194,9 +196,7 @@ class Daemon:
         if self.phase is Phase.ACTIVE:
             self._hand_back("daemon stopping", switch_mode=True)
         self._save_state()
-        if self._pending_save is not None:
-            self._pending_save.result()
-        self._saver.shutdown(wait=True)
+        self._saver.close()
         if self._step_log is not None:
             self._step_log.close()
         self.summary.total_steps = self.controller.steps
@@ -226,7 +226,7 @@ class Daemon:
             self.quality.on_seq(msg.get_seq())
         if from_target and isinstance(sample, Attitude | LocalPositionNed):
             self.monitor.on_telemetry(sample.time_boot_ms, now)
-        accepted = self.gate.offer(msg)
+        accepted = self.gate.offer(msg, sample)
         if isinstance(accepted, Heartbeat):
             if accepted.compid == self.gate.target_component:
                 self.monitor.on_heartbeat(now)
@@ -256,7 +256,7 @@ class Daemon:
         self._mode, self._armed = hb.custom_mode, hb.armed
         ours = hb.custom_mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
         if self.phase is Phase.ACTIVE and not (ours and hb.armed):
-            why = "disarmed" if not hb.armed else f"mode changed to {_mode_name(hb.custom_mode)}"
+            why = "disarmed" if not hb.armed else f"mode changed to {vehicle_setup.mode_name(hb.custom_mode)}"
             self._hand_back(f"pilot took control ({why})", switch_mode=False)
         elif self.phase is Phase.HANDED_BACK and mode_changed and not ours:
             self._left_mode_since_handback = True
@@ -291,7 +291,10 @@ class Daemon:
                 self.phase = Phase.WAITING
                 try:
                     vehicle_setup.request_streams(
-                        self.conn, self.config.control.rate_hz, self._on_message, self.options.extra_streams
+                        self.conn,
+                        self.config.control.rate_hz,
+                        self._on_message,
+                        other_rates_hz=self.options.stream_rates_hz,
                     )
                 except A2cpidError as err:
                     self._event(f"a2cpid: stream request failed: {err}", "warning")
@@ -379,6 +382,7 @@ class Daemon:
         self.conn.send(msg)
         self._last_command = msg
         latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
+        learned = self.controller.learn_pending()  # off the latency path: the command is on its way
         self.summary.latency_us.append(latency_us)
         if self.config.logging.status_interval_s > 0:  # cleared by each status line
             self._interval_latency_us.append(latency_us)
@@ -394,6 +398,7 @@ class Daemon:
                 reference,
                 measured,
                 step,
+                learned,
             )
         if self.summary.steps % _GC_EVERY_STEPS == 0:
             gc.collect()
@@ -401,14 +406,8 @@ class Daemon:
     # -- persistence, events, status ------------------------------------------------------------
 
     def _save_state(self) -> None:
-        path = self.options.state_path
-        if path is None or not self.controller.learning or self.controller.steps == 0:
-            return
-        if self._pending_save is not None and not self._pending_save.done():
-            return  # the previous write is still on its way; the next period catches up
-        snapshot = capture(self.controller)
-        self._pending_save = self._saver.submit(save_state, path, snapshot)
-        self.summary.state_saves += 1
+        if self._saver.save(self.controller):
+            self.summary.state_saves += 1
 
     def _event(self, text: str, severity: str = "info") -> None:
         self.summary.events.append(DaemonEvent(self.clock(), self.summary.steps, text))
@@ -425,21 +424,17 @@ class Daemon:
         self._interval_steps = 0
 
     def _status_line(self) -> str:
-        lat = np.array(self._interval_latency_us) if self._interval_latency_us else np.zeros(1)
-        kd = self.controller.last_dynamic_gains
-        rejects = sum(self.gate.rejects.values()) if self.gate is not None else 0
-        rate_hz = self._interval_steps / self.config.logging.status_interval_s
-        return (
-            f"{self.phase.value:11s} link {self.monitor.state.value:10s} {rate_hz:6.1f} Hz"
-            f"  latency med {np.median(lat):6.0f} us p99 {np.percentile(lat, 99):6.0f} us"
-            f"  Kd_p roll {kd[0, 0]:+.3f} pitch {kd[1, 0]:+.3f} yaw {kd[2, 0]:+.3f} z {kd[3, 0]:+.3f}"
-            f"  steps {self.controller.steps}  bad frames {self.conn.stats.bad_frames}  rejected {rejects}"
-            f"  late {self.summary.stale_attitude}  loss {self.quality.tracker.loss_fraction:.0%}"
+        return status_line(
+            StatusFigures(
+                phase=self.phase.value,
+                link_state=self.monitor.state.value,
+                rate_hz=self._interval_steps / self.config.logging.status_interval_s,
+                latency_us=self._interval_latency_us,
+                dynamic_gains=self.controller.last_dynamic_gains,
+                steps=self.controller.steps,
+                bad_frames=self.conn.stats.bad_frames,
+                rejected=sum(self.gate.rejects.values()) if self.gate is not None else 0,
+                late=self.summary.stale_attitude,
+                loss_fraction=self.quality.tracker.loss_fraction,
+            )
         )
-
-
-def _mode_name(custom_mode: int) -> str:
-    for name, number in vehicle_setup.ARDUCOPTER_MODES.items():
-        if number == custom_mode:
-            return name
-    return str(custom_mode)

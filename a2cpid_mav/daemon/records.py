@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -43,7 +44,9 @@ class RunOptions:
     duration_s: float | None = None  # on the vehicle's clock, from the first telemetry
     learn: bool = True
     log_dir: Path | None = None
-    extra_streams: tuple[int, ...] = ()  # more message ids to request at the control rate (for the .tlog)
+    # Streams beyond what control needs, at their rate [Hz] (0: switched off on this link): truth for
+    # the .tlog, or quiet for a link that should carry nothing the run does not use.
+    stream_rates_hz: Mapping[int, float] = field(default_factory=dict)
     stop_on_handback: bool = False  # end the run when control is handed back (experiments: the run failed)
 
 

@@ -17,10 +17,14 @@ import numpy as np
 
 from a2cpid_mav.config import AXIS_NAMES
 from a2cpid_mav.control.controller import ControlStep
+from a2cpid_mav.control.learner import LearnStats
 
 __all__ = ["StepLog", "read_step_log", "step_log_columns"]
 
 _PER_AXIS = ("ref", "", "ep", "ei", "ed", "kp_d", "ki_d", "kd_d", "u", "sigma", "sm", "reward", "td")
+_HEAD_COLUMNS = 6
+_LEARNED_PER_AXIS = 4  # sigma, sm, reward, td
+_LOGGED_PER_AXIS = len(_PER_AXIS) - _LEARNED_PER_AXIS
 
 
 def step_log_columns() -> list[str]:
@@ -44,6 +48,10 @@ class StepLog:
         self._file.write(",".join(step_log_columns()) + "\n")
         self._rows = 0
         self._flush_every = flush_every
+        # One %-format per row (a C loop): cells per axis, the learning columns empty without learning.
+        self._row = ",".join(["%.6g"] * len(step_log_columns())) + "\n"
+        axis_unlearned = ",".join(["%.6g"] * _LOGGED_PER_AXIS + [""] * _LEARNED_PER_AXIS)
+        self._row_unlearned = ",".join(["%.6g"] * _HEAD_COLUMNS + [axis_unlearned] * len(AXIS_NAMES)) + "\n"
 
     def write(
         self,
@@ -54,22 +62,40 @@ class StepLog:
         reference: np.ndarray,
         state: np.ndarray,
         step: ControlStep,
+        learned: LearnStats | None,
     ) -> None:
-        values = [t_s, xy[0], xy[1], xy_ref[0], xy_ref[1], thrust]
-        learned = step.learned
-        for a in range(len(AXIS_NAMES)):
-            values += [reference[a], state[a], *step.errors[a], *step.dynamic_gains[a], step.command[a]]
-            if learned is None:
-                values += [float("nan")] * 4
-            else:
-                values += [learned.sigma[a], learned.estimate[a], learned.reward[a], learned.td_error[a]]
-        self._file.write(",".join(f"{v:.6g}" if math.isfinite(v) else "" for v in values) + "\n")
+        per_axis = [reference, state, step.errors, step.dynamic_gains, step.command]
+        if learned is not None:
+            per_axis += [learned.sigma, learned.estimate, learned.reward, learned.td_error]
+        values = [
+            t_s,
+            xy[0],
+            xy[1],
+            xy_ref[0],
+            xy_ref[1],
+            thrust,
+            *np.column_stack(per_axis).ravel().tolist(),
+        ]
+        if math.isfinite(sum(values)):
+            self._file.write((self._row if learned is not None else self._row_unlearned) % tuple(values))
+        else:  # rare: a non-finite value is written as an empty cell
+            self._file.write(_slow_row(values, learned is not None))
         self._rows += 1
         if self._rows % self._flush_every == 0:
             self._file.flush()
 
     def close(self) -> None:
         self._file.close()
+
+
+def _slow_row(values: list[float], learned: bool) -> str:
+    cells = [f"{v:.6g}" if math.isfinite(v) else "" for v in values]
+    if not learned:  # put the empty learning cells after each axis's logged ones
+        head, rest = cells[:_HEAD_COLUMNS], cells[_HEAD_COLUMNS:]
+        cells = list(head)
+        for a in range(len(AXIS_NAMES)):
+            cells += rest[a * _LOGGED_PER_AXIS : (a + 1) * _LOGGED_PER_AXIS] + [""] * _LEARNED_PER_AXIS
+    return ",".join(cells) + "\n"
 
 
 def read_step_log(path: Path) -> dict[str, np.ndarray]:

@@ -6,7 +6,7 @@ Every function drives one exchange over the :class:`~a2cpid_mav.mavlink.connecti
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -22,6 +22,7 @@ __all__ = [
     "GUID_OPTIONS_RAW_THRUST",
     "arm",
     "ensure_raw_thrust",
+    "mode_name",
     "read_full_scales",
     "read_param",
     "request_streams",
@@ -36,17 +37,33 @@ _QUICK = RetryPolicy(timeout_s=0.3, retries=2)
 Observer = Callable[[MavMessage], None]
 
 
+def mode_name(custom_mode: int) -> str:
+    """The ArduCopter name of a custom mode number (the number itself if it has none here)."""
+    for name, number in ARDUCOPTER_MODES.items():
+        if number == custom_mode:
+            return name
+    return str(custom_mode)
+
+
 def _command(conn: Connection, command: int, params: list[float], observer: Observer) -> None:
     conn.command(command, params, timeout_s=10.0, observer=observer)
 
 
 def request_streams(
-    conn: Connection, rate_hz: float, observer: Observer, extra: tuple[int, ...] = ()
+    conn: Connection,
+    rate_hz: float,
+    observer: Observer,
+    extra: tuple[int, ...] = (),
+    other_rates_hz: Mapping[int, float] | None = None,
 ) -> None:
-    """Ask for ATTITUDE, LOCAL_POSITION_NED and ``extra`` message ids at the control rate (511)."""
+    """Ask for ATTITUDE, LOCAL_POSITION_NED and ``extra`` message ids at the control rate, and for the
+    ids of ``other_rates_hz`` at theirs, where 0 switches a stream off on this link (511, interval -1)."""
     interval_us = 1e6 / rate_hz
     for msg_id in (*_STREAMED, *extra):
         _command(conn, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), interval_us], observer)
+    for msg_id, other_hz in (other_rates_hz or {}).items():
+        other_us = 1e6 / other_hz if other_hz > 0 else -1.0
+        _command(conn, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), other_us], observer)
 
 
 def set_mode(conn: Connection, mode: str, observer: Observer) -> None:

@@ -8,6 +8,7 @@ mass) recorded in the run's .tlog for the figures. Runs are independent, so seve
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -44,7 +45,18 @@ ControllerKind = Literal["a2cpid", "pid", "tuned-pid"]
 Transport = Literal["udp", "memory"]
 CONTROLLERS: tuple[ControllerKind, ...] = ("a2cpid", "pid", "tuned-pid")
 TUNED_PID_FILE = Path(__file__).resolve().parents[2] / "configs" / "tuned_pid.yaml"
-_TRUTH_STREAMS = (mavlink2.MAVLINK_MSG_ID_DEBUG_VECT, mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT)
+# The run's link carries what control uses, plus the SITL's truth (gusts, mass) for the figures at
+# 10 Hz (the gusts' correlation time is seconds); the SITL's other default streams are switched off.
+_TRUTH_HZ = 10.0
+_SPIN_WAIT_S = 0.002
+_STREAM_RATES_HZ = {
+    mavlink2.MAVLINK_MSG_ID_DEBUG_VECT: _TRUTH_HZ,
+    mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _TRUTH_HZ,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0.0,
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.0,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET: 0.0,
+    mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 0.0,
+}
 
 
 @dataclass(frozen=True)
@@ -56,6 +68,7 @@ class RunSpec:
     overrides: Mapping[str, Any] | None = None  # a config overlay laid over the controller's config last
     label: str | None = None  # run directory name (default scenario-controller-seedN)
     transport: Transport = "udp"  # udp: the SITL as its own process; memory: in this process
+    spin_wait_s: float = 0.0  # udp: both ends busy-poll this long before sleeping (see run_many)
 
 
 def controller_config(config: Config, controller: ControllerKind, seed: int) -> Config:
@@ -81,8 +94,16 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     run_dir = spec.out_dir / "runs" / (spec.label or f"{scenario.name}-{spec.controller}-seed{spec.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
     sitl_args = ["--lockstep", "--scenario", str(scenario.path), "--seed", str(spec.seed)]
+    if spec.spin_wait_s > 0 and spec.transport == "udp":
+        sitl_args += ["--spin-us", str(round(spec.spin_wait_s * 1e6))]
+        config = dataclasses.replace(
+            config, link=dataclasses.replace(config.link, spin_wait_s=spec.spin_wait_s)
+        )
     options = RunOptions(
-        duration_s=scenario.duration_s, log_dir=run_dir, extra_streams=_TRUTH_STREAMS, stop_on_handback=True
+        duration_s=scenario.duration_s,
+        log_dir=run_dir,
+        stream_rates_hz=_STREAM_RATES_HZ,
+        stop_on_handback=True,
     )
     start = time.perf_counter()
     fly = _fly_in_process if spec.transport == "memory" else _fly_over_udp
@@ -139,7 +160,14 @@ def _fly_in_process(
 def run_many(
     specs: Sequence[RunSpec], jobs: int, progress: Callable[[int, int, dict[str, Any]], None] | None = None
 ) -> list[dict[str, Any]]:
-    """Run every spec (``jobs`` at a time, each in its own process); results in the order of ``specs``."""
+    """Run every spec (``jobs`` at a time, each in its own process); results in the order of ``specs``.
+
+    When every process of the runs at once has a core of its own (2 per run), UDP runs busy-poll for
+    up to 2 ms between messages instead of sleeping: in lock-step the other side answers within a
+    fraction of a millisecond, and waking a sleeping core costs about 25 us each way on this machine.
+    """
+    if 2 * jobs <= (os.cpu_count() or 1):
+        specs = [dataclasses.replace(s, spin_wait_s=_SPIN_WAIT_S) if s.spin_wait_s == 0 else s for s in specs]
     results: list[dict[str, Any] | None] = [None] * len(specs)
     if jobs <= 1:
         for i, spec in enumerate(specs):

@@ -35,7 +35,9 @@ def add_gains_commands(subparsers: Any) -> None:
     )
     push.add_argument("--connect", metavar="URL", required=True, help=_CONNECT_HELP)
     push.add_argument(
-        "--profile", required=True, metavar="NAME_OR_FILE", help="ardupilot, px4, or a profile YAML file"
+        "--profile",
+        metavar="NAME_OR_FILE",
+        help="ardupilot, px4, or a profile YAML file (with --tuned default: the file's own, ardupilot)",
     )
     source = push.add_mutually_exclusive_group(required=True)
     source.add_argument("--state", type=Path, help="learner state file: push its effective gains")
@@ -45,6 +47,12 @@ def add_gains_commands(subparsers: Any) -> None:
         type=Path,
         metavar="FILE",
         help="gains file ('dump' output or docs/gains.md)",
+    )
+    source.add_argument(
+        "--tuned",
+        type=Path,
+        metavar="FILE",
+        help="tune-mode result (tuned-gains-*.yaml from 'run --mode tune'): set its ATC_RAT_* as they are",
     )
     _log_args(push)
     push.add_argument(
@@ -163,20 +171,33 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
 
 
 def _push(args: argparse.Namespace) -> int:
+    from a2cpid_mav.gains.backup import read_backup
     from a2cpid_mav.gains.gainsfile import load_gains_file
     from a2cpid_mav.gains.profile import load_profile
-    from a2cpid_mav.gains.session import execute, plan_push
+    from a2cpid_mav.gains.session import execute, plan_push, plan_tuned
 
-    profile = load_profile(args.profile)
-    gain_set = load_gains_file(args.from_file) if args.from_file is not None else _report(args).gain_set()
+    tuned = read_backup(args.tuned) if args.tuned is not None else None
+    name = args.profile if args.profile is not None else tuned.profile if tuned is not None else ""
+    if not name:
+        raise ConfigError("--profile: required with --state or --from (ardupilot, px4 or a profile file)")
+    profile = load_profile(name)
     policy = RetryPolicy(profile.params.timeout_s, profile.params.retries)
+    if tuned is not None:
+
+        def plan(link: Any, vehicle: Any, options: Any) -> Any:
+            return plan_tuned(link, vehicle, tuned, profile, options)
+
+    else:
+        gain_set = load_gains_file(args.from_file) if args.from_file is not None else _report(args).gain_set()
+
+        def plan(link: Any, vehicle: Any, options: Any) -> Any:
+            return plan_push(link, vehicle, gain_set, profile, options, print)
 
     def run(link: Any, vehicle: Any, options: Any) -> int:
-        plan = plan_push(link, vehicle, gain_set, profile, options, print)
         return execute(
             link,
             vehicle,
-            plan,
+            plan(link, vehicle, options),
             options,
             reason="push",
             profile_name=profile.name,

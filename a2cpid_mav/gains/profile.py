@@ -28,6 +28,9 @@ __all__ = [
     "ParamIO",
     "ParamMap",
     "Profile",
+    "RateGainMap",
+    "RateParam",
+    "TunedMap",
     "load_profile",
     "resolve_profile",
 ]
@@ -73,6 +76,47 @@ class ModeMap:
     def axis(self, name: str) -> AxisMap:
         mapping: AxisMap = getattr(self, name)
         return mapping
+
+
+@dataclass(frozen=True)
+class RateParam:
+    """A rate gain pushed as it is (a tune-mode result is already in the autopilot's units)."""
+
+    param: str | None = setting(None, unit="1", doc="autopilot parameter name; null = not pushable")
+    min: float = setting(0.0, unit="param unit", doc="smallest value that may be pushed")
+    max: float = setting(math.inf, unit="param unit", doc="largest value that may be pushed")
+
+
+@dataclass(frozen=True)
+class RateGainMap:
+    """The rate PID of one axis."""
+
+    p: RateParam = section(RateParam, doc="rate P, normalised torque per rad/s")
+    i: RateParam = section(RateParam, doc="rate I, normalised torque per rad")
+    d: RateParam = section(RateParam, doc="rate D, normalised torque per rad/s^2")
+
+
+@dataclass(frozen=True)
+class TunedMap:
+    """The rate gains ``gains push --tuned FILE`` may set, and their bounds."""
+
+    roll: RateGainMap = section(RateGainMap, doc="roll")
+    pitch: RateGainMap = section(RateGainMap, doc="pitch")
+    yaw: RateGainMap = section(RateGainMap, doc="yaw")
+
+    def entries(self) -> list[tuple[str, RateParam]]:
+        """(dotted key, entry) of every named parameter, roll P first."""
+        out = []
+        for axis in ("roll", "pitch", "yaw"):
+            for term in ("p", "i", "d"):
+                entry: RateParam = getattr(getattr(self, axis), term)
+                if entry.param is not None:
+                    out.append((f"tuned.{axis}.{term}", entry))
+        return out
+
+    def bounds(self) -> dict[str, tuple[float, float]]:
+        """(min, max) by parameter name."""
+        return {e.param: (e.min, e.max) for _, e in self.entries() if e.param is not None}
 
 
 @dataclass(frozen=True)
@@ -140,6 +184,7 @@ class Profile:
     params: ParamIO = section(ParamIO, doc="parameter protocol timing")
     rates: ModeMap = section(ModeMap, doc="gains flown in control.mode rates")
     torque: ModeMap = section(ModeMap, doc="gains flown in control.mode torque")
+    tuned: TunedMap = section(TunedMap, doc="rate gains of a tune-mode result (gains push --tuned)")
 
     def mode(self, name: str) -> ModeMap:
         if name not in _MODE_CONVERSIONS:
@@ -196,6 +241,16 @@ def _check(profile: Profile) -> list[str]:
                     )
                 if not entry.min <= entry.max:
                     errors.append(f"{key}: min {entry.min!r} is above max {entry.max!r}")
+    tuned_seen: dict[str, str] = {}
+    for key, rate in profile.tuned.entries():
+        assert rate.param is not None
+        if not _valid_name(rate.param):
+            errors.append(f"{key}.param: {rate.param!r} is not a parameter name (1..16 ASCII)")
+        elif rate.param in tuned_seen:
+            errors.append(f"{key}.param: {rate.param} is already {tuned_seen[rate.param]}")
+        tuned_seen[rate.param] = key
+        if not rate.min <= rate.max:
+            errors.append(f"{key}: min {rate.min!r} is above max {rate.max!r}")
     return errors
 
 

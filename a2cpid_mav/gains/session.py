@@ -1,4 +1,5 @@
-"""The five steps of ``gains push`` and ``gains revert`` against one vehicle, with I/O passed in.
+"""The five steps of ``gains push`` (learned gains, or ``--tuned`` a tune-mode result) and ``gains revert``
+against one vehicle, with I/O passed in.
 
 1. read the current values (PARAM_REQUEST_READ) and show the review (param, old, new, change %);
 2. refuse non-finite values, values outside the profile bounds, steps above the maximum, an armed vehicle
@@ -23,7 +24,19 @@ from a2cpid_mav.gains.profile import Profile
 from a2cpid_mav.gains.report import GainSet
 from a2cpid_mav.gains.transaction import ParamLink, apply_changes
 
-__all__ = ["PushOptions", "VehicleInfo", "execute", "plan_push", "plan_revert", "resolve_full_scales"]
+__all__ = [
+    "TUNE_RESULT",
+    "PushOptions",
+    "VehicleInfo",
+    "execute",
+    "plan_push",
+    "plan_revert",
+    "plan_tuned",
+    "resolve_full_scales",
+]
+
+#: The ``reason`` of a tune-mode result file (tune_mode writes it, ``push --tuned`` requires it).
+TUNE_RESULT = "tune-result"
 
 
 @dataclass(frozen=True)
@@ -106,18 +119,56 @@ def plan_push(
 
 def plan_revert(link: ParamLink, vehicle: VehicleInfo, backup: Backup, options: PushOptions) -> Plan:
     """Review of restoring ``backup``: no profile bounds and no step limit, the values were the vehicle's."""
-    if backup.sysid != vehicle.sysid:
+    bounds = {p.name: (-math.inf, math.inf) for p in backup.params}
+    return _plan_file(link, vehicle, backup, options, "backup", bounds, None)
+
+
+def plan_tuned(
+    link: ParamLink, vehicle: VehicleInfo, tuned: Backup, profile: Profile, options: PushOptions
+) -> Plan:
+    """Review of setting a tune-mode result (``tuned-gains-*.yaml``): the profile's ``tuned`` bounds and
+    its step limit (or ``--max-change``), as a push; a file of another kind or with a rate gain the
+    profile does not list is refused before anything is read."""
+    if tuned.reason != TUNE_RESULT:
         raise GainsRefusedError(
-            f"the backup is of system {backup.sysid}, this vehicle is system {vehicle.sysid}: "
-            "refusing to revert"
+            f"the file's reason is {tuned.reason!r}, not {TUNE_RESULT!r}: it is not a tune-mode result "
+            "(a backup is restored with 'gains revert --backup FILE')"
         )
-    targets = [Target("", "", p.name, "backup", p.value, -math.inf, math.inf) for p in backup.params]
-    current = _read_current(link, [p.name for p in backup.params])
-    types = {p.name: p.type for p in backup.params}
-    # Restore with the type the backup recorded, the one the vehicle reported then.
+    bounds = profile.tuned.bounds()
+    unknown = [p.name for p in tuned.params if p.name not in bounds]
+    if unknown:
+        raise GainsRefusedError(
+            f"{', '.join(unknown)}: not rate gains of profile {profile.name!r} (its 'tuned' section); "
+            "nothing changed"
+        )
+    step = profile.max_change_pct if options.max_change_pct is None else options.max_change_pct
+    return _plan_file(link, vehicle, tuned, options, "tune result", bounds, step)
+
+
+def _plan_file(
+    link: ParamLink,
+    vehicle: VehicleInfo,
+    file: Backup,
+    options: PushOptions,
+    what: str,
+    bounds: dict[str, tuple[float, float]],
+    max_change_pct: float | None,
+) -> Plan:
+    """Review of setting the values of a backup-format ``file`` (its types, the ones the vehicle reported)."""
+    if file.sysid != vehicle.sysid:
+        raise GainsRefusedError(
+            f"the {what} is of system {file.sysid}, this vehicle is system {vehicle.sysid}: refusing"
+        )
+    targets = [Target("", "", p.name, what, p.value, *bounds[p.name]) for p in file.params]
+    current = _read_current(link, [p.name for p in file.params])
+    types = {p.name: p.type for p in file.params}
     current = {n: CurrentValue(v.value, types[n]) for n, v in current.items()}
     return build_plan(
-        targets, current, max_change_pct=None, armed=vehicle.armed(), allow_armed=options.allow_armed
+        targets,
+        current,
+        max_change_pct=max_change_pct,
+        armed=vehicle.armed(),
+        allow_armed=options.allow_armed,
     )
 
 

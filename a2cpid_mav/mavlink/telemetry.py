@@ -14,7 +14,7 @@ import enum
 import math
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from a2cpid_mav.mavlink.codec import MavMessage
 
@@ -151,22 +151,26 @@ class TelemetryLimits:
 
 def is_finite_sample(sample: Attitude | LocalPositionNed) -> bool:
     """True when every float field of ``sample`` is finite (no NaN, no inf)."""
-    return all(math.isfinite(getattr(sample, f.name)) for f in fields(sample) if f.name != "time_boot_ms")
+    return all(map(math.isfinite, _float_fields(sample)))
+
+
+def _float_fields(sample: Attitude | LocalPositionNed) -> tuple[float, ...]:
+    if isinstance(sample, Attitude):
+        s = sample
+        return (s.roll_rad, s.pitch_rad, s.yaw_rad, s.rollspeed_rad_s, s.pitchspeed_rad_s, s.yawspeed_rad_s)
+    p = sample
+    return (p.x_m, p.y_m, p.z_m, p.vx_m_s, p.vy_m_s, p.vz_m_s)
 
 
 def within_limits(sample: Attitude | LocalPositionNed, limits: TelemetryLimits) -> bool:
     """True when ``sample`` is inside ``limits`` (assumes finite values)."""
-    if isinstance(sample, Attitude):
-        angles = (sample.roll_rad, sample.pitch_rad, sample.yaw_rad)
-        rates = (sample.rollspeed_rad_s, sample.pitchspeed_rad_s, sample.yawspeed_rad_s)
-        return all(abs(a) <= limits.max_angle_rad for a in angles) and all(
-            abs(r) <= limits.max_rate_rad_s for r in rates
-        )
-    pos = (sample.x_m, sample.y_m, sample.z_m)
-    vel = (sample.vx_m_s, sample.vy_m_s, sample.vz_m_s)
-    return all(abs(p) <= limits.max_position_m for p in pos) and all(
-        abs(v) <= limits.max_velocity_m_s for v in vel
+    first, second = (
+        (limits.max_angle_rad, limits.max_rate_rad_s)
+        if isinstance(sample, Attitude)
+        else (limits.max_position_m, limits.max_velocity_m_s)
     )
+    values = _float_fields(sample)  # three of the first kind (angles, positions), three rates
+    return max(map(abs, values[:3])) <= first and max(map(abs, values[3:])) <= second
 
 
 class RejectReason(enum.Enum):
@@ -199,9 +203,11 @@ class TelemetryGate:
         self._rejects: Counter[RejectReason] = Counter()
         self._accepted = 0
 
-    def offer(self, msg: MavMessage) -> Telemetry | None:
-        """Convert and check one message; the typed sample if it may be used, else ``None``."""
-        sample = from_mavlink(msg)
+    def offer(self, msg: MavMessage, sample: Telemetry | None = None) -> Telemetry | None:
+        """Check one message (converted here unless ``sample`` is its conversion already); the typed
+        sample if it may be used, else ``None``."""
+        if sample is None:
+            sample = from_mavlink(msg)
         if sample is None:
             return None
         src_ok = msg.get_srcSystem() == self.target_system and self.target_component in (

@@ -5,8 +5,10 @@
   swing fast and keep swinging, a step makes it jump once and decay);
 * attitude error: roll or pitch further than ``max_attitude_error_rad`` from ATTITUDE_TARGET;
 * a non-finite learner state or gain proposal;
-* the pilot: a mode change or a disarm after tuning started, or MAV_CMD_DO_AUTOTUNE_ENABLE (212) with
-  param1 0 addressed to us.
+* the pilot: a mode change or a disarm after tuning started, MAV_CMD_DO_AUTOTUNE_ENABLE (212) with
+  param1 0 addressed to us, or the abort switch: RC_CHANNELS channel ``abort_rc_channel`` above
+  ``abort_rc_pwm_us`` (a channel the vehicle does not report, or reports as 0 / UINT16_MAX = unused,
+  is no reading).
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ from a2cpid_mav.config.model import TuneConfig
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.telemetry import Heartbeat
 
-__all__ = ["OscillationMonitor", "attitude_error", "is_autotune_off", "pilot_abort"]
+__all__ = ["OscillationMonitor", "attitude_error", "is_autotune_off", "pilot_abort", "rc_switch_abort"]
+
+_RC_UNUSED = (0, 0xFFFF)
 
 
 class OscillationMonitor:
@@ -80,3 +84,15 @@ def is_autotune_off(msg: MavMessage, sysid: int, compid: int) -> bool:
     if int(msg.command) != mavlink2.MAV_CMD_DO_AUTOTUNE_ENABLE or float(msg.param1) != 0.0:
         return False
     return int(msg.target_system) in (0, sysid) and int(msg.target_component) in (0, compid)
+
+
+def rc_switch_abort(msg: MavMessage, channel: int, threshold_us: float) -> str | None:
+    """A reason when RC_CHANNELS ``msg`` shows ``channel`` (1..18; 0 = off) over ``threshold_us``."""
+    if channel <= 0 or msg.get_msgId() != mavlink2.MAVLINK_MSG_ID_RC_CHANNELS:
+        return None
+    if channel > int(msg.chancount):
+        return None
+    value = int(getattr(msg, f"chan{channel}_raw"))
+    if value in _RC_UNUSED or value <= threshold_us:
+        return None
+    return f"RC switch: channel {channel} at {value} us (over {threshold_us:g})"

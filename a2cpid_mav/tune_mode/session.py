@@ -9,7 +9,7 @@
 3. Stop on the duration, a stop request (SIGINT / SIGTERM), link loss, the pilot (mode change, disarm,
    DO_AUTOTUNE_ENABLE 0) or an abnormality (:mod:`.safety`); then restore every original and verify
    it (retrying while the link is down). After a clean stop the gains that flew last are written to a
-   tuned-gains file that ``a2cpid-mav gains revert --backup FILE`` applies after review.
+   tuned-gains file that ``a2cpid-mav gains push --tuned FILE`` applies after review.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.gains.backup import BackupParam, default_backup_path
+from a2cpid_mav.gains.session import TUNE_RESULT
 from a2cpid_mav.gains.transaction import ConnectionParamLink
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
@@ -38,9 +39,16 @@ from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate, from_mavlink
+from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
 from a2cpid_mav.tune_mode.restore import read_originals, restore_originals, write_param_file
-from a2cpid_mav.tune_mode.safety import OscillationMonitor, attitude_error, is_autotune_off, pilot_abort
+from a2cpid_mav.tune_mode.safety import (
+    OscillationMonitor,
+    attitude_error,
+    is_autotune_off,
+    pilot_abort,
+    rc_switch_abort,
+)
 from a2cpid_mav.tune_mode.tuner import RateLoopTuner
 from a2cpid_mav.tune_mode.writer import GainWriter
 
@@ -49,6 +57,7 @@ __all__ = ["TuneExit", "TuneSession", "TuneSummary"]
 _PID_MASK_ALL = 7
 _MAX_GAP_PERIODS = 5.0
 _STREAMS = (mavlink2.MAVLINK_MSG_ID_PID_TUNING, mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET)
+_RC_RATE_HZ = 10.0  # RC_CHANNELS, for the abort switch: a flip acts within 0.1 s
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 
 
@@ -96,6 +105,7 @@ class TuneSession:
         self.monitor = LinkMonitor(config.link.heartbeat_timeout_s, config.link.telemetry_timeout_s)
         self.frame = RateFrame(_PID_MASK_ALL)
         self.oscillation = OscillationMonitor(self.tune)
+        self.guard = PerformanceGuard(self.tune)
         self.gate: TelemetryGate | None = None
         self.link: ConnectionParamLink | None = None
         self.tuner: RateLoopTuner | None = None
@@ -147,6 +157,13 @@ class TuneSession:
             mask = float(int(originals["GCS_PID_MASK"]) | _PID_MASK_ALL)
             self.link.set("GCS_PID_MASK", mask, self._type("GCS_PID_MASK"))
         vehicle_setup.request_streams(self.conn, self.tune.rate_hz, self._on_message, _STREAMS)
+        if self.tune.abort_rc_channel:
+            self.conn.command(
+                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                [float(mavlink2.MAVLINK_MSG_ID_RC_CHANNELS), 1e6 / _RC_RATE_HZ],
+                timeout_s=10.0,
+                observer=self._on_message,
+            )
         gains = np.array([[originals[n] for n in gain_params()[3 * a : 3 * a + 3]] for a in range(3)])
         self.tuner = RateLoopTuner(gains, self.tune, seed=self.config.learner.seed)
         self.writer = GainWriter({n: originals[n] for n in gain_params()}, self.tune)
@@ -189,6 +206,10 @@ class TuneSession:
             self._attitude = accepted
             if self._first_ms is None:
                 self._first_ms = accepted.time_boot_ms
+        elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_RC_CHANNELS:
+            switch = rc_switch_abort(msg, self.tune.abort_rc_channel, self.tune.abort_rc_pwm_us)
+            if switch is not None:
+                self._abort(TuneExit.PILOT, switch)
         elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET:
             self._target_rp = _quaternion_roll_pitch(tuple(float(q) for q in msg.q))
         elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_PID_TUNING:
@@ -236,9 +257,14 @@ class TuneSession:
         if not step.finite:
             self._abort(TuneExit.ABNORMAL, "non-finite learner state or gains")
             return
+        desired = np.array([s.desired_rad_s for s in samples])
+        for verdict in self.guard.update(errors, desired, dt_s, self.writer.at_originals()):
+            self._event(f"a2cpid tune: {verdict}")
         now_s = att.time_boot_ms / 1000.0
         if self.writer.due(now_s):
-            self._write(self.writer.plan(step.gains, now_s))
+            # Blend within the band: a proposal far below it would otherwise stay clipped at its edge.
+            proposal = self.guard.blend(self.writer.clamp(step.gains), self.tuner.originals)
+            self._write(self.writer.plan(proposal, now_s))
 
     def _write(self, sets: list[tuple[str, float]]) -> None:
         assert self.link is not None and self.writer is not None
@@ -302,12 +328,12 @@ class TuneSession:
             path, n = directory / f"{stem}-{n}.yaml", n + 1
         write_param_file(
             path, params, sysid=self.gate.target_system, compid=self.gate.target_component, url=self.conn.url,
-            reason="tune-result",
+            reason=TUNE_RESULT,
         )  # fmt: skip
         self.summary.tuned_path = path
         self._event(
             f"a2cpid tune: tuned gains written to {path}; to keep them after review: "
-            f"a2cpid-mav gains revert --connect URL --backup {path}"
+            f"a2cpid-mav gains push --connect URL --tuned {path}"
         )
 
     # -- helpers ---------------------------------------------------------------------------------

@@ -80,6 +80,25 @@ class GainWriter:
                     out.append((name, new))
         return out
 
+    def clamp(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Proposals (3, 3) within each gain's band (a non-finite proposal is left as it is)."""
+        out = np.array(gains, dtype=np.float64)
+        for axis in range(3):
+            for term in range(3):
+                low, high = self.bounds[gain_param(axis, term)]
+                if math.isfinite(out[axis, term]):
+                    out[axis, term] = min(max(out[axis, term], low), high)
+        return out
+
+    def at_originals(self) -> NDArray[np.bool_]:
+        """Per axis (3,): every gain of the axis is at its original on the vehicle."""
+        return np.array(
+            [
+                all(self.current[gain_param(a, t)] == self.originals[gain_param(a, t)] for t in range(3))
+                for a in range(3)
+            ]
+        )
+
     def confirmed(self, name: str, value: float) -> None:
         """Record a set the vehicle confirmed by its echo."""
         self.current[name] = value

@@ -18,6 +18,9 @@
 #       RATE_I << RATE_P ANG_P); RATE_D acts on angular acceleration (no counterpart, left as it is).
 #   z (altitude): no counterpart mapped (ArduPilot's PSC_* is a different, three-loop cascade).
 #
+# tuned: the rate gains a tune-mode result (`a2cpid-mav run --mode tune`, tuned-gains-*.yaml) holds are
+# already ATC_RAT_* values; `gains push --tuned FILE` sets them as they are, within these bounds.
+#
 # Bounds: ArduPilot AutoTune's limits (libraries/AC_AutoTune: rate P 0.01..2.0, rate D <= 0.2, angle
 # P 0.5..40); rate I within the parameter's 0..2 (ATC_RAT_*_I @Range 0.01..2.0; 0 allowed so that
 # Ki = 0 can be pushed; the SITL accepts 0..2).
@@ -56,3 +59,16 @@ torque:
     angle_p: {param: ATC_ANG_YAW_P, conversion: kp/kd, min: 0.5, max: 40.0}
     rate_p: {param: ATC_RAT_YAW_P, conversion: kd/full_scale, min: 0.01, max: 2.0}
     rate_i: {param: ATC_RAT_YAW_I, conversion: ki*kd/(kp*full_scale), min: 0.0, max: 2.0}
+tuned:
+  roll:
+    p: {param: ATC_RAT_RLL_P, min: 0.01, max: 2.0}
+    i: {param: ATC_RAT_RLL_I, min: 0.0, max: 2.0}
+    d: {param: ATC_RAT_RLL_D, min: 0.0, max: 0.2}
+  pitch:
+    p: {param: ATC_RAT_PIT_P, min: 0.01, max: 2.0}
+    i: {param: ATC_RAT_PIT_I, min: 0.0, max: 2.0}
+    d: {param: ATC_RAT_PIT_D, min: 0.0, max: 0.2}
+  yaw:
+    p: {param: ATC_RAT_YAW_P, min: 0.01, max: 2.0}
+    i: {param: ATC_RAT_YAW_I, min: 0.0, max: 2.0}
+    d: {param: ATC_RAT_YAW_D, min: 0.0, max: 0.2}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from a2cpid_mav.cli import main
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
 from a2cpid_mav.experiments.session import run_experiment
+from a2cpid_mav.mavlink.tlog import TlogReader
 
 pytestmark = pytest.mark.slow
 
@@ -51,6 +53,23 @@ def test_a2cpid_beats_pid_on_roll_and_pitch_under_gusts(ten_second_runs) -> None
     by = {r["controller"]: r for r in results if r["scenario"] == "gusts"}
     for axis in ("roll", "pitch"):
         assert by["a2cpid"]["rmse_deg"][axis] < by["pid"]["rmse_deg"][axis], axis
+
+
+def test_run_link_carries_truth_at_10_hz_and_no_unused_streams(ten_second_runs) -> None:  # type: ignore[no-untyped-def]
+    _, results = ten_second_runs
+    (run,) = [r for r in results if r["scenario"] == "gusts" and r["controller"] == "a2cpid"]
+    counts: Counter[str] = Counter()
+    first_ms = sim_ms = None  # the vehicle's clock (lock-step: the wall clock runs about 20x faster)
+    for _, msg in TlogReader(Path(run["tlog"])):
+        if msg.get_type() == "ATTITUDE":
+            sim_ms = msg.time_boot_ms
+            first_ms = sim_ms if first_ms is None else first_ms
+        if msg.get_srcComponent() == 1 and sim_ms is not None and sim_ms - first_ms > 1000:
+            counts[msg.get_type()] += 1  # from 1 s on: the stream requests are done
+    assert counts["ATTITUDE"] > 800 and counts["LOCAL_POSITION_NED"] > 800, counts
+    assert 60 <= counts["DEBUG_VECT"] <= 110 and 60 <= counts["NAMED_VALUE_FLOAT"] <= 110, counts
+    for unused in ("ATTITUDE_QUATERNION", "GLOBAL_POSITION_INT", "ATTITUDE_TARGET", "SERVO_OUTPUT_RAW"):
+        assert counts[unused] == 0, counts
 
 
 def test_scenario_errors_name_file_and_key(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@ import math
 import socket
 import sys
 import threading
+import time
 import types
 from collections.abc import Iterator
 from typing import ClassVar
@@ -47,6 +48,27 @@ def test_udpin_udpout_round_trip() -> None:
             server.send(b"pong")
             assert client.recv(RECV_S) == b"pong"
             assert client.recv(0.0) is None
+
+
+def test_spinning_transports_deliver_and_time_out() -> None:
+    # Busy-polling changes how the wait is spent, not what arrives: a datagram sent during the spin,
+    # one sent after it (caught by the sleeping select) and a timeout with nothing sent.
+    spin_s = 0.05
+    server = open_transport("udpin:127.0.0.1:0", spin_s=spin_s)
+    with server:
+        assert isinstance(server, UdpInTransport) and server.spin_s == spin_s
+        port = server.local_address[1]
+        with open_transport(f"udpout:127.0.0.1:{port}", spin_s=spin_s) as client:
+            client.send(b"during the spin")
+            assert server.recv(RECV_S) == b"during the spin"
+            timer = threading.Timer(2 * spin_s, client.send, args=(b"after the spin",))
+            timer.start()
+            assert server.recv(RECV_S) == b"after the spin"
+            timer.join()
+            start = time.perf_counter()
+            assert server.recv(2 * spin_s) is None
+            assert time.perf_counter() - start >= 2 * spin_s * 0.9
+            assert server.recv(0.0) is None
 
 
 def test_udp_alias_and_localhost_are_loopback() -> None:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ from typing import Any
 import pytest
 import yaml
 
+from a2cpid_mav.cli import main
 from a2cpid_mav.config import Config
 from a2cpid_mav.config.model import TuneConfig
 from a2cpid_mav.daemon.connect import open_connection
@@ -23,9 +25,16 @@ from a2cpid_mav.tune_mode.measure import SCENARIO, fly_once
 from a2cpid_mav.tune_mode.pilot import ScriptedPilot
 from a2cpid_mav.tune_mode.rate_model import gain_params
 
+from ..sitl.mavproxy_session import MavProxy
 from .daemon_harness import LossyProxy
 
+MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
+
 pytestmark = pytest.mark.slow
+
+# The abort tests need gains already moved when they abort: without the performance guard, which holds
+# an axis at its originals until its first excited 3 s window has been measured.
+UNGUARDED = TuneConfig(guard_window_s=0.0)
 
 
 def test_tune_mode_lowers_roll_and_pitch_rate_rmse_and_restores_on_sigterm() -> None:
@@ -61,7 +70,9 @@ class _Run:
 
 
 @contextmanager
-def _tune_flight(tmp_path: Path, tune: TuneConfig, *, proxy_drop: Any = None) -> Iterator[_Run]:
+def _tune_flight(
+    tmp_path: Path, tune: TuneConfig, *, proxy_drop: Any = None, extra_out: Sequence[str] = ()
+) -> Iterator[_Run]:
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text(SCENARIO.read_text())
     gcs_port, companion_port = free_udp_port(), free_udp_port()
@@ -69,7 +80,14 @@ def _tune_flight(tmp_path: Path, tune: TuneConfig, *, proxy_drop: Any = None) ->
     sitl = start_sitl(
         port=proxy.port if proxy is not None else companion_port,
         params_path=tmp_path / "eeprom.params",
-        extra_args=["--lockstep", "--scenario", str(scenario), "--out", f"udpin:127.0.0.1:{gcs_port}"],
+        extra_args=[
+            "--lockstep",
+            "--scenario",
+            str(scenario),
+            "--out",
+            f"udpin:127.0.0.1:{gcs_port}",
+            *(arg for url in extra_out for arg in ("--out", url)),
+        ],
     )
     config = dataclasses.replace(
         Config(),
@@ -121,8 +139,9 @@ def _assert_restored(run: _Run, summary: TuneSummary) -> None:
     assert summary.backup_path is not None and summary.backup_path.exists()
 
 
-def test_duration_stop_restores_and_writes_a_reviewable_tuned_file(tmp_path: Path) -> None:
-    with _tune_flight(tmp_path, TuneConfig()) as run:
+def test_duration_stop_restores_and_writes_a_reviewable_tuned_file_that_push_applies(tmp_path: Path) -> None:
+    push_port = free_udp_port()  # a third SITL output, for the `gains push` command line
+    with _tune_flight(tmp_path, UNGUARDED, extra_out=[f"udpout:127.0.0.1:{push_port}"]) as run:
         run.pilot.fly(12.0)
         run.session.request_stop()
         summary = run.summary()
@@ -131,11 +150,20 @@ def test_duration_stop_restores_and_writes_a_reviewable_tuned_file(tmp_path: Pat
         assert summary.tuned_path is not None
         tuned = {p["name"]: p["value"] for p in yaml.safe_load(summary.tuned_path.read_text())["params"]}
         assert tuned["ATC_RAT_RLL_P"] == pytest.approx(summary.final_gains["ATC_RAT_RLL_P"])
+        # Keeping them is an explicit, reviewed push of that file: refused while armed, then allowed.
+        url = f"udpin:127.0.0.1:{push_port}"
+        push = ["gains", "push", "--connect", url, "--tuned", str(summary.tuned_path), "--yes"]
+        push += ["--backup-dir", str(tmp_path / "push"), "--max-change", "100"]
+        assert main(push) == 7, "refused: the vehicle is armed"
+        assert run.read_back() == pytest.approx(run.originals)
+        assert main([*push, "--allow-armed"]) == 0
+        back = run.read_back()
+        assert back == pytest.approx({n: tuned[n] for n in back}) and back != run.originals
 
 
 def test_link_loss_restores_as_soon_as_the_link_is_back(tmp_path: Path) -> None:
     cut = threading.Event()
-    with _tune_flight(tmp_path, TuneConfig(), proxy_drop=lambda _msg: cut.is_set()) as run:
+    with _tune_flight(tmp_path, UNGUARDED, proxy_drop=lambda _msg: cut.is_set()) as run:
         run.pilot.fly(8.0)
         cut.set()  # nothing from the vehicle reaches the tuner: its restore sets get no echo
         run.pilot.fly(6.0)
@@ -149,7 +177,7 @@ def test_link_loss_restores_as_soon_as_the_link_is_back(tmp_path: Path) -> None:
 
 
 def test_pilot_mode_change_aborts_and_restores(tmp_path: Path) -> None:
-    with _tune_flight(tmp_path, TuneConfig()) as run:
+    with _tune_flight(tmp_path, UNGUARDED) as run:
         run.pilot.fly(8.0)
         run.pilot.set_mode("ALT_HOLD")
         run.pilot.fly(1.0)
@@ -160,8 +188,32 @@ def test_pilot_mode_change_aborts_and_restores(tmp_path: Path) -> None:
 
 def test_oscillation_limit_aborts_and_restores(tmp_path: Path) -> None:
     # A limit that the square path's first 10 degree step passes: the abort path, gains already moved.
-    with _tune_flight(tmp_path, TuneConfig(max_error_slew_rad_s2=1.5)) as run:
+    with _tune_flight(tmp_path, dataclasses.replace(UNGUARDED, max_error_slew_rad_s2=1.5)) as run:
         run.pilot.fly(10.0, stop=lambda _t: not run.thread.is_alive())
         summary = run.summary()
         assert summary.reason is TuneExit.ABNORMAL and "oscillation" in summary.detail
         _assert_restored(run, summary)
+
+
+def test_rc_switch_from_mavproxy_aborts_and_restores(tmp_path: Path) -> None:
+    # Three SITL outputs: the tuner (companion), the scripted pilot (it drives lock-step time) and
+    # MAVProxy, a real ground station, whose 'rc 7 2000' sends RC_CHANNELS_OVERRIDE at 10 Hz.
+    assert MAVPROXY.exists(), "MAVProxy is not installed (scripts/check installs it)"
+    mp_port = free_udp_port()
+    tune = dataclasses.replace(UNGUARDED, abort_rc_channel=7)
+    with _tune_flight(tmp_path, tune, extra_out=[f"udpout:127.0.0.1:{mp_port}"]) as run:
+        mavproxy = MavProxy(str(MAVPROXY), mp_port, tmp_path, "rc")
+        try:
+            mavproxy.expect("Detected vehicle 1:1", 20.0)
+            run.pilot.fly(8.0)
+            assert run.thread.is_alive() and run.session.summary.writes > 0, "tuning was changing gains"
+            moved = {n: v for n, v in run.read_back().items() if not values_match(run.originals[n], v)}
+            assert moved, "some gain on the vehicle differed from its original before the flip"
+            mavproxy.cmd("rc 7 2000")
+            run.pilot.fly(5.0, stop=lambda _t: not run.thread.is_alive())
+            summary = run.summary()
+        finally:
+            mavproxy.close()
+        assert summary.reason is TuneExit.PILOT and "RC switch: channel 7 at 2000" in summary.detail
+        _assert_restored(run, summary)
+        assert summary.tuned_path is None, "no tuned-gains file after an abort"

@@ -81,6 +81,9 @@ def test_example_scenario_and_presets() -> None:
     ("disturbances: {gusts: {preset: hurricane}}\n", "key 'disturbances.gusts.preset': expected one of"),
     ("disturbances: {gusts: {rho: -1}}\n", "key 'disturbances.gusts.rho'"),
     ("disturbances: {mass_schedule: [[0, 1], [0, 2]]}\n", "key 'disturbances.mass_schedule'"),
+    ("disturbances: {mass_schedule: {steps: [[0, 2]], scale_inertia: 1}}\n", "mass_schedule.scale_inertia"),
+    ("disturbances: {mass_schedule: {steps: [[0, 0]]}}\n", "key 'disturbances.mass_schedule.steps'"),
+    ("disturbances: {mass_schedule: {step: [[0, 2]]}}\n", "key 'disturbances.mass_schedule.step': unknown"),
     ("disturbances: {sensor_noise: {attitude_deg: 1}}\n", "key 'disturbances.sensor_noise.attitude_deg'"),
     ("disturbances: {telemetry_latency_periods: 2.5}\n", "key 'disturbances.telemetry_latency_periods'"),
     ("- a\n- b\n", "expected a mapping"),
@@ -90,6 +93,16 @@ def test_scenario_errors(tmp_path: Path, body: str, match: str) -> None:
     f.write_text(body)
     with pytest.raises(ConfigError, match=match):
         load_scenario(f)
+
+
+def test_mass_schedule_mapping_form_and_tune_mass_scales_inertia(tmp_path: Path) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text("disturbances: {mass_schedule: {steps: paper, scale_inertia: true}}\n")
+    sc = load_scenario(f).mass_schedule
+    assert sc.scale_inertia and sc.times_s == paper_mass_schedule(100.0).times_s
+    assert not load_scenario(ROOT / "configs/scenarios/mass.yaml").mass_schedule.scale_inertia
+    tune = load_scenario(ROOT / "configs/scenarios/tune_mass.yaml").mass_schedule
+    assert tune.scale_inertia and tune.factor(0.0) == 2.0
 
 
 def test_companion_sections_ignored(tmp_path: Path) -> None:

@@ -131,3 +131,38 @@ def test_motor_lag_is_first_order() -> None:
     for _ in range(20):  # one time constant
         m.lag_step((target,) * 4, 1e-3)
     assert m.omega[0] == pytest.approx(math.sqrt(target) * (1 - math.exp(-1)), rel=1e-9)
+
+
+@pytest.mark.parametrize("factor", [2.0, 0.5])
+def test_scaled_inertia_divides_the_torque_response(factor: float) -> None:
+    # Known answer: with J -> f J the angular acceleration of a torque step is l u2 / (f Jx).
+    p = airborne()
+    p.scale_inertia(factor)
+    for _ in range(200):
+        p.step(1e-3, M * G, 0.01, 0.0, 0.0, M)
+    assert p.s[9] == pytest.approx(AF.arm_length_m / (factor * AF.jx_kg_m2) * 0.01 * 0.2, rel=1e-9)
+    p.scale_inertia(1.0)
+    assert p.inertia_factor == 1.0
+    with pytest.raises(ValueError, match="positive"):
+        p.scale_inertia(0.0)
+
+
+def test_scaled_inertia_rk4_matches_solve_ivp() -> None:
+    p = airborne(5.0)
+    p.scale_inertia(2.0)
+    s0 = [0.1, 0.2, 5.0, 0.2, -0.15, 0.4, 0.5, -0.3, 0.2, 0.8, -0.6, 1.1]
+    p.s = list(s0)
+    u = (1.05 * 2 * M * G, 0.02, -0.015, 0.003)
+    gust = (0.5, -0.3, 0.2, 0.1)
+    for _ in range(1000):
+        p.step(1e-3, *u, 2 * M, *gust)
+    ref = solve_ivp(
+        lambda t, y: derivative(list(y), u, AF, 2 * M, gust, inertia_factor=2.0),
+        (0.0, 1.0), s0, rtol=1e-11, atol=1e-12,
+    )  # fmt: skip
+    assert np.allclose(p.s, ref.y[:, -1], atol=1e-8)
+    unscaled = derivative(s0, u, AF, 2 * M, gust)
+    scaled = derivative(s0, u, AF, 2 * M, gust, inertia_factor=2.0)
+    # The gyroscopic ratios do not change; the torque terms halve.
+    half_torque = AF.arm_length_m / AF.jx_kg_m2 * 0.01  # half of l u2 / Jx with u2 = 0.02
+    assert scaled[9] - gust[0] == pytest.approx(unscaled[9] - gust[0] - half_torque)

@@ -55,6 +55,21 @@ def test_mass_schedule_and_altitude_integrator() -> None:
     assert v.autopilot.last.thrust == pytest.approx(0.65, abs=0.03)
 
 
+@pytest.mark.parametrize("scale_inertia", [False, True])
+def test_mass_schedule_scales_inertia_only_when_asked(scale_inertia: bool) -> None:
+    sched = MassSchedule((0.0, 1.0), (1.0, 2.0), scale_inertia=scale_inertia)
+    v = hover_vehicle(Scenario(mass_schedule=sched))
+    fly(v, 1.5, 0.75)
+    assert v.mass_kg == pytest.approx(2 * 0.65)
+    assert v.plant.inertia_factor == (2.0 if scale_inertia else 1.0)
+    # A roll torque step of 0.05 (normalised) for 0.1 s: the rate it builds halves with the inertia.
+    v.autopilot.set_mode(Mode.STABILIZE)
+    rate0 = v.plant.s[9]
+    v.plant.step(0.1, v.mass_kg * 9.81, 0.05 * v.full_roll_n, 0.0, 0.0, v.mass_kg)
+    expected = v.af.arm_length_m * 0.05 * v.full_roll_n / v.af.jx_kg_m2 * 0.1
+    assert v.plant.s[9] - rate0 == pytest.approx(expected / (2.0 if scale_inertia else 1.0), rel=1e-2)
+
+
 def test_sensor_noise_statistics_and_isolation() -> None:
     noise = SensorNoise(attitude_rad=0.01, rate_rad_s=0.05, position_m=0.02)
     v = Vehicle(load_airframe("paper"), ParamStore(), Scenario(seed=2, sensor_noise=noise))

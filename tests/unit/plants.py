@@ -9,6 +9,7 @@ import numpy as np
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController, ControlStep
+from a2cpid_mav.control.learner import LearnStats
 
 ROLL_GAIN = 0.23 / 7.5e-3  # l / Jx of the paper airframe, rad/s^2 per N
 
@@ -18,6 +19,7 @@ class RollRun:
     errors_rad: list[float] = field(default_factory=list)
     estimate_errors_rad: list[float] = field(default_factory=list)
     steps: list[ControlStep] = field(default_factory=list)
+    learned: list[LearnStats | None] = field(default_factory=list)
 
     def rmse(self, start: int, stop: int | None = None) -> float:
         e = np.asarray(self.errors_rad[start:stop])
@@ -52,11 +54,13 @@ def fly_roll(config: Config, steps: int, *, bias_rad_s2: float = 1.0, dt_s: floa
             dt_s,
             np.array([rate, 0.0, 0.0, 0.0]),
         )
-        if step.learned is not None:
-            run.estimate_errors_rad.append(float(step.learned.estimate[0] - phi))
+        learned = controller.learn_pending()  # as the daemon does, once the command is out
+        if learned is not None:
+            run.estimate_errors_rad.append(float(learned.estimate[0] - phi))
         for _ in range(10):
             rate += (ROLL_GAIN * step.command[0] + bias_rad_s2) * dt_s / 10
             phi += rate * dt_s / 10
         run.errors_rad.append(reference - phi)
         run.steps.append(step)
+        run.learned.append(learned)
     return run

@@ -37,6 +37,7 @@ def test_bench_learner_json(capsys: pytest.CaptureFixture[str]) -> None:
     result = json.loads(capsys.readouterr().out)
     step = result["learner_step_us"]
     assert 0 < step["median"] <= step["p99"] <= step["max"]
+    assert 0 < result["command_us"]["median"] < step["median"]  # the command is part of the period
     assert result["steps_per_s"] > 0 and result["steps"] == 300 and result["health_ok"] is True
 
 

@@ -33,7 +33,7 @@ def test_frozen_networks_do_not_beat_static_pid(static_run) -> None:  # type: ig
     # The same assertion as above fails when learning is switched off: the test above can fail.
     frozen = fly_roll(roll_config(learn=False), STEPS)
     assert not frozen.rmse(-2000) < 0.85 * static_run.rmse(-2000)
-    assert all(s.learned is None for s in frozen.steps)
+    assert all(stats is None for stats in frozen.learned)
 
 
 def test_dynamic_gains_bounded_by_domain() -> None:
@@ -131,9 +131,11 @@ def test_recorded_applied_command_is_what_the_identifier_learns_from() -> None:
         return learn(transition, active)
 
     controller.learner.learn = recording_learn  # type: ignore[method-assign]
-    step = controller.step(ref, np.full(4, 0.01), 0.01, np.zeros(4))
+    controller.step(ref, np.full(4, 0.01), 0.01, np.zeros(4))
+    assert not captured, "the learning step waits for learn_pending (or the next step)"
+    stats = controller.learn_pending()
     (transition,) = captured
     scale = controller.learner.settings.command_scale
     np.testing.assert_array_equal(transition.identifier_input[:, 0], applied / scale)
     np.testing.assert_array_equal(transition.next_identifier_input[:, 0], applied / scale)
-    assert step.learned is not None
+    assert stats is not None

@@ -40,8 +40,14 @@ def _captured_transitions(
     learn = controller.learner.learn
 
     def recording_learn(transition: Transition, active: np.ndarray):  # type: ignore[no-untyped-def]
-        captured.append((transition, controller.learner.params.copy()))
-        return learn(transition, active)
+        # The weights stay as they were: the controller runs period k's tuner before learning the
+        # transition (k-2, k-1), so with updates in between a trace would come from older weights than
+        # the oracle recomputes it with. This test is about the backward pass, not the update schedule.
+        params = controller.learner.params.copy()
+        captured.append((transition, params))
+        stats = learn(transition, active)
+        controller.learner.params[...] = params
+        return stats
 
     controller.learner.learn = recording_learn  # type: ignore[method-assign]
     rng = np.random.default_rng(7)
@@ -49,6 +55,7 @@ def _captured_transitions(
         reference = rng.normal(0.0, 0.3, 4)
         measured = rng.normal(0.0, 0.3, 4)
         controller.step(reference, measured, 0.01, measured_rate=rng.normal(0.0, 1.0, 4))
+        controller.learn_pending()
     return controller, captured
 
 
