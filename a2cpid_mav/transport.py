@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import ipaddress
+import os
 import select
 import socket
 import threading
@@ -84,7 +85,8 @@ class _Closing:
 
 
 def _wait_readable(sock: socket.socket, timeout_s: float, spin_s: float = 0.0) -> bool:
-    """Readable within ``timeout_s``? Polled without sleeping for the first ``spin_s`` of it."""
+    """Readable within ``timeout_s``? Polled without sleeping for the first ``spin_s`` of it (yielding
+    the core between polls, so a peer that shares it still runs)."""
     if spin_s > 0.0 and timeout_s > 0.0:
         deadline = time.perf_counter() + min(spin_s, timeout_s)
         while True:
@@ -92,6 +94,7 @@ def _wait_readable(sock: socket.socket, timeout_s: float, spin_s: float = 0.0) -
                 return True
             if time.perf_counter() >= deadline:
                 break
+            os.sched_yield()
         timeout_s -= spin_s
     ready, _, _ = select.select([sock], [], [], max(0.0, timeout_s))
     return bool(ready)

@@ -7,6 +7,7 @@ Local sockets bind to loopback unless `bind_all` is set.
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import time
@@ -119,6 +120,7 @@ class UdpTransport:
                 self._drain(self.socks, got)
                 if got or time.perf_counter() >= deadline:
                     break
+                os.sched_yield()  # a companion sharing this core gets it at once
             if got:
                 return got
             timeout_s -= self.spin_s

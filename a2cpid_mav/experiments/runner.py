@@ -162,11 +162,12 @@ def run_many(
 ) -> list[dict[str, Any]]:
     """Run every spec (``jobs`` at a time, each in its own process); results in the order of ``specs``.
 
-    When every process of the runs at once has a core of its own (2 per run), UDP runs busy-poll for
-    up to 2 ms between messages instead of sleeping: in lock-step the other side answers within a
-    fraction of a millisecond, and waking a sleeping core costs about 25 us each way on this machine.
+    When every process of the runs at once has a core of its own (2 per run, counting the cores this
+    process may use), UDP runs busy-poll for up to 2 ms between messages instead of sleeping: in
+    lock-step the other side answers within a fraction of a millisecond, and waking a sleeping core
+    costs about 25 us each way on this machine.
     """
-    if 2 * jobs <= (os.cpu_count() or 1):
+    if 2 * jobs <= len(os.sched_getaffinity(0)):
         specs = [dataclasses.replace(s, spin_wait_s=_SPIN_WAIT_S) if s.spin_wait_s == 0 else s for s in specs]
     results: list[dict[str, Any] | None] = [None] * len(specs)
     if jobs <= 1:
