@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import messages as M  # noqa: N812
 from .signing import Signer
+from .streams import STREAM_GROUPS, StreamSchedule, build_message
 from .vehicle import Vehicle
 from .wire import pack
 
@@ -29,21 +30,6 @@ CONTROL_MSG_IDS = (
     mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET,
 )
 
-# msgid -> param giving its default rate [Hz]
-STREAM_GROUPS: dict[int, str] = {
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: "SR_ATT_HZ",
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "SR_ATT_HZ",
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "SR_POS_HZ",
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "SR_POS_HZ",
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: "SR_EXT_HZ",
-    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "SR_EXT_HZ",
-    mavlink.MAVLINK_MSG_ID_PID_TUNING: "SR_EXT_HZ",  # only for the axes in GCS_PID_MASK
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SR_STAT_HZ",
-    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "SR_STAT_HZ",
-    mavlink.MAVLINK_MSG_ID_RC_CHANNELS: "SR_RC_CHAN_HZ",
-    mavlink.MAVLINK_MSG_ID_DEBUG_VECT: "SR_SIM_HZ",  # SIM_GUST: the gust on phi'', theta'', psi''
-    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: "SR_SIM_HZ",  # SIM_MASS: the current mass [kg]
-}
 _ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
 _DENIED: int = mavlink.MAV_RESULT_DENIED
 _FAILED: int = mavlink.MAV_RESULT_FAILED
@@ -103,9 +89,7 @@ class Endpoint:
                 signer.attach(link.mav)
         self.on_control = on_control
         self.count = Counters()
-        self._defaults: dict[int, int] = {}
-        self._defaults_ver = -1
-        self._next_any = 0
+        self.streams = StreamSchedule(self.params)
         self._last_state = (self.ap.armed, self.ap.mode)
 
     # ------------------------------------------------------------------ output helpers
@@ -139,82 +123,14 @@ class Endpoint:
             self.heartbeat()
 
     # ------------------------------------------------------------------ streams
-    def _default_interval(self, msgid: int) -> int:
-        if self._defaults_ver != self.params.version:
-            self._defaults_ver = self.params.version
-            self._defaults = {}
-            for mid, name in STREAM_GROUPS.items():
-                hz = self.params[name]
-                self._defaults[mid] = round(1e6 / hz) if hz > 0 else -1
-            self._next_any = 0  # rates may have changed: re-evaluate at once
-        return self._defaults[msgid]
-
-    def interval_us(self, link: Link, msgid: int) -> int:
-        """Current interval of a stream on a link [us]; -1 = off."""
-        iv = link.overrides.get(msgid, 0)
-        return iv if iv != 0 else self._default_interval(msgid)
-
-    def _build(self, mav: Any, msgid: int) -> Any:
-        v = self.v
-        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            return M.attitude(mav, v.snapshot())
-        if msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            return M.local_position_ned(mav, v.snapshot())
-        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            return M.attitude_quaternion(mav, v.snapshot())
-        if msgid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            return M.global_position_int(mav, v.snapshot())
-        if msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET:
-            return M.attitude_target(mav, v)
-        if msgid == mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
-            return M.servo_output_raw(mav, v)
-        if msgid == mavlink.MAVLINK_MSG_ID_PID_TUNING:
-            return M.pid_tuning(mav, v, int(self.params["GCS_PID_MASK"]))
-        if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            return M.sys_status(mav)
-        if msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            return M.extended_sys_state(mav, v)
-        if msgid == mavlink.MAVLINK_MSG_ID_RC_CHANNELS:
-            return M.rc_channels(mav, v)
-        if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            return M.heartbeat(mav, self.ap)
-        if msgid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return M.autopilot_version(mav)
-        if msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-            return M.home_position(mav, v.time_us)
-        if msgid == mavlink.MAVLINK_MSG_ID_DEBUG_VECT:
-            # Simulation truth in the paper's frame [rad/s^2]: what the gusts add to phi'', theta'', psi''.
-            g = v.gust
-            return mav.debug_vect_encode(b"SIM_GUST", v.time_us, g[0], g[1], g[2])
-        if msgid == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-            return mav.named_value_float_encode((v.time_us // 1000) & 0xFFFFFFFF, b"SIM_MASS", v.mass_kg)
-        return None
-
     def poll(self) -> None:
         """Queue every stream due at the current sim time (and events: STATUSTEXT, state-change heartbeat)."""
         if self.signer is not None:
             self.signer.advance()
         if self.ap.texts or (self.ap.armed, self.ap.mode) != self._last_state:
             self._flush_events()
-        now = self.v.time_us
-        if now < self._next_any and self._defaults_ver == self.params.version:
-            return
-        nxt = 1 << 62
-        for link in self.links:
-            due = link.next_due
-            for msgid in STREAM_GROUPS:
-                iv = self.interval_us(link, msgid)
-                if iv < 0:
-                    continue
-                t = due.get(msgid, 0)
-                if now >= t:
-                    self._send(link, self._build(link.mav, msgid))
-                    t += iv
-                    if t <= now:
-                        t = now + iv
-                    due[msgid] = t
-                nxt = min(nxt, t)
-        self._next_any = nxt
+        for link, msgid in self.streams.due(self.links, self.v.time_us):
+            self._send(link, self._build(link.mav, msgid))
 
     def resend(self) -> None:
         """Send every enabled stream once, without touching the schedule (lockstep idle resend)."""
@@ -222,8 +138,11 @@ class Endpoint:
             self.signer.advance()
         for link in self.links:
             for msgid in STREAM_GROUPS:
-                if self.interval_us(link, msgid) >= 0:
+                if self.streams.interval_us(link, msgid) >= 0:
                     self._send(link, self._build(link.mav, msgid))
+
+    def _build(self, mav: Any, msgid: int) -> Any:
+        return build_message(mav, self.v, self.params, msgid)
 
     # ------------------------------------------------------------------ input
     def receive(self, link_index: int, data: bytes) -> bool:
@@ -390,7 +309,7 @@ class Endpoint:
                 return _DENIED
             link.overrides[msgid] = -1 if iv < 0 else int(iv)
             link.next_due[msgid] = self.v.time_us  # apply from now
-            self._next_any = 0
+            self.streams.reschedule()
             return _ACCEPTED
         if cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
             return _UNSUPPORTED
