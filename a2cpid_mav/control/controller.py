@@ -94,20 +94,19 @@ class A2CPIDController:
         self.last_dynamic_gains = np.zeros((n, 3))
         self.last_sigma = np.full(n, np.nan)  # identifier spread of the last learning step, axis units
         self._n_axes = n
+        self._queued: _QueuedLearning | None = None
         self.reset_loop()
 
     def reset_loop(self) -> None:
         """Forget the loop's history (PID state, previous commands and states), keep what was learned
         (a queued learning step, whose transition is complete, runs first)."""
-        if getattr(self, "_queued", None) is not None:
-            self.learn_pending()
+        self.learn_pending()
         self.pid.reset()
         n = self._n_axes
         self._commands = (np.zeros(n), np.zeros(n))  # u(k-1), u(k-2)
         self._previous_state: FloatArray | None = None
         self._previous_estimate_error = np.zeros(n)
         self._pending: _Pending | None = None
-        self._queued: _QueuedLearning | None = None
 
     @property
     def health(self) -> Health:

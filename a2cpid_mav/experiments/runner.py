@@ -167,7 +167,7 @@ def run_many(
     lock-step the other side answers within a fraction of a millisecond, and waking a sleeping core
     costs about 25 us each way on this machine.
     """
-    if 2 * jobs <= len(os.sched_getaffinity(0)):
+    if 2 * jobs <= _usable_cores():
         specs = [dataclasses.replace(s, spin_wait_s=_SPIN_WAIT_S) if s.spin_wait_s == 0 else s for s in specs]
     results: list[dict[str, Any] | None] = [None] * len(specs)
     if jobs <= 1:
@@ -184,3 +184,9 @@ def run_many(
                 if progress is not None:
                     progress(done, len(specs), result)
     return [r for r in results if r is not None]
+
+
+def _usable_cores() -> int:
+    """Cores this process may run on (taskset and cgroups count; cpu_count where affinity is unknown)."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else (os.cpu_count() or 1)
