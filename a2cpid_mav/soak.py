@@ -48,7 +48,10 @@ def bench_soak(
         run_config = dataclasses.replace(sitl.unattended_config(config), reference=reference)
         connection = open_connection(run_config, log_dir)
         daemon = Daemon(
-            run_config, connection, RunOptions(duration_s=minutes * 60.0, log_dir=log_dir), out=None
+            run_config,
+            connection,
+            RunOptions(duration_s=minutes * 60.0, log_dir=log_dir, lockstep=speedup is None),
+            out=None,
         )
         errors: list[BaseException] = []
 

@@ -113,7 +113,7 @@ def test_sitl_endpoint_survives_110k_hostile_datagrams_and_counts_them() -> None
 def _daemon() -> Daemon:
     a, _ = memory_pair()
     daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None)
-    daemon.gate = TelemetryGate(1, 1)
+    daemon.intake.gate = TelemetryGate(1, 1)
     return daemon
 
 

@@ -38,9 +38,10 @@ from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
-from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
+from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate
 from a2cpid_mav.state_file import load_state, restore
 
 __all__ = ["Daemon"]
@@ -76,7 +77,7 @@ class Daemon:
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.monitor = LinkMonitor(cfg.link.heartbeat_timeout_s, cfg.link.telemetry_timeout_s)
         self.quality = LinkQuality(cfg.safety.max_packet_loss)
-        self.gate: TelemetryGate | None = None
+        self.intake = TelemetryIntake(self.monitor, self.quality)
         self.phase = Phase.WAITING
         self.summary = RunSummary()
         self._unwrap = YawUnwrapper()
@@ -107,8 +108,7 @@ class Daemon:
         cfg = self.config
         start_s = self.clock()
         hb = self.conn.wait_heartbeat(cfg.link.heartbeat_wait_s, observer=self._on_message)
-        self.gate = TelemetryGate(hb.sysid, hb.compid)
-        self.monitor.on_heartbeat(self.clock())
+        self.intake.start(hb, self.clock())
         self._on_heartbeat(hb)
         self._open_logs()
         self._event(
@@ -216,23 +216,19 @@ class Daemon:
 
     # -- messages --------------------------------------------------------------------------------
 
+    @property
+    def gate(self) -> TelemetryGate | None:
+        """The vehicle's telemetry gate (None until its heartbeat was heard)."""
+        return self.intake.gate
+
     def _on_message(self, msg: MavMessage) -> None:
         now = self.clock()
-        if self.gate is None:
-            return
-        sample = from_mavlink(msg)
-        from_target = msg.get_srcSystem() == self.gate.target_system
-        if from_target and msg.get_srcComponent() == self.gate.target_component:
-            self.quality.on_seq(msg.get_seq())
-        if from_target and isinstance(sample, Attitude | LocalPositionNed):
-            self.monitor.on_telemetry(sample.time_boot_ms, now)
-        accepted = self.gate.offer(msg, sample)
+        accepted = self.intake.offer(msg, now)
         if isinstance(accepted, Heartbeat):
-            if accepted.compid == self.gate.target_component:
-                self.monitor.on_heartbeat(now)
-                self._on_heartbeat(accepted)
+            self._on_heartbeat(accepted)
         elif isinstance(accepted, Attitude):
-            if self._attitude_age.age_s(accepted.time_boot_ms, now) > self.config.safety.max_telemetry_age_s:
+            age_s = 0.0 if self.options.lockstep else self._attitude_age.age_s(accepted.time_boot_ms, now)
+            if age_s > self.config.safety.max_telemetry_age_s:
                 self._on_late_attitude()
                 return
             self._attitude = accepted
@@ -280,8 +276,7 @@ class Daemon:
                 self.controller.reset_loop()
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
             if kind is LinkEventKind.RESTART and self.gate is not None:
-                self.gate.reset()
-                self.quality.reset()
+                self.intake.restart()
                 self._unwrap.reset()
                 self._attitude_age.reset()
                 self._attitude = self._position = None

@@ -48,6 +48,10 @@ class RunOptions:
     # the .tlog, or quiet for a link that should carry nothing the run does not use.
     stream_rates_hz: Mapping[int, float] = field(default_factory=dict)
     stop_on_handback: bool = False  # end the run when control is handed back (experiments: the run failed)
+    # The vehicle's clock advances only with our commands (a lock-step simulator): a sample that arrives
+    # late on our clock is not stale there, so arrival lateness is not checked (a loaded machine would
+    # otherwise change the flight).
+    lockstep: bool = False
 
 
 @dataclass

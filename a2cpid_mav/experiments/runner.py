@@ -104,6 +104,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         log_dir=run_dir,
         stream_rates_hz=_STREAM_RATES_HZ,
         stop_on_handback=True,
+        lockstep=True,
     )
     start = time.perf_counter()
     fly = _fly_in_process if spec.transport == "memory" else _fly_over_udp

@@ -36,9 +36,10 @@ from a2cpid_mav.gains.transaction import ConnectionParamLink
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
+from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
-from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate, from_mavlink
+from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate
 from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
 from a2cpid_mav.tune_mode.restore import read_originals, restore_originals, write_param_file
@@ -106,7 +107,7 @@ class TuneSession:
         self.frame = RateFrame(_PID_MASK_ALL)
         self.oscillation = OscillationMonitor(self.tune)
         self.guard = PerformanceGuard(self.tune)
-        self.gate: TelemetryGate | None = None
+        self.intake = TelemetryIntake(self.monitor)
         self.link: ConnectionParamLink | None = None
         self.tuner: RateLoopTuner | None = None
         self.writer: GainWriter | None = None
@@ -127,9 +128,8 @@ class TuneSession:
 
     def run(self) -> TuneSummary:
         hb = self.conn.wait_heartbeat(self.config.link.heartbeat_wait_s, observer=self._on_message)
-        self.gate = TelemetryGate(hb.sysid, hb.compid)
+        self.intake.start(hb, self.clock())
         self._heartbeat = hb
-        self.monitor.on_heartbeat(self.clock())
         policy = RetryPolicy(0.3, 3)
         self.link = ConnectionParamLink(self.conn, policy)
         names = [*gain_params(), "GCS_PID_MASK"]
@@ -184,24 +184,24 @@ class TuneSession:
                 self._step()
             self._check_duration()
 
+    @property
+    def gate(self) -> TelemetryGate | None:
+        """The vehicle's telemetry gate (None until its heartbeat was heard)."""
+        return self.intake.gate
+
     def _on_message(self, msg: MavMessage) -> None:
-        if self.gate is None:
+        gate = self.gate
+        if gate is None:
             return
-        now = self.clock()
         if is_autotune_off(msg, self.conn.codec.source_system, self.conn.codec.source_component):
             self._ack(msg)
             self._abort(TuneExit.PILOT, "DO_AUTOTUNE_ENABLE 0 received")
             return
-        if msg.get_srcSystem() != self.gate.target_system:
+        if msg.get_srcSystem() != gate.target_system:
             return
-        sample = from_mavlink(msg)
-        if isinstance(sample, Attitude):
-            self.monitor.on_telemetry(sample.time_boot_ms, now)
-        accepted = self.gate.offer(msg)
+        accepted = self.intake.offer(msg, self.clock())
         if isinstance(accepted, Heartbeat):
-            if accepted.compid == self.gate.target_component:
-                self.monitor.on_heartbeat(now)
-                self._on_heartbeat(accepted)
+            self._on_heartbeat(accepted)
         elif isinstance(accepted, Attitude):
             self._attitude = accepted
             if self._first_ms is None:

@@ -23,7 +23,7 @@ def test_attitude_delayed_past_the_limit_is_never_the_one_acted_on() -> None:
     now = [100.0]
     a, _ = memory_pair()
     daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None, clock=lambda: now[0])
-    daemon.gate = TelemetryGate(1, 1)
+    daemon.intake.gate = TelemetryGate(1, 1)
     for k in range(5):  # on time: 10 ms apart, arriving 10 ms apart
         now[0] = 100.0 + 0.01 * k
         daemon._on_message(_attitude(1000 + 10 * k))
