@@ -174,9 +174,7 @@ class Daemon:
     def _set_up_vehicle(self) -> None:
         cfg = self.config
         observer = self._on_message
-        vehicle_setup.request_streams(
-            self.conn, cfg.control.rate_hz, observer, other_rates_hz=self.options.stream_rates_hz
-        )
+        vehicle_setup.request_streams(self.conn, cfg.control.rate_hz, observer, self.options.stream_rates_hz)
         if cfg.vehicle.read_full_scales and cfg.control.mode == "torque":
             scales, from_vehicle = vehicle_setup.read_full_scales(self.conn, self.actuation.scales, observer)
             self.actuation.scales = scales
@@ -289,7 +287,7 @@ class Daemon:
                         self.conn,
                         self.config.control.rate_hz,
                         self._on_message,
-                        other_rates_hz=self.options.stream_rates_hz,
+                        self.options.stream_rates_hz,
                     )
                 except A2cpidError as err:
                     self._event(f"a2cpid: stream request failed: {err}", "warning")

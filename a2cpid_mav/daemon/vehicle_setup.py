@@ -50,20 +50,14 @@ def _command(conn: Connection, command: int, params: list[float], observer: Obse
 
 
 def request_streams(
-    conn: Connection,
-    rate_hz: float,
-    observer: Observer,
-    extra: tuple[int, ...] = (),
-    other_rates_hz: Mapping[int, float] | None = None,
+    conn: Connection, rate_hz: float, observer: Observer, other_rates_hz: Mapping[int, float] | None = None
 ) -> None:
-    """Ask for ATTITUDE, LOCAL_POSITION_NED and ``extra`` message ids at the control rate, and for the
-    ids of ``other_rates_hz`` at theirs, where 0 switches a stream off on this link (511, interval -1)."""
-    interval_us = 1e6 / rate_hz
-    for msg_id in (*_STREAMED, *extra):
+    """Ask for ATTITUDE and LOCAL_POSITION_NED at the control rate ``rate_hz``, and for the ids of
+    ``other_rates_hz`` at theirs, where 0 switches a stream off on this link (511, interval -1)."""
+    rates_hz = {msg_id: rate_hz for msg_id in _STREAMED} | dict(other_rates_hz or {})
+    for msg_id, hz in rates_hz.items():
+        interval_us = 1e6 / hz if hz > 0 else -1.0
         _command(conn, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), interval_us], observer)
-    for msg_id, other_hz in (other_rates_hz or {}).items():
-        other_us = 1e6 / other_hz if other_hz > 0 else -1.0
-        _command(conn, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), other_us], observer)
 
 
 def set_mode(conn: Connection, mode: str, observer: Observer) -> None:

@@ -156,14 +156,10 @@ class TuneSession:
         if int(originals["GCS_PID_MASK"]) & _PID_MASK_ALL != _PID_MASK_ALL:
             mask = float(int(originals["GCS_PID_MASK"]) | _PID_MASK_ALL)
             self.link.set("GCS_PID_MASK", mask, self._type("GCS_PID_MASK"))
-        vehicle_setup.request_streams(self.conn, self.tune.rate_hz, self._on_message, _STREAMS)
+        streams_hz = {msg_id: self.tune.rate_hz for msg_id in _STREAMS}
         if self.tune.abort_rc_channel:
-            self.conn.command(
-                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
-                [float(mavlink2.MAVLINK_MSG_ID_RC_CHANNELS), 1e6 / _RC_RATE_HZ],
-                timeout_s=10.0,
-                observer=self._on_message,
-            )
+            streams_hz[mavlink2.MAVLINK_MSG_ID_RC_CHANNELS] = _RC_RATE_HZ
+        vehicle_setup.request_streams(self.conn, self.tune.rate_hz, self._on_message, streams_hz)
         gains = np.array([[originals[n] for n in gain_params()[3 * a : 3 * a + 3]] for a in range(3)])
         self.tuner = RateLoopTuner(gains, self.tune, seed=self.config.learner.seed)
         self.writer = GainWriter({n: originals[n] for n in gain_params()}, self.tune)
