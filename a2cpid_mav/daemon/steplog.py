@@ -22,9 +22,7 @@ from a2cpid_mav.control.learner import LearnStats
 __all__ = ["StepLog", "read_step_log", "step_log_columns"]
 
 _PER_AXIS = ("ref", "", "ep", "ei", "ed", "kp_d", "ki_d", "kd_d", "u", "sigma", "sm", "reward", "td")
-_HEAD_COLUMNS = 6
-_LEARNED_PER_AXIS = 4  # sigma, sm, reward, td
-_LOGGED_PER_AXIS = len(_PER_AXIS) - _LEARNED_PER_AXIS
+_NOT_LEARNED = np.full(len(AXIS_NAMES), math.nan)  # sigma, sm, reward, td of a step without learning
 
 
 def step_log_columns() -> list[str]:
@@ -48,10 +46,7 @@ class StepLog:
         self._file.write(",".join(step_log_columns()) + "\n")
         self._rows = 0
         self._flush_every = flush_every
-        # One %-format per row (a C loop): cells per axis, the learning columns empty without learning.
-        self._row = ",".join(["%.6g"] * len(step_log_columns())) + "\n"
-        axis_unlearned = ",".join(["%.6g"] * _LOGGED_PER_AXIS + [""] * _LEARNED_PER_AXIS)
-        self._row_unlearned = ",".join(["%.6g"] * _HEAD_COLUMNS + [axis_unlearned] * len(AXIS_NAMES)) + "\n"
+        self._row = ",".join(["%.6g"] * len(step_log_columns())) + "\n"  # one %-format per row: a C loop
 
     def write(
         self,
@@ -65,7 +60,9 @@ class StepLog:
         learned: LearnStats | None,
     ) -> None:
         per_axis = [reference, state, step.errors, step.dynamic_gains, step.command]
-        if learned is not None:
+        if learned is None:
+            per_axis += [_NOT_LEARNED] * 4
+        else:
             per_axis += [learned.sigma, learned.estimate, learned.reward, learned.td_error]
         values = [
             t_s,
@@ -76,26 +73,16 @@ class StepLog:
             thrust,
             *np.column_stack(per_axis).ravel().tolist(),
         ]
-        if math.isfinite(sum(values)):
-            self._file.write((self._row if learned is not None else self._row_unlearned) % tuple(values))
-        else:  # rare: a non-finite value is written as an empty cell
-            self._file.write(_slow_row(values, learned is not None))
+        row = self._row % tuple(values)
+        if not math.isfinite(sum(values)):  # a non-finite value is an empty cell ("nan" is no number's text)
+            row = row.replace("-inf", "").replace("inf", "").replace("nan", "")
+        self._file.write(row)
         self._rows += 1
         if self._rows % self._flush_every == 0:
             self._file.flush()
 
     def close(self) -> None:
         self._file.close()
-
-
-def _slow_row(values: list[float], learned: bool) -> str:
-    cells = [f"{v:.6g}" if math.isfinite(v) else "" for v in values]
-    if not learned:  # put the empty learning cells after each axis's logged ones
-        head, rest = cells[:_HEAD_COLUMNS], cells[_HEAD_COLUMNS:]
-        cells = list(head)
-        for a in range(len(AXIS_NAMES)):
-            cells += rest[a * _LOGGED_PER_AXIS : (a + 1) * _LOGGED_PER_AXIS] + [""] * _LEARNED_PER_AXIS
-    return ",".join(cells) + "\n"
 
 
 def read_step_log(path: Path) -> dict[str, np.ndarray]:
