@@ -73,7 +73,7 @@ class GainWriter:
                 target = float(gains[axis, term])
                 if not math.isfinite(target):
                     continue
-                target = min(max(target, low), high)
+                target = self._within_band(name, target)
                 step = self.step_fraction * orig
                 new = min(max(target, cur - step), cur + step)
                 if abs(new - cur) > self.deadband_fraction * orig:
@@ -85,10 +85,13 @@ class GainWriter:
         out = np.array(gains, dtype=np.float64)
         for axis in range(3):
             for term in range(3):
-                low, high = self.bounds[gain_param(axis, term)]
                 if math.isfinite(out[axis, term]):
-                    out[axis, term] = min(max(out[axis, term], low), high)
+                    out[axis, term] = self._within_band(gain_param(axis, term), out[axis, term])
         return out
+
+    def _within_band(self, name: str, value: float) -> float:
+        low, high = self.bounds[name]
+        return min(max(float(value), low), high)
 
     def at_originals(self) -> NDArray[np.bool_]:
         """Per axis (3,): every gain of the axis is at its original on the vehicle."""
