@@ -233,7 +233,7 @@ flight:  # taking and giving back control
 safety:  # safety limits
   max_attitude_error_rad: 0.6  # [rad] (0.0, inf] roll or pitch error above this hands control back
   max_telemetry_age_s: 0.1  # [s] (0.0, inf] never act on attitude that arrived this much later than the fastest sample, nor on a position this much older (vehicle clock) than the attitude it goes with
-  max_packet_loss: 0.2  # [1] (0.0, 1.0] vehicle packet loss (sequence gaps over the last 300 expected frames) above this = degraded link: hand back and do not take control until it is below again
+  max_packet_loss: 0.2  # [1] (0.0, 1.0] vehicle packet loss (sequence gaps over the last 1000 expected frames) above this = degraded link: hand back and do not take control until it is below again
 persistence:  # learner state saving
   save_interval_s: 10.0  # [s] [0.1, inf] save the learner state this often while learning (and on exit)
 logging:  # logs and status line

@@ -437,7 +437,7 @@ class SafetyConfig:
     max_packet_loss: float = setting(
         0.2,
         unit="1",
-        doc="vehicle packet loss (sequence gaps over the last 300 expected frames) above this = "
+        doc="vehicle packet loss (sequence gaps over the last 1000 expected frames) above this = "
         "degraded link: hand back and do not take control until it is below again",
         min=0.0,
         max=1.0,

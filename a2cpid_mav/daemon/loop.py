@@ -49,6 +49,7 @@ __all__ = ["Daemon"]
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
+_MODE_RETRY_S = 1.0  # a failed hand-back mode switch is tried again this often while it still matters
 
 
 class Daemon:
@@ -90,6 +91,7 @@ class Daemon:
         self._mode: int | None = None
         self._armed = False
         self._left_mode_since_handback = False
+        self._mode_retry_at_s: float | None = None  # a hand-back mode switch still to be made
         self._reference_t0_ms: int | None = None
         self._first_telemetry_ms: int | None = None
         self._stop: DaemonExit | None = None
@@ -138,6 +140,7 @@ class Daemon:
                 for event in self.monitor.update(now):
                     self._on_link_event(event.kind, event.detail)
                 self._check_quality()
+                self._retry_mode_switch(now)
                 wait = max(
                     0.0,
                     min(next_heartbeat, next_status if cfg.logging.status_interval_s > 0 else now + 0.05)
@@ -183,7 +186,7 @@ class Daemon:
             )
         if cfg.control.mode == "rates" and cfg.flight.raw_thrust:
             vehicle_setup.ensure_raw_thrust(self.conn, observer)
-        if cfg.flight.take_control and self._mode != vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode]:
+        if cfg.flight.take_control and not self._in_our_mode:
             vehicle_setup.set_mode(self.conn, cfg.flight.vehicle_mode, observer)
         if cfg.flight.arm and not self._armed:
             vehicle_setup.arm(self.conn, observer)
@@ -248,7 +251,9 @@ class Daemon:
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         mode_changed = hb.custom_mode != self._mode
         self._mode, self._armed = hb.custom_mode, hb.armed
-        ours = hb.custom_mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
+        ours = self._in_our_mode
+        if not (ours and hb.armed):
+            self._mode_retry_at_s = None  # the vehicle is out of the mode nobody commands
         if self.phase is Phase.ACTIVE and not (ours and hb.armed):
             why = "disarmed" if not hb.armed else f"mode changed to {vehicle_setup.mode_name(hb.custom_mode)}"
             self._hand_back(f"pilot took control ({why})", switch_mode=False)
@@ -256,13 +261,17 @@ class Daemon:
             self._left_mode_since_handback = True
         self._update_phase()
 
+    @property
+    def _in_our_mode(self) -> bool:
+        """The vehicle's last heartbeat showed ``flight.vehicle_mode``."""
+        return self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
+
     def _update_phase(self) -> None:
         if self.phase in (Phase.ACTIVE, Phase.LINK_LOST):
             return
-        ours = self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
         if self.phase is Phase.HANDED_BACK and not self._left_mode_since_handback:
             return
-        if ours and self._armed and not self.quality.degraded:
+        if self._in_our_mode and self._armed and not self.quality.degraded:
             self._activate()
 
     def _on_link_event(self, kind: LinkEventKind, detail: str) -> None:
@@ -299,10 +308,10 @@ class Daemon:
             return
         if self.quality.degraded:
             self._event(f"a2cpid: link {change}", "warning")
-            ours = self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
             # Also when the link dropped out first: the vehicle still sits in our mode with nobody
             # commanding it, so give it to the hand-back mode rather than leave it to its watchdog.
-            if self.phase is Phase.ACTIVE or (self.phase is not Phase.HANDED_BACK and ours and self._armed):
+            idle_in_our_mode = self.phase is not Phase.HANDED_BACK and self._in_our_mode and self._armed
+            if self.phase is Phase.ACTIVE or idle_in_our_mode:
                 self._hand_back(f"link {change.split(':')[0]}", switch_mode=True)
         else:
             self._event(f"a2cpid: link {change}")
@@ -328,12 +337,25 @@ class Daemon:
             self._stop = DaemonExit.HANDED_BACK
         self._left_mode_since_handback = False
         self._event(f"a2cpid: handing back: {reason}", "warning")
+        if switch_mode and self.config.flight.handback_mode != "none":
+            self._switch_to_handback_mode()
+
+    def _retry_mode_switch(self, now_s: float) -> None:
+        if self._mode_retry_at_s is not None and now_s >= self._mode_retry_at_s:
+            self._switch_to_handback_mode()
+
+    def _switch_to_handback_mode(self) -> None:
+        """Set ``flight.handback_mode``; on failure (a bad link can lose a command and all its resends)
+        try again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
         mode = self.config.flight.handback_mode
-        if switch_mode and mode != "none":
-            try:
-                vehicle_setup.set_mode(self.conn, mode, self._on_message)
-            except A2cpidError as err:
-                self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
+        try:
+            vehicle_setup.set_mode(self.conn, mode, self._on_message)
+        except A2cpidError as err:
+            still_needed = self._in_our_mode and self._armed  # a heartbeat meanwhile may show it happened
+            self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
+            self._mode_retry_at_s = self.clock() + _MODE_RETRY_S if still_needed else None
+        else:
+            self._mode_retry_at_s = None
 
     def _control_step(self) -> None:
         att, pos = self._attitude, self._position

@@ -163,6 +163,7 @@ class SequenceTracker:
             raise ValueError(f"window must be >= 1, got {window}")
         self._last: int | None = None
         self._window: deque[bool] = deque(maxlen=window)  # True = received
+        self._window_lost = 0  # False entries in _window, kept as they come and go
         self.received = 0
         self.lost = 0
         self.out_of_order = 0
@@ -176,17 +177,26 @@ class SequenceTracker:
                 return
             missing = gap - 1
             self.lost += missing
-            self._window.extend([False] * min(missing, self._window.maxlen or missing))
+            for _ in range(missing):
+                self._push(False)
         self._last = seq
         self.received += 1
-        self._window.append(True)
+        self._push(True)
+
+    def _push(self, received: bool) -> None:
+        window = self._window
+        if len(window) == window.maxlen and not window[0]:
+            self._window_lost -= 1  # about to fall out of the window
+        window.append(received)
+        if not received:
+            self._window_lost += 1
 
     @property
     def loss_fraction(self) -> float:
         """Fraction 0..1 of the recent expected packets that never arrived."""
         if not self._window:
             return 0.0
-        return self._window.count(False) / len(self._window)
+        return self._window_lost / len(self._window)
 
 
 class LinkQuality:
@@ -203,7 +213,7 @@ class LinkQuality:
         Frames [count] the estimate is taken over, and needed before it is trusted.
     """
 
-    def __init__(self, max_loss: float, window: int = 300, min_expected: int = 150) -> None:
+    def __init__(self, max_loss: float, window: int = 1000, min_expected: int = 400) -> None:
         if not 0.0 < max_loss <= 1.0:
             raise ValueError(f"max_loss must be in (0, 1], got {max_loss}")
         self.max_loss = max_loss

@@ -123,7 +123,7 @@ def test_thirty_percent_loss_is_reported_degraded_and_control_is_handed_back(tmp
     assert any("link degraded: packet loss" in t for t in texts), texts
     assert degraded and phase is not Phase.ACTIVE and steps_later == steps_then, "not commanding"
     assert any("handing back: link degraded" in t for t in texts), texts
-    assert mode == ARDUCOPTER_MODES["ALT_HOLD"], "handed back to the hand-back mode"
+    assert mode == ARDUCOPTER_MODES["ALT_HOLD"], texts
     assert _learner_finite(flight)
 
 

@@ -84,3 +84,16 @@ def test_sequence_tracker_estimates_random_loss() -> None:
         if rng.random() >= 0.3:
             seq.on_seq(i % 256)
     assert 0.25 < seq.loss_fraction < 0.35
+
+
+def test_sequence_tracker_forgets_losses_that_left_the_window() -> None:
+    seq = SequenceTracker(window=10)
+    for s in (0, 1, 5):  # 2, 3, 4 lost: window T T F F F T
+        seq.on_seq(s)
+    assert seq.loss_fraction == 3 / 6
+    for s in range(6, 13):  # 13 expected frames: the window holds the last 10, F F T T T T T T T T
+        seq.on_seq(s)
+    assert seq.loss_fraction == 2 / 10
+    for s in range(13, 15):
+        seq.on_seq(s)
+    assert seq.loss_fraction == 0.0 and seq.lost == 3

@@ -1,0 +1,74 @@
+"""A hand-back mode switch that failed (command and resends lost) is tried again until the vehicle has left
+the companion's mode; a fake clock drives the daemon and the switch itself is replaced by a recorder."""
+
+from __future__ import annotations
+
+import pytest
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.daemon import Daemon, Phase, RunOptions, vehicle_setup
+from a2cpid_mav.errors import LinkError
+from a2cpid_mav.mavlink.codec import Codec
+from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.telemetry import Heartbeat
+from a2cpid_mav.transport import memory_pair
+
+MODES = vehicle_setup.ARDUCOPTER_MODES
+GUIDED_NOGPS, ALT_HOLD = MODES["GUIDED_NOGPS"], MODES["ALT_HOLD"]
+
+
+Flying = tuple[Daemon, list[float], list[str], list[bool]]
+
+
+def _heartbeat(custom_mode: int, armed: bool = True) -> Heartbeat:
+    return Heartbeat(1, 1, 2, 3, 128 if armed else 0, custom_mode, 4, armed)
+
+
+@pytest.fixture
+def flying(monkeypatch: pytest.MonkeyPatch) -> Flying:
+    """An active daemon whose vehicle is armed in GUIDED_NOGPS; ``answers`` says whether each next
+    set_mode gets through (True) or times out (False)."""
+    now = [100.0]
+    a, _ = memory_pair()
+    daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None, clock=lambda: now[0])
+    calls: list[str] = []
+    answers: list[bool] = []
+
+    def set_mode(conn: Connection, mode: str, observer: object) -> None:
+        calls.append(mode)
+        if not answers.pop(0):
+            raise LinkError("COMMAND_ACK for 176 not received after 4 tries")
+
+    monkeypatch.setattr(vehicle_setup, "set_mode", set_mode)
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
+    assert daemon.phase is Phase.ACTIVE
+    return daemon, now, calls, answers
+
+
+def test_a_failed_switch_is_retried_every_second_until_it_gets_through(flying: Flying) -> None:
+    daemon, now, calls, answers = flying
+    answers.extend([False, False, True])
+    daemon._hand_back("link degraded", switch_mode=True)
+    assert calls == ["ALT_HOLD"] and daemon.phase is Phase.HANDED_BACK
+    daemon._retry_mode_switch(now[0] + 0.5)
+    assert len(calls) == 1, "not before a second has passed"
+    now[0] += 1.0
+    daemon._retry_mode_switch(now[0])
+    now[0] += 1.0
+    daemon._retry_mode_switch(now[0])
+    assert calls == ["ALT_HOLD"] * 3
+    now[0] += 5.0
+    daemon._retry_mode_switch(now[0])
+    assert len(calls) == 3, "it got through: no more tries"
+    assert sum("could not switch to ALT_HOLD" in e.text for e in daemon.summary.events) == 2
+
+
+@pytest.mark.parametrize("heartbeat", [_heartbeat(ALT_HOLD), _heartbeat(GUIDED_NOGPS, armed=False)])
+def test_no_retry_once_the_vehicle_left_the_mode_or_disarmed(flying: Flying, heartbeat: Heartbeat) -> None:
+    daemon, now, calls, answers = flying
+    answers.append(False)
+    daemon._hand_back("link degraded", switch_mode=True)
+    daemon._on_heartbeat(heartbeat)  # the switch did happen (only its ACK was lost), or the pilot disarmed
+    now[0] += 2.0
+    daemon._retry_mode_switch(now[0])
+    assert calls == ["ALT_HOLD"]
