@@ -186,12 +186,15 @@ class Daemon:
             )
         if cfg.control.mode == "rates" and cfg.flight.raw_thrust:
             vehicle_setup.ensure_raw_thrust(self.conn, observer)
+        # An accepted COMMAND_ACK means the change is made: waiting for the next 1 Hz heartbeat to show
+        # it would cost up to a second (a lock-step vehicle stands still all that time).
         if cfg.flight.take_control and not self._in_our_mode:
             vehicle_setup.set_mode(self.conn, cfg.flight.vehicle_mode, observer)
+            self._mode = vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode]
         if cfg.flight.arm and not self._armed:
             vehicle_setup.arm(self.conn, observer)
             self._armed = True
-            self._update_phase()
+        self._update_phase()
 
     def _finish(self) -> None:
         if self.phase is Phase.ACTIVE:

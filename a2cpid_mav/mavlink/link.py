@@ -6,8 +6,10 @@ telemetry within ``telemetry_timeout_s``), ``LOST`` (was up, now one of them is 
 * ``UP`` / ``LOST`` on the transitions;
 * ``HEARTBEAT_RESUMED`` when a heartbeat arrives while ``LOST``: the vehicle is back (or restarted) and
   may have forgotten our stream requests, so re-request them, or telemetry may never return;
-* ``RESTART`` when the vehicle's ``time_boot_ms`` jumps backwards by more than ``restart_backjump_ms``:
-  it rebooted; reset the :class:`~a2cpid_mav.mavlink.telemetry.TelemetryGate` and re-request streams.
+* ``RESTART`` when the vehicle's ``time_boot_ms`` jumps backwards by more than ``restart_backjump_ms``,
+  or ``restart_run`` samples in a row are each more than ``reorder_ms`` behind the newest (a vehicle
+  that rebooted less than ``restart_backjump_ms`` after its previous boot): it rebooted; reset the
+  :class:`~a2cpid_mav.mavlink.telemetry.TelemetryGate` and re-request streams.
 
 Feed it only messages already checked to be from the target vehicle.
 
@@ -61,7 +63,8 @@ class LinkMonitor:
         Telemetry (e.g. ATTITUDE) older than this [s] means the link is lost for control purposes.
     restart_backjump_ms:
         A ``time_boot_ms`` this much [ms] below the newest seen means the vehicle rebooted; smaller
-        steps backwards are reordered datagrams.
+        steps backwards are reordered datagrams, unless ``restart_run`` samples in a row are more than
+        ``reorder_ms`` [ms] behind: a reordered datagram is alone, a rebooted vehicle's samples keep coming.
     """
 
     def __init__(
@@ -69,12 +72,17 @@ class LinkMonitor:
         heartbeat_timeout_s: float = 1.5,
         telemetry_timeout_s: float = 0.5,
         restart_backjump_ms: int = 2000,
+        reorder_ms: int = 100,
+        restart_run: int = 5,
     ) -> None:
-        if heartbeat_timeout_s <= 0 or telemetry_timeout_s <= 0 or restart_backjump_ms <= 0:
-            raise ValueError("LinkMonitor timeouts and restart_backjump_ms must be > 0")
+        if min(heartbeat_timeout_s, telemetry_timeout_s, restart_backjump_ms, reorder_ms, restart_run) <= 0:
+            raise ValueError("LinkMonitor: timeouts, backjump, reorder_ms and restart_run must be > 0")
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.telemetry_timeout_s = telemetry_timeout_s
         self.restart_backjump_ms = restart_backjump_ms
+        self.reorder_ms = reorder_ms
+        self.restart_run = restart_run
+        self._behind_run = 0  # samples in a row more than reorder_ms behind the newest
         self._state = LinkState.CONNECTING
         self._last_hb_s: float | None = None
         self._last_tel_s: float | None = None
@@ -115,8 +123,13 @@ class LinkMonitor:
         up exactly as samples that are far too old.
         """
         newest = self._max_boot_ms
-        if newest is not None and time_boot_ms < newest - self.restart_backjump_ms:
+        behind = newest is not None and time_boot_ms < newest - self.reorder_ms
+        self._behind_run = self._behind_run + 1 if behind else 0
+        if newest is not None and (
+            time_boot_ms < newest - self.restart_backjump_ms or self._behind_run >= self.restart_run
+        ):
             self.restarts += 1
+            self._behind_run = 0
             self._pending.append(
                 LinkEvent(
                     LinkEventKind.RESTART,

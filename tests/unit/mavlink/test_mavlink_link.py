@@ -97,3 +97,20 @@ def test_sequence_tracker_forgets_losses_that_left_the_window() -> None:
     for s in range(13, 15):
         seq.on_seq(s)
     assert seq.loss_fraction == 0.0 and seq.lost == 3
+
+
+def test_restart_soon_after_boot_is_detected_from_a_run_of_old_samples() -> None:
+    # Killed 1.5 s after boot: the new clock is only 1.5 s behind, less than restart_backjump_ms.
+    mon = LinkMonitor(restart_backjump_ms=2000, reorder_ms=100, restart_run=5)
+    mon.on_telemetry(1500, 0.0)
+    mon.on_telemetry(1300, 0.01)  # one reordered datagram 200 ms late: not a restart
+    mon.on_telemetry(1510, 0.02)
+    assert mon.update(0.02) == [] and mon.restarts == 0
+    for k in range(4):
+        mon.on_telemetry(10 * k, 0.03 + 0.01 * k)
+    assert mon.restarts == 0, "four old samples in a row could still be a burst of late ones"
+    mon.on_telemetry(40, 0.07)
+    (restart,) = [e for e in mon.update(0.07) if e.kind is LinkEventKind.RESTART]
+    assert "1510 to 40" in restart.detail and mon.restarts == 1
+    mon.on_telemetry(50, 0.08)  # the new boot's clock is the newest now
+    assert mon.restarts == 1
