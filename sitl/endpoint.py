@@ -42,6 +42,7 @@ class Counters:
     rx_bad: int = 0  # CRC failures, malformed frames, parser exceptions
     rx_unknown: int = 0  # well-framed messages of ids this dialect does not know
     rx_other_target: int = 0  # addressed to another system/component
+    tx_routed: int = 0  # of those, forwarded to the output their target was heard on
     rx_control: int = 0
     rx_control_refused: int = 0  # control messages the current mode does not accept
     rx_unsigned: int = 0  # signing on: frames without a signature (none is acted on)
@@ -91,6 +92,7 @@ class Endpoint:
         self.count = Counters()
         self.streams = StreamSchedule(self.params)
         self._last_state = (self.ap.armed, self.ap.mode)
+        self._routes: dict[tuple[int, int], Link] = {}  # (sysid, compid) -> the output last heard from
 
     # ------------------------------------------------------------------ output helpers
     def _send(self, link: Link, msg: Any) -> None:
@@ -191,10 +193,12 @@ class Endpoint:
             self.count.rx_unknown += 1
             return False
         self.count.rx_msgs += 1
+        self._routes[(msg.get_srcSystem(), msg.get_srcComponent())] = link
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
         if ts not in (0, SYSID) or tc not in (0, COMPID):
             self.count.rx_other_target += 1
+            self._route(link, msg, (ts, tc))
             return True
         if mtype == "SETUP_SIGNING":
             self.count.rx_setup_signing += 1
@@ -203,6 +207,16 @@ class Endpoint:
         if handler is not None:
             handler(self, link, msg)
         return True
+
+    def _route(self, came_from: Link, msg: Any, target: tuple[int, int]) -> None:
+        """Forward a message addressed to one other component, as it arrived (signature included), to
+        the output that component was last heard on, as ArduPilot's MAVLink routing does: a ground
+        station's command reaches the companion computer and its answer comes back. Messages for a
+        whole other system (component 0) and for components never heard are not forwarded."""
+        to = self._routes.get(target)
+        if to is not None and to is not came_from:
+            to.out.append(bytes(msg.get_msgbuf()))
+            self.count.tx_routed += 1
 
     def _on_control(self, accepted: bool) -> None:
         self.count.rx_control += 1

@@ -13,6 +13,7 @@ from typing import Any
 
 import pytest
 import yaml
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.cli import main
 from a2cpid_mav.config import Config
@@ -185,6 +186,20 @@ def test_pilot_mode_change_aborts_and_restores(tmp_path: Path) -> None:
         run.pilot.fly(1.0)
         summary = run.summary()
         assert summary.reason is TuneExit.PILOT and "mode" in summary.detail
+        _assert_restored(run, summary)
+
+
+def test_autotune_off_from_the_ground_station_aborts_and_restores(tmp_path: Path) -> None:
+    # The pilot's ground station sends DO_AUTOTUNE_ENABLE 0 to the companion (1/191) on its own link; the
+    # SITL routes it to the companion's output, as ArduPilot's MAVLink routing does.
+    with _tune_flight(tmp_path, UNGUARDED) as run:
+        run.pilot.fly(8.0)
+        assert run.thread.is_alive() and run.session.summary.writes > 0, "tuning was changing gains"
+        autotune = mavlink2.MAV_CMD_DO_AUTOTUNE_ENABLE
+        run.pilot.conn.send(mavlink2.MAVLink_command_long_message(1, 191, autotune, 0, *[0.0] * 7))
+        run.pilot.fly(3.0, stop=lambda _t: not run.thread.is_alive())
+        summary = run.summary()
+        assert summary.reason is TuneExit.PILOT and "DO_AUTOTUNE_ENABLE 0" in summary.detail
         _assert_restored(run, summary)
 
 

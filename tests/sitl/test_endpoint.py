@@ -284,3 +284,27 @@ def test_pid_tuning_only_for_masked_axes() -> None:
     assert tun[3].desired == pytest.approx(math.degrees(-0.3), rel=1e-5)
     assert tun[1].achieved == pytest.approx(math.degrees(ep.v.autopilot.pids[0].actual), rel=1e-5)
     assert tun[1].P != 0.0
+
+
+def test_messages_for_another_component_go_to_the_output_it_was_heard_on() -> None:
+    ep = Endpoint(Vehicle(load_airframe("paper"), ParamStore(None)), ["gcs", "companion"])
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    companion = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    autotune_off = gcs.command_long_encode(1, 191, mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, 0, 0, 0, 0, 0, 0, 0)
+    frame = bytes(autotune_off.pack(gcs))
+    ep.receive(0, frame)  # the companion has not been heard yet: nowhere to send it
+    assert ep.count.rx_other_target == 1 and ep.count.tx_routed == 0 and ep.links[1].out == []
+    ep.receive(1, bytes(companion.heartbeat_encode(18, 8, 0, 0, 4).pack(companion)))
+    ep.links[0].out.clear()
+    ep.receive(0, frame)
+    assert ep.links[1].out == [frame], "forwarded unchanged to the companion's output only"
+    assert ep.links[0].out == [] and ep.count.tx_routed == 1
+    ack = companion.command_ack_encode(mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, 0, 0, 255, 190)
+    ack_frame = bytes(ack.pack(companion))
+    ep.receive(1, ack_frame)
+    assert ep.links[0].out == [ack_frame], "the answer goes back to the ground station"
+    assert ep.count.tx_routed == 2
+    broadcast_to_other_system = gcs.command_long_encode(7, 0, mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, *[0] * 7)
+    ep.links[1].out.clear()
+    ep.receive(0, bytes(broadcast_to_other_system.pack(gcs)))
+    assert ep.links[1].out == [] and ep.count.tx_routed == 2
