@@ -203,6 +203,28 @@ def test_autotune_off_from_the_ground_station_aborts_and_restores(tmp_path: Path
         _assert_restored(run, summary)
 
 
+def test_attitude_error_limit_aborts_and_restores(tmp_path: Path) -> None:
+    # 3 deg: the square path's first 10 degree tilt step passes it before the vehicle has followed.
+    tune = dataclasses.replace(UNGUARDED, max_attitude_error_rad=0.05)
+    with _tune_flight(tmp_path, tune) as run:
+        run.pilot.fly(10.0, stop=lambda _t: not run.thread.is_alive())
+        summary = run.summary()
+        assert summary.reason is TuneExit.ABNORMAL and "attitude" in summary.detail, summary.detail
+        _assert_restored(run, summary)
+
+
+def test_non_finite_learner_state_aborts_and_restores(tmp_path: Path) -> None:
+    with _tune_flight(tmp_path, UNGUARDED) as run:
+        run.pilot.fly(8.0)
+        tuner = run.session.tuner
+        assert tuner is not None and run.session.summary.writes > 0, "tuning was changing gains"
+        tuner.controller.learner.params[0, 0] = float("nan")  # what a diverged update would leave
+        run.pilot.fly(3.0, stop=lambda _t: not run.thread.is_alive())
+        summary = run.summary()
+        assert summary.reason is TuneExit.ABNORMAL and "non-finite" in summary.detail, summary.detail
+        _assert_restored(run, summary)
+
+
 def test_oscillation_limit_aborts_and_restores(tmp_path: Path) -> None:
     # A limit that the square path's first 10 degree step passes: the abort path, gains already moved.
     with _tune_flight(tmp_path, dataclasses.replace(UNGUARDED, max_error_slew_rad_s2=1.5)) as run:
