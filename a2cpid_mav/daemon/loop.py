@@ -254,13 +254,12 @@ class Daemon:
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         mode_changed = hb.custom_mode != self._mode
         self._mode, self._armed = hb.custom_mode, hb.armed
-        ours = self._in_our_mode
-        if not (ours and hb.armed):
+        if not self._armed_in_our_mode:
             self._mode_retry_at_s = None  # the vehicle is out of the mode nobody commands
-        if self.phase is Phase.ACTIVE and not (ours and hb.armed):
+        if self.phase is Phase.ACTIVE and not self._armed_in_our_mode:
             why = "disarmed" if not hb.armed else f"mode changed to {vehicle_setup.mode_name(hb.custom_mode)}"
             self._hand_back(f"pilot took control ({why})", switch_mode=False)
-        elif self.phase is Phase.HANDED_BACK and mode_changed and not ours:
+        elif self.phase is Phase.HANDED_BACK and mode_changed and not self._in_our_mode:
             self._left_mode_since_handback = True
         self._update_phase()
 
@@ -269,12 +268,17 @@ class Daemon:
         """The vehicle's last heartbeat showed ``flight.vehicle_mode``."""
         return self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
 
+    @property
+    def _armed_in_our_mode(self) -> bool:
+        """The vehicle's last heartbeat showed it armed in ``flight.vehicle_mode``."""
+        return self._in_our_mode and self._armed
+
     def _update_phase(self) -> None:
         if self.phase in (Phase.ACTIVE, Phase.LINK_LOST):
             return
         if self.phase is Phase.HANDED_BACK and not self._left_mode_since_handback:
             return
-        if self._in_our_mode and self._armed and not self.quality.degraded:
+        if self._armed_in_our_mode and not self.quality.degraded:
             self._activate()
 
     def _on_link_event(self, kind: LinkEventKind, detail: str) -> None:
@@ -313,7 +317,7 @@ class Daemon:
             self._event(f"a2cpid: link {change}", "warning")
             # Also when the link dropped out first: the vehicle still sits in our mode with nobody
             # commanding it, so give it to the hand-back mode rather than leave it to its watchdog.
-            idle_in_our_mode = self.phase is not Phase.HANDED_BACK and self._in_our_mode and self._armed
+            idle_in_our_mode = self.phase is not Phase.HANDED_BACK and self._armed_in_our_mode
             if self.phase is Phase.ACTIVE or idle_in_our_mode:
                 self._hand_back(f"link {change.split(':')[0]}", switch_mode=True)
         else:
@@ -354,9 +358,9 @@ class Daemon:
         try:
             vehicle_setup.set_mode(self.conn, mode, self._on_message)
         except A2cpidError as err:
-            still_needed = self._in_our_mode and self._armed  # a heartbeat meanwhile may show it happened
             self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
-            self._mode_retry_at_s = self.clock() + _MODE_RETRY_S if still_needed else None
+            # A heartbeat during the exchange may show the switch did happen (only its ACK was lost).
+            self._mode_retry_at_s = self.clock() + _MODE_RETRY_S if self._armed_in_our_mode else None
         else:
             self._mode_retry_at_s = None
 
