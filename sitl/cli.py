@@ -163,6 +163,11 @@ def _bench(argv: list[str]) -> int:
     return 0
 
 
+class _StopSignal(BaseException):
+    """SIGTERM or SIGINT arrived: unwind the serving loop at once, then save and exit 0 (a
+    BaseException, like KeyboardInterrupt, so no ``except Exception`` on the way swallows it)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["bench"]:
@@ -173,11 +178,12 @@ def main(argv: list[str] | None = None) -> int:
     except SitlError as exc:
         print(f"a2cpid-sitl: error: {exc}", file=sys.stderr)
         return 2
-    stop = False
 
     def _stop(signum: int, frame: FrameType | None) -> None:
-        nonlocal stop
-        stop = True
+        # Raised, not flagged: a flag would wait out the select the loop is in (up to 100 ms idle).
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise _StopSignal
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
@@ -188,7 +194,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quiet:
         print(f"a2cpid-sitl: airframe {sitl.v.af.name}, {mode}, outputs {outs}", file=sys.stderr)
     try:
-        sitl.serve(lambda: stop)
+        sitl.serve(lambda: False)
+    except _StopSignal:
+        pass
     finally:
         sitl.t.close()
         try:

@@ -179,17 +179,26 @@ class A2CPIDLearner:
         self.skipped_updates = np.zeros(n, dtype=np.int64)
         self.zeroed_gains = np.zeros(n, dtype=np.int64)
         self._grads = np.zeros_like(self.params)
+        # Adam's next m, v, the new weights and a temporary, written in place every step.
+        self._adam_scratch = tuple(np.zeros_like(self.params) for _ in range(4))
         self._tuner = self.tuner_spec.bind(self.params, self._grads)
         self._identifier = self.identifier_spec.bind(self.params, self._grads)
         self._sigma_domain_scaled = settings.sigma_domain / settings.state_scale
-        self._state_scale = settings.state_scale[:, None]
-        self._command_scale = settings.command_scale[:, None]
+        # Per-column divisors of the scaled inputs: commands by command_scale, the rest by state_scale.
+        command_scale, state_scale = settings.command_scale[:, None], settings.state_scale[:, None]
+        self._tuner_input_scale = np.hstack(
+            [np.repeat(command_scale, 2, axis=1), np.repeat(state_scale, TUNER_INPUTS - 2, axis=1)]
+        )
+        self._identifier_input_scale = np.hstack([command_scale, state_scale, state_scale])
         self._constants = _LossConstants(
             two_w_estimate=2.0 * settings.w_estimate,
             minus_two_w_critic=-2.0 * settings.w_critic,
             spread_weight=settings.w_spread * _SQRT_2_PI_E,
         )
         self._all_axes = np.ones(n, dtype=bool)
+        # Buffers of :meth:`gradients`, overwritten every call: z(k) and z(k+1), dL/d(identifier out).
+        self._identifier_batch = np.empty((2, n, 1, IDENTIFIER_INPUTS))
+        self._identifier_output_grad = np.empty((n, 1, 3))
 
     def load_arrays(
         self, params: FloatArray, adam_m: FloatArray, adam_v: FloatArray, adam_steps: NDArray[np.int64]
@@ -220,8 +229,7 @@ class A2CPIDLearner:
         x[:, 2] = states[0]
         x[:, 3] = states[1]
         x[:, 4:] = errors
-        x[:, :2] /= self._command_scale
-        x[:, 2:] /= self._state_scale
+        x /= self._tuner_input_scale
         return x
 
     def dynamic_gains(self, tuner_input: FloatArray) -> tuple[FloatArray, TunerTrace]:
@@ -229,8 +237,8 @@ class A2CPIDLearner:
         acts = self._tuner.forward(tuner_input[:, None, :])
         squashed = np.tanh(acts[-1][:, 0, :])
         gains = self.settings.dynamic_domain * squashed
-        bad = ~np.isfinite(gains.sum(axis=1))
-        if bad.any():
+        if not math.isfinite(gains.sum()):
+            bad = ~np.isfinite(gains.sum(axis=1))
             self.zeroed_gains += bad
             gains = np.where(bad[:, None], 0.0, gains)
         return gains, TunerTrace(acts, squashed)
@@ -243,8 +251,7 @@ class A2CPIDLearner:
         z[:, 0] = command
         z[:, 1] = state
         z[:, 2] = previous_state
-        z[:, :1] /= self._command_scale
-        z[:, 1:] /= self._state_scale
+        z /= self._identifier_input_scale
         return z
 
     # -- learning ------------------------------------------------------------------------------
@@ -269,7 +276,7 @@ class A2CPIDLearner:
         scale = st.state_scale
 
         # z(k) and z(k+1) in one pass, (2, axes, 1, 3): [0] is the transition, [1] only gives v(k+1).
-        z = np.empty((2, st.n_axes, 1, IDENTIFIER_INPUTS))
+        z = self._identifier_batch
         z[0, :, 0, :] = tr.identifier_input
         z[1, :, 0, :] = tr.next_identifier_input
         acts = self._identifier.forward(z)
@@ -284,18 +291,19 @@ class A2CPIDLearner:
         track_error = estimate - tr.reference / scale
         effort = tr.identifier_input[:, 0]
         est_change = est_error - tr.previous_estimate_error
+        est_error_sq = est_error**2
         reward = -(
-            st.r_estimate * est_error**2
+            st.r_estimate * est_error_sq
             + st.r_estimate_rate * est_change**2
             + st.r_effort * effort**2
             + st.r_tracking * track_error**2
         )
         td_error = reward + st.gamma * acts[-1][1, :, 0, 2] - value
         weight = st.eta + np.abs(td_error)
-        loss = st.w_estimate * est_error**2 * weight + c.spread_weight * sigma + st.w_critic * td_error**2
+        loss = st.w_estimate * est_error_sq * weight + c.spread_weight * sigma + st.w_critic * td_error**2
 
         # dL/d(identifier outputs) of sample 0 only; v(k+1) is a constant target.
-        d_out = np.empty((st.n_axes, 1, 3))
+        d_out = self._identifier_output_grad
         d_estimate = c.two_w_estimate * weight * est_error
         d_out[:, 0, 0] = d_estimate
         d_out[:, 0, 1] = (
@@ -326,23 +334,35 @@ class A2CPIDLearner:
     def _adam(self, grads: FloatArray, ok: BoolArray) -> BoolArray:
         st = self.settings
         b1, b2 = st.adam_beta1, st.adam_beta2
-        m = b1 * self.adam_m + (1.0 - b1) * grads
-        v = b2 * self.adam_v + (1.0 - b2) * (grads * grads)
+        m, v, new_params, scratch = self._adam_scratch
+        # m = b1 m + (1 - b1) g and v = b2 v + (1 - b2) g^2, into scratch buffers (no allocation).
+        np.multiply(self.adam_m, b1, out=m)
+        np.multiply(grads, 1.0 - b1, out=scratch)
+        m += scratch
+        np.multiply(grads, grads, out=scratch)
+        scratch *= 1.0 - b2
+        np.multiply(self.adam_v, b2, out=v)
+        v += scratch
         t = (self.adam_steps + 1).astype(np.float64)
         root_c2 = np.sqrt(1.0 - b2**t)
         step_size = st.learning_rate * root_c2 / (1.0 - b1**t)
         # Standard Adam, lr * m_hat / (sqrt(v_hat) + eps), with both bias corrections folded in.
-        params = self.params - step_size[:, None] * m / (np.sqrt(v) + (st.adam_epsilon * root_c2)[:, None])
-        ok = ok & np.isfinite(params.sum(axis=1))
+        np.sqrt(v, out=scratch)
+        scratch += (st.adam_epsilon * root_c2)[:, None]
+        np.multiply(m, step_size[:, None], out=new_params)
+        new_params /= scratch
+        np.subtract(self.params, new_params, out=new_params)
+        ok = ok & np.isfinite(new_params.sum(axis=1))
         if ok.all():
-            self.params[...] = params
-            self.adam_m[...] = m
-            self.adam_v[...] = v
+            self.params[...] = new_params
+            # The moments' buffers trade places with the scratch ones (nothing else holds them).
+            self._adam_scratch = (self.adam_m, self.adam_v, new_params, scratch)
+            self.adam_m, self.adam_v = m, v
             self.adam_steps += 1
         else:
             self.skipped_updates += ~ok
             rows = ok[:, None]
-            np.copyto(self.params, params, where=rows)
+            np.copyto(self.params, new_params, where=rows)
             np.copyto(self.adam_m, m, where=rows)
             np.copyto(self.adam_v, v, where=rows)
             self.adam_steps[ok] += 1

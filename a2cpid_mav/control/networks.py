@@ -92,7 +92,8 @@ class BoundMlp:
         acts = [x]
         last = len(self._weights) - 1
         for i, (w, b) in enumerate(zip(self._weights, self._biases, strict=True)):
-            pre = np.matmul(acts[-1], w) + b
+            pre = np.matmul(acts[-1], w)
+            pre += b
             acts.append(pre if i == last else sigmoid(pre))
         return acts
 

@@ -119,10 +119,11 @@ class Daemon:
         self._set_up_vehicle()
         next_heartbeat = next_status = self.clock()
         next_save = self.clock() + cfg.persistence.save_interval_s
-        # Collections run between control steps, never inside one: everything made during start-up is
-        # frozen out of the collector and automatic collection is off while the loop runs.
+        # Collections run between control steps, never inside one: everything made before the loop is
+        # frozen out of the collector (not collected first: a full collection of a process that has
+        # imported numpy and pymavlink takes tens of milliseconds) and automatic collection is off
+        # while the loop runs. Unfrozen again at the end, so what was garbage then is freed later.
         gc_was_enabled = gc.isenabled()
-        gc.collect()
         gc.freeze()
         gc.disable()
         try:
@@ -157,6 +158,7 @@ class Daemon:
                     self._control_step()
                 self._check_duration(start_s)
         finally:
+            gc.unfreeze()
             if gc_was_enabled:
                 gc.enable()
             self._finish()

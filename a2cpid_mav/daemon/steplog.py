@@ -22,7 +22,6 @@ from a2cpid_mav.control.learner import LearnStats
 __all__ = ["StepLog", "read_step_log", "step_log_columns"]
 
 _PER_AXIS = ("ref", "", "ep", "ei", "ed", "kp_d", "ki_d", "kd_d", "u", "sigma", "sm", "reward", "td")
-_NOT_LEARNED = np.full(len(AXIS_NAMES), math.nan)  # sigma, sm, reward, td of a step without learning
 
 
 def step_log_columns() -> list[str]:
@@ -46,6 +45,7 @@ class StepLog:
         self._file.write(",".join(step_log_columns()) + "\n")
         self._rows = 0
         self._flush_every = flush_every
+        self._per_axis = np.empty((len(AXIS_NAMES), len(_PER_AXIS)))
         self._row = ",".join(["%.6g"] * len(step_log_columns())) + "\n"  # one %-format per row: a C loop
 
     def write(
@@ -59,20 +59,20 @@ class StepLog:
         step: ControlStep,
         learned: LearnStats | None,
     ) -> None:
-        per_axis = [reference, state, step.errors, step.dynamic_gains, step.command]
+        table = self._per_axis  # (axes, columns per axis), filled in place: no per-row allocation
+        table[:, 0] = reference
+        table[:, 1] = state
+        table[:, 2:5] = step.errors
+        table[:, 5:8] = step.dynamic_gains
+        table[:, 8] = step.command
         if learned is None:
-            per_axis += [_NOT_LEARNED] * 4
+            table[:, 9:] = math.nan
         else:
-            per_axis += [learned.sigma, learned.estimate, learned.reward, learned.td_error]
-        values = [
-            t_s,
-            xy[0],
-            xy[1],
-            xy_ref[0],
-            xy_ref[1],
-            thrust,
-            *np.column_stack(per_axis).ravel().tolist(),
-        ]
+            table[:, 9] = learned.sigma
+            table[:, 10] = learned.estimate
+            table[:, 11] = learned.reward
+            table[:, 12] = learned.td_error
+        values = [t_s, xy[0], xy[1], xy_ref[0], xy_ref[1], thrust, *table.ravel().tolist()]
         row = self._row % tuple(values)
         if not math.isfinite(sum(values)):  # a non-finite value is an empty cell ("nan" is no number's text)
             row = row.replace("-inf", "").replace("inf", "").replace("nan", "")
