@@ -261,6 +261,9 @@ class Daemon:
         if self.phase is Phase.ACTIVE and not self._armed_in_our_mode:
             why = "disarmed" if not hb.armed else f"mode changed to {vehicle_setup.mode_name(hb.custom_mode)}"
             self._hand_back(f"pilot took control ({why})", switch_mode=False)
+            # The heartbeat that shows the pilot's mode is itself the vehicle leaving our mode: selecting
+            # it again takes control again. A disarm in our mode stays latched until the mode is left.
+            self._left_mode_since_handback = not self._in_our_mode
         elif self.phase is Phase.HANDED_BACK and mode_changed and not self._in_our_mode:
             self._left_mode_since_handback = True
         self._update_phase()

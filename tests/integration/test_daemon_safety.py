@@ -108,3 +108,25 @@ def test_mode_change_from_ground_station_hands_back_at_once(tmp_path: Path) -> N
     stop_event = [e for e in summary.events if "daemon stopping" in e.text]
     assert not stop_event, "already handed back: stopping needs no second hand-back"
     assert summary.steps == handback.steps
+
+
+def test_the_pilot_selecting_the_mode_again_gives_control_back(tmp_path: Path) -> None:
+    with sitl_flight(tmp_path) as flight:
+        flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
+        daemon = flight.daemon
+        assert daemon is not None
+        _wait(lambda: daemon.summary.steps > 100, 15.0, "the daemon to fly")
+        gcs = GroundStation(flight.gcs_port)
+        try:
+            gcs.hello()
+            gcs.set_mode("ALT_HOLD")
+            _wait(lambda: daemon.phase is Phase.HANDED_BACK, 2.0, "hand-back")
+            steps_at_handback = daemon.summary.steps
+            gcs.set_mode("GUIDED_NOGPS")
+            _wait(lambda: daemon.phase is Phase.ACTIVE, 3.0, "the daemon to take control again")
+            _wait(lambda: daemon.summary.steps > steps_at_handback + 50, 5.0, "commands again")
+        finally:
+            gcs.close()
+        summary = flight.stop()
+    texts = [e.text for e in summary.events]
+    assert texts.count("a2cpid: taking control") == 2

@@ -72,3 +72,38 @@ def test_no_retry_once_the_vehicle_left_the_mode_or_disarmed(flying: Flying, hea
     now[0] += 2.0
     daemon._retry_mode_switch(now[0])
     assert calls == ["ALT_HOLD"]
+
+
+def test_the_pilot_selecting_the_mode_again_after_a_mode_change_takes_control_again(flying: Flying) -> None:
+    daemon, _, calls, _ = flying
+    daemon._on_heartbeat(_heartbeat(ALT_HOLD))
+    assert daemon.phase is Phase.HANDED_BACK and calls == [], "the pilot's mode is not fought"
+    daemon._on_heartbeat(_heartbeat(ALT_HOLD))
+    assert daemon.phase is Phase.HANDED_BACK
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
+    assert daemon.phase is Phase.ACTIVE
+    assert [e.text for e in daemon.summary.events].count("a2cpid: taking control") == 2
+
+
+def test_a_disarm_in_the_mode_stays_latched_until_the_mode_is_left_and_selected_again(flying: Flying) -> None:
+    daemon, _, _, _ = flying
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS, armed=False))
+    assert daemon.phase is Phase.HANDED_BACK
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))  # re-armed in the mode: not enough
+    assert daemon.phase is Phase.HANDED_BACK
+    daemon._on_heartbeat(_heartbeat(ALT_HOLD))
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
+    assert daemon.phase is Phase.ACTIVE
+
+
+def test_after_the_daemons_own_hand_back_the_mode_must_be_left_and_selected_again(flying: Flying) -> None:
+    daemon, _, calls, answers = flying
+    answers.append(True)
+    daemon._hand_back("attitude error 40 deg over the limit", switch_mode=True)
+    assert calls == ["ALT_HOLD"]
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))  # the heartbeat sent before the switch took effect
+    assert daemon.phase is Phase.HANDED_BACK
+    daemon._on_heartbeat(_heartbeat(ALT_HOLD))
+    assert daemon.phase is Phase.HANDED_BACK
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
+    assert daemon.phase is Phase.ACTIVE
