@@ -47,28 +47,25 @@ class PositionLoop:
     ) -> tuple[float, float]:
         """(phi_d, theta_d) [rad] for the vehicle at ``xy_m``, moving at ``v_xy_m_s``, heading ``yaw_rad``."""
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-        limit = self.tilt_limit_rad
-        commands = []
-        for axis in (0, 1):
-            # Component ``axis`` of each vector turned into the heading frame.
-            if axis == 0:
-                reference = c * target_xy_m[0] + s * target_xy_m[1]
-                measured = c * xy_m[0] + s * xy_m[1]
-                reference_rate = c * target_v_xy_m_s[0] + s * target_v_xy_m_s[1]
-                measured_rate = c * v_xy_m_s[0] + s * v_xy_m_s[1]
-            else:
-                reference = -s * target_xy_m[0] + c * target_xy_m[1]
-                measured = -s * xy_m[0] + c * xy_m[1]
-                reference_rate = -s * target_v_xy_m_s[0] + c * target_v_xy_m_s[1]
-                measured_rate = -s * v_xy_m_s[0] + c * v_xy_m_s[1]
-            error = reference - measured
-            before = self._integral[axis]
-            integral = min(max(before + error * dt_s, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
-            kp, ki, kd = self.gains[axis]
-            raw = kp * error + ki * integral + kd * (reference_rate - measured_rate)
-            command = min(max(raw, -limit), limit)
-            if raw != command and _sign(error) == _sign(raw):
-                integral = before  # anti-windup: undo this period's integration
-            self._integral[axis] = integral
-            commands.append(command)
-        return (-commands[1], commands[0])
+        target, position = _heading_frame(target_xy_m, c, s), _heading_frame(xy_m, c, s)
+        target_v, velocity = _heading_frame(target_v_xy_m_s, c, s), _heading_frame(v_xy_m_s, c, s)
+        theta_d = self._command(0, target[0] - position[0], target_v[0] - velocity[0], dt_s)
+        phi_d = -self._command(1, target[1] - position[1], target_v[1] - velocity[1], dt_s)
+        return (phi_d, theta_d)
+
+    def _command(self, axis: int, error: float, error_rate: float, dt_s: float) -> float:
+        """One axis' PID output, clamped to the tilt limit, with IncrementalPID's anti-windup."""
+        before = self._integral[axis]
+        integral = min(max(before + error * dt_s, -INTEGRAL_LIMIT), INTEGRAL_LIMIT)
+        kp, ki, kd = self.gains[axis]
+        raw = kp * error + ki * integral + kd * error_rate
+        command = min(max(raw, -self.tilt_limit_rad), self.tilt_limit_rad)
+        if raw != command and _sign(error) == _sign(raw):
+            integral = before  # saturated and pushing further: undo this period's integration
+        self._integral[axis] = integral
+        return command
+
+
+def _heading_frame(v: tuple[float, float], c: float, s: float) -> tuple[float, float]:
+    """``v`` turned into the heading frame (cos and sin of the heading given)."""
+    return (c * v[0] + s * v[1], -s * v[0] + c * v[1])
