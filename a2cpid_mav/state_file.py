@@ -39,12 +39,15 @@ __all__ = [
 ]
 
 MAGIC = b"A2CPID-STATE\n"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+# Version 2 added adam_v_max (AMSGrad); a version 1 file is read with adam_v_max = adam_v.
+_READABLE_VERSIONS = (1, FORMAT_VERSION)
 _MAX_HEADER_BYTES = 1 << 20
 _ARRAY_NAMES = (
     "params",
     "adam_m",
     "adam_v",
+    "adam_v_max",
     "adam_steps",
     "skipped_updates",
     "zeroed_gains",
@@ -95,6 +98,7 @@ def capture(controller: A2CPIDController) -> LearnerState:
         "params": learner.params.copy(),
         "adam_m": learner.adam_m.copy(),
         "adam_v": learner.adam_v.copy(),
+        "adam_v_max": learner.adam_v_max.copy(),
         "adam_steps": learner.adam_steps.copy(),
         "skipped_updates": learner.skipped_updates.copy(),
         "zeroed_gains": learner.zeroed_gains.copy(),
@@ -123,7 +127,7 @@ def restore(controller: A2CPIDController, state: LearnerState, *, source: str = 
     learner = controller.learner
     a = state.arrays
     try:
-        learner.load_arrays(a["params"], a["adam_m"], a["adam_v"], a["adam_steps"])
+        learner.load_arrays(a["params"], a["adam_m"], a["adam_v"], a["adam_steps"], a["adam_v_max"])
     except ValueError as err:
         raise StateFileError(f"{source}: {err}") from err
     learner.skipped_updates[...] = a["skipped_updates"]
@@ -187,13 +191,17 @@ def load_state(path: Path) -> LearnerState:
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise StateFileError(f"{path}: corrupt state file header: {err}") from err
     version = header.get("format_version") if isinstance(header, dict) else None
-    if version != FORMAT_VERSION:
-        raise StateFileError(f"{path}: state format version {version!r}, this build reads {FORMAT_VERSION}")
+    if version not in _READABLE_VERSIONS:
+        readable = " and ".join(str(v) for v in _READABLE_VERSIONS)
+        raise StateFileError(f"{path}: state format version {version!r}, this build reads {readable}")
     payload = blob[start + header_len :]
     if hashlib.sha256(payload).hexdigest() != header.get("payload_sha256"):
         raise StateFileError(f"{path}: corrupt or truncated state file (payload checksum mismatch)")
     try:
-        arrays = {name: _array(payload, header["arrays"][name]) for name in _ARRAY_NAMES}
+        names = [n for n in _ARRAY_NAMES if version > 1 or n != "adam_v_max"]
+        arrays = {name: _array(payload, header["arrays"][name]) for name in names}
+        if version == 1:
+            arrays["adam_v_max"] = arrays["adam_v"].copy()
         return LearnerState(
             fingerprint=str(header["fingerprint"]),
             steps=int(header["steps"]),

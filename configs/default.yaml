@@ -16,6 +16,7 @@ learner:  # A2CPID networks and optimiser
   adam_beta1: 0.9  # [1] [0.0, 0.999999] Adam first-moment decay
   adam_beta2: 0.999  # [1] [0.0, 0.999999] Adam second-moment decay
   adam_epsilon: 1.0e-08  # [1] (0.0, inf] Adam denominator guard
+  adam_amsgrad: false  # [1] AMSGrad (Reddi et al. 2018): the denominator keeps the largest second moment seen, so steps shrink with the gradients instead of growing back to the full learning rate; false is the paper's Adam
 axes:  # per-axis PID and learner settings (torque mode; z in both modes)
   roll:  # roll phi (axis unit rad, command unit N)
     static:  # static gains K_s, fixed for the whole flight

@@ -259,6 +259,13 @@ class LearnerConfig:
     adam_beta1: float = setting(0.9, unit="1", doc="Adam first-moment decay", min=0.0, max=0.999999)
     adam_beta2: float = setting(0.999, unit="1", doc="Adam second-moment decay", min=0.0, max=0.999999)
     adam_epsilon: float = setting(1e-8, unit="1", doc="Adam denominator guard", min=0.0, min_exclusive=True)
+    adam_amsgrad: bool = setting(
+        False,
+        unit="1",
+        doc="AMSGrad (Reddi et al. 2018): the denominator keeps the largest second moment seen, so steps "
+        "shrink with the gradients instead of growing back to the full learning rate; false is the "
+        "paper's Adam",
+    )
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,8 @@ collected from s_m, sigma and v, the errors being constants (zero where the comm
 Effective gains K_s + K_d are cut at zero, with the slope passed straight through the cut (see
 :class:`~a2cpid_mav.control.pid.PidOutput`). The r_track term is the authors' code's tracking term
 (their roll reward); with r_track = 0 the reward is the paper's text. ds_m - ds is the
-change of (s_m - s) over one control period. One standard Adam (with bias correction) per axis.
+change of (s_m - s) over one control period. One standard Adam (with bias correction) per axis, or
+AMSGrad with ``learner.adam_amsgrad``.
 
 The actor and the critic are two separate networks of the same shape; they are stored side by side
 in one block-diagonal "identifier" network (columns mu, sigma, v) so that both run in one pass.
@@ -79,6 +80,7 @@ class LearnerSettings:
     adam_beta1: float
     adam_beta2: float
     adam_epsilon: float
+    adam_amsgrad: bool
 
     @classmethod
     def from_config(cls, config: Config) -> LearnerSettings:
@@ -109,6 +111,7 @@ class LearnerSettings:
             adam_beta1=lc.adam_beta1,
             adam_beta2=lc.adam_beta2,
             adam_epsilon=lc.adam_epsilon,
+            adam_amsgrad=lc.adam_amsgrad,
         )
 
     @property
@@ -175,12 +178,13 @@ class A2CPIDLearner:
         self.params: FloatArray = rng.uniform(-r, r, size=(n, layout.size)) * self._param_mask
         self.adam_m: FloatArray = np.zeros((n, layout.size))
         self.adam_v: FloatArray = np.zeros((n, layout.size))
+        self.adam_v_max: FloatArray = np.zeros((n, layout.size))  # AMSGrad's running maximum of adam_v
         self.adam_steps = np.zeros(n, dtype=np.int64)
         self.skipped_updates = np.zeros(n, dtype=np.int64)
         self.zeroed_gains = np.zeros(n, dtype=np.int64)
         self._grads = np.zeros_like(self.params)
-        # Adam's next m, v, the new weights and a temporary, written in place every step.
-        self._adam_scratch = tuple(np.zeros_like(self.params) for _ in range(4))
+        # Adam's next m, v, v_max, the new weights and a temporary, written in place every step.
+        self._adam_scratch = tuple(np.zeros_like(self.params) for _ in range(5))
         self._tuner = self.tuner_spec.bind(self.params, self._grads)
         self._identifier = self.identifier_spec.bind(self.params, self._grads)
         self._sigma_domain_scaled = settings.sigma_domain / settings.state_scale
@@ -201,13 +205,19 @@ class A2CPIDLearner:
         self._identifier_output_grad = np.empty((n, 1, 3))
 
     def load_arrays(
-        self, params: FloatArray, adam_m: FloatArray, adam_v: FloatArray, adam_steps: NDArray[np.int64]
+        self,
+        params: FloatArray,
+        adam_m: FloatArray,
+        adam_v: FloatArray,
+        adam_steps: NDArray[np.int64],
+        adam_v_max: FloatArray,
     ) -> None:
         """Replace weights and optimiser state in place (the bound network views stay valid)."""
         for name, current, new in (
             ("params", self.params, params),
             ("adam_m", self.adam_m, adam_m),
             ("adam_v", self.adam_v, adam_v),
+            ("adam_v_max", self.adam_v_max, adam_v_max),
         ):
             if new.shape != current.shape:
                 raise ValueError(f"{name} has shape {new.shape}, expected {current.shape}")
@@ -334,7 +344,7 @@ class A2CPIDLearner:
     def _adam(self, grads: FloatArray, ok: BoolArray) -> BoolArray:
         st = self.settings
         b1, b2 = st.adam_beta1, st.adam_beta2
-        m, v, new_params, scratch = self._adam_scratch
+        m, v, v_max, new_params, scratch = self._adam_scratch
         # m = b1 m + (1 - b1) g and v = b2 v + (1 - b2) g^2, into scratch buffers (no allocation).
         np.multiply(self.adam_m, b1, out=m)
         np.multiply(grads, 1.0 - b1, out=scratch)
@@ -346,8 +356,13 @@ class A2CPIDLearner:
         t = (self.adam_steps + 1).astype(np.float64)
         root_c2 = np.sqrt(1.0 - b2**t)
         step_size = st.learning_rate * root_c2 / (1.0 - b1**t)
-        # Standard Adam, lr * m_hat / (sqrt(v_hat) + eps), with both bias corrections folded in.
-        np.sqrt(v, out=scratch)
+        # Standard Adam, lr * m_hat / (sqrt(v_hat) + eps), with both bias corrections folded in;
+        # AMSGrad puts the largest v so far in the denominator (as torch's amsgrad=True does).
+        if st.adam_amsgrad:
+            np.maximum(self.adam_v_max, v, out=v_max)
+            np.sqrt(v_max, out=scratch)
+        else:
+            np.sqrt(v, out=scratch)
         scratch += (st.adam_epsilon * root_c2)[:, None]
         np.multiply(m, step_size[:, None], out=new_params)
         new_params /= scratch
@@ -356,7 +371,9 @@ class A2CPIDLearner:
         if ok.all():
             self.params[...] = new_params
             # The moments' buffers trade places with the scratch ones (nothing else holds them).
-            self._adam_scratch = (self.adam_m, self.adam_v, new_params, scratch)
+            if st.adam_amsgrad:
+                v_max, self.adam_v_max = self.adam_v_max, v_max
+            self._adam_scratch = (self.adam_m, self.adam_v, v_max, new_params, scratch)
             self.adam_m, self.adam_v = m, v
             self.adam_steps += 1
         else:
@@ -365,6 +382,8 @@ class A2CPIDLearner:
             np.copyto(self.params, new_params, where=rows)
             np.copyto(self.adam_m, m, where=rows)
             np.copyto(self.adam_v, v, where=rows)
+            if st.adam_amsgrad:
+                np.copyto(self.adam_v_max, v_max, where=rows)
             self.adam_steps[ok] += 1
         return ok
 

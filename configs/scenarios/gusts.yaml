@@ -17,6 +17,7 @@ reference:
   kind: hover
   altitude_m: 1.0           # [m]
 controller:
+  learner: {adam_amsgrad: true}  # AMSGrad, not the paper's plain Adam: docs/experiments.md, "Optimiser"
   control:
     mode: torque            # SET_ACTUATOR_CONTROL_TARGET: the paper's PID-to-torque structure
   axes:                     # learning rates tuned for this scenario (docs/experiments.md); the rest default

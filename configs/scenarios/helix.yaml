@@ -15,6 +15,7 @@ reference:
   climb_rate_m_s: 0.015     # [m/s]
   start_delay_s: 3.0        # [s]
 controller:
+  learner: {adam_amsgrad: true}  # AMSGrad, not the paper's plain Adam: docs/experiments.md, "Optimiser"
   control: {mode: torque}
   axes:
     roll: {learning_rate: 1.0e-3}

@@ -14,6 +14,7 @@ reference:
   kind: hover
   altitude_m: 1.0           # [m]
 controller:
+  learner: {adam_amsgrad: true}  # AMSGrad, not the paper's plain Adam: docs/experiments.md, "Optimiser"
   control: {mode: torque}
   axes:
     z:

@@ -18,6 +18,7 @@ reference:
   yaw_amplitude_rad: 0.1745 # [rad] 10 deg
   start_delay_s: 3.0        # [s] take off and hover first
 controller:
+  learner: {adam_amsgrad: true}  # AMSGrad, not the paper's plain Adam: docs/experiments.md, "Optimiser"
   control: {mode: torque}
   axes:
     roll: {learning_rate: 1.0e-3}

@@ -93,9 +93,11 @@ def test_non_finite_update_is_skipped_and_gains_fall_back_to_static() -> None:
     assert not np.array_equal(controller.learner.params[0], before[0])
 
 
-def test_adam_matches_torch_adam() -> None:
+@pytest.mark.parametrize("amsgrad", [False, True])
+def test_adam_matches_torch_adam(amsgrad: bool) -> None:
     torch = pytest.importorskip("torch")
-    config = dataclasses.replace(Config())
+    config = Config()
+    config = dataclasses.replace(config, learner=dataclasses.replace(config.learner, adam_amsgrad=amsgrad))
     controller = A2CPIDController(config)
     learner = controller.learner
     rng = np.random.default_rng(0)
@@ -103,11 +105,12 @@ def test_adam_matches_torch_adam() -> None:
     reference = torch.tensor(start, dtype=torch.float64, requires_grad=True)
     lrs = [a.learning_rate for a in config.axes.in_order()]
     optimisers = [
-        torch.optim.Adam([torch.nn.Parameter(reference[i].detach().clone())], lr=lr)
+        torch.optim.Adam([torch.nn.Parameter(reference[i].detach().clone())], lr=lr, amsgrad=amsgrad)
         for i, lr in enumerate(lrs)
     ]
-    for _ in range(5):
-        grads = rng.normal(0.0, 1.0, start.shape)
+    for k in range(8):
+        # Gradients that shrink after the third step: where AMSGrad and Adam part ways.
+        grads = rng.normal(0.0, 1.0 if k < 3 else 0.01, start.shape)
         learner._adam(grads, np.ones(4, dtype=bool))
         for i, opt in enumerate(optimisers):
             (p,) = opt.param_groups[0]["params"]

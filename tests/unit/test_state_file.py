@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from a2cpid_mav import state_file
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.errors import StateFileError
@@ -30,15 +31,23 @@ def _run(controller: A2CPIDController, steps: int) -> list[np.ndarray]:
     return trace
 
 
-def test_round_trip_resumes_bit_identically(tmp_path: Path) -> None:
+def _amsgrad() -> Config:
+    config = Config()
+    return dataclasses.replace(config, learner=dataclasses.replace(config.learner, adam_amsgrad=True))
+
+
+@pytest.mark.parametrize("amsgrad", [False, True])
+def test_round_trip_resumes_bit_identically(tmp_path: Path, amsgrad: bool) -> None:
     path = tmp_path / "learner.a2s"
-    first = A2CPIDController(Config())
+    config = _amsgrad() if amsgrad else Config()
+    first = A2CPIDController(config)
     _run(first, 30)
     save_state(path, capture(first))
-    resumed = A2CPIDController(Config())
+    resumed = A2CPIDController(config)
     restore(resumed, load_state(path))
     assert resumed.steps == 30
-    for name in ("params", "adam_m", "adam_v", "adam_steps"):
+    assert np.any(first.learner.adam_v_max) == amsgrad
+    for name in ("params", "adam_m", "adam_v", "adam_v_max", "adam_steps"):
         np.testing.assert_array_equal(getattr(resumed.learner, name), getattr(first.learner, name))
     # The loop history (integrals, previous commands) is not learned state: a resumed flight starts a
     # fresh loop. From a fresh loop on both, the learned gain traces are bit-identical.
@@ -138,3 +147,23 @@ def test_the_next_save_removes_a_killed_writers_temporary_file(tmp_path: Path) -
     save_state(path, capture(A2CPIDController(Config())))
     assert not stray.exists() and other.exists()
     load_state(path)
+
+
+def test_a_version_1_file_is_read_with_the_second_moment_as_its_maximum(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Files written before AMSGrad (format 1, no adam_v_max) still load; AMSGrad then starts its
+    running maximum from the saved second moment."""
+    controller = A2CPIDController(Config())
+    _run(controller, 10)
+    path = tmp_path / "old.a2s"
+    names = tuple(n for n in state_file._ARRAY_NAMES if n != "adam_v_max")
+    with monkeypatch.context() as m:
+        m.setattr(state_file, "FORMAT_VERSION", 1)
+        m.setattr(state_file, "_ARRAY_NAMES", names)
+        save_state(path, capture(controller))
+    loaded = load_state(path)
+    np.testing.assert_array_equal(loaded.arrays["adam_v_max"], controller.learner.adam_v)
+    resumed = A2CPIDController(_amsgrad())
+    restore(resumed, loaded)
+    np.testing.assert_array_equal(resumed.learner.adam_v_max, controller.learner.adam_v)
