@@ -20,7 +20,6 @@ import time
 from collections.abc import Callable
 from typing import TextIO
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
@@ -29,7 +28,7 @@ from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import YawUnwrapper, vehicle_state
-from a2cpid_mav.daemon.guidance import Guidance
+from a2cpid_mav.daemon.period import ControlPeriod
 from a2cpid_mav.daemon.persistence import StateSaver
 from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions, RunSummary
 from a2cpid_mav.daemon.status import StatusFigures, status_line
@@ -47,7 +46,6 @@ from a2cpid_mav.state_file import load_state, restore
 __all__ = ["Daemon"]
 
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
-_MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
 _MODE_RETRY_S = 1.0  # a failed hand-back mode switch is tried again this often while it still matters
 
@@ -74,8 +72,8 @@ class Daemon:
         if options.state_path is not None and options.state_path.exists():
             restore(self.controller, load_state(options.state_path), source=str(options.state_path))
         cfg = self.config
-        self.guidance = Guidance(cfg.reference, cfg.outer_loop)
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
+        self.period = ControlPeriod(cfg, self.controller, self.actuation)
         self.monitor = LinkMonitor(cfg.link.heartbeat_timeout_s, cfg.link.telemetry_timeout_s)
         self.quality = LinkQuality(cfg.safety.max_packet_loss)
         self.intake = TelemetryIntake(self.monitor, self.quality)
@@ -92,11 +90,9 @@ class Daemon:
         self._armed = False
         self._left_mode_since_handback = False
         self._mode_retry_at_s: float | None = None  # a hand-back mode switch still to be made
-        self._reference_t0_ms: int | None = None
         self._first_telemetry_ms: int | None = None
         self._stop: DaemonExit | None = None
         self._saver = StateSaver(options.state_path)
-        self._step_log: StepLog | None = None
         self._interval_latency_us: list[float] = []
         self._interval_steps = 0
 
@@ -173,7 +169,7 @@ class Daemon:
             return
         log_dir.mkdir(parents=True, exist_ok=True)
         path = new_log_path(log_dir, "steps", ".csv")
-        self._step_log = StepLog(path, self.controller.static_gains)
+        self.period.step_log = StepLog(path, self.controller.static_gains)
         self.summary.step_log_path = path
 
     def _set_up_vehicle(self) -> None:
@@ -203,8 +199,8 @@ class Daemon:
             self._hand_back("daemon stopping", switch_mode=True)
         self._save_state()
         self._saver.close()
-        if self._step_log is not None:
-            self._step_log.close()
+        if self.period.step_log is not None:
+            self.period.step_log.close()
         self.summary.total_steps = self.controller.steps
         self._event(f"a2cpid: stopped after {self.summary.steps} steps")
 
@@ -337,10 +333,8 @@ class Daemon:
         self._attitude_age.reset()
         self._last_command = None
         self._left_mode_since_handback = False
-        self.controller.reset_loop()
-        self.guidance.reset()
+        self.period.restart()
         self._stepped_ms = None
-        self._reference_t0_ms = None
         self._event("a2cpid: taking control")
 
     def _hand_back(self, reason: str, *, switch_mode: bool) -> None:
@@ -371,62 +365,27 @@ class Daemon:
 
     def _control_step(self) -> None:
         att, pos = self._attitude, self._position
-        assert att is not None
+        assert att is not None and self.gate is not None
         self._stepped_ms = att.time_boot_ms
         max_age_ms = self.config.safety.max_telemetry_age_s * 1000.0
         if pos is None or abs(att.time_boot_ms - pos.time_boot_ms) > max_age_ms:
             self.summary.stale_position += 1
             return
         state = vehicle_state(att, pos, self._unwrap)
-        period_s = 1.0 / self.config.control.rate_hz
-        if self._reference_t0_ms is None:
-            self._reference_t0_ms = att.time_boot_ms
-            self._last_step_ms = att.time_boot_ms - period_s * 1000.0
-        dt_s = (att.time_boot_ms - self._last_step_ms) / 1000.0
-        self._last_step_ms = att.time_boot_ms
-        if dt_s > _MAX_GAP_PERIODS * period_s:
-            self.controller.reset_loop()
-            self.guidance.reset()
-            dt_s = period_s
-        t_s = (att.time_boot_ms - self._reference_t0_ms) / 1000.0
-        reference, reference_rate, setpoint_xy = self.guidance.attitude_reference(state, t_s, dt_s)
-        error = max(abs(reference[0] - state.phi_rad), abs(reference[1] - state.theta_rad))
-        if error > self.config.safety.max_attitude_error_rad:
-            self._hand_back(f"attitude error {math.degrees(error):.0f} deg over the limit", switch_mode=True)
+        msg = self.period.command(state, self.gate.target_system, self.gate.target_component)
+        if msg is None:
+            error_deg = math.degrees(self.period.attitude_error_rad)
+            self._hand_back(f"attitude error {error_deg:.0f} deg over the limit", switch_mode=True)
             return
-        measured = np.array([state.phi_rad, state.theta_rad, state.psi_rad, state.z_m])
-        rates = np.array([state.phi_rate_rad_s, state.theta_rate_rad_s, state.psi_rate_rad_s, state.vz_m_s])
-        step = self.controller.step(reference, measured, dt_s, rates, reference_rate)
-        assert self.gate is not None
-        msg = self.actuation.message(
-            step.command,
-            state.phi_rad,
-            state.theta_rad,
-            self.gate.target_system,
-            self.gate.target_component,
-            att.time_boot_ms,
-        )
         self.conn.send(msg)
         self._last_command = msg
         latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
-        learned = self.controller.learn_pending()  # off the latency path: the command is on its way
+        self.period.finish()  # learning and the step log, off the latency path: the command is on its way
         self.summary.latency_us.append(latency_us)
         if self.config.logging.status_interval_s > 0:  # cleared by each status line
             self._interval_latency_us.append(latency_us)
         self.summary.steps += 1
         self._interval_steps += 1
-        if self._step_log is not None:
-            thrust = self.actuation.thrust(float(step.command[3]), state.phi_rad, state.theta_rad)
-            self._step_log.write(
-                att.time_boot_ms / 1000.0,
-                (state.x_m, state.y_m),
-                setpoint_xy,
-                thrust,
-                reference,
-                measured,
-                step,
-                learned,
-            )
         if self.summary.steps % _GC_EVERY_STEPS == 0:
             gc.collect()
 
