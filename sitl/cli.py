@@ -168,6 +168,11 @@ class _StopSignal(BaseException):
     BaseException, like KeyboardInterrupt, so no ``except Exception`` on the way swallows it)."""
 
 
+def _ignore_stop_signals() -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["bench"]:
@@ -181,23 +186,23 @@ def main(argv: list[str] | None = None) -> int:
 
     def _stop(signum: int, frame: FrameType | None) -> None:
         # Raised, not flagged: a flag would wait out the select the loop is in (up to 100 ms idle).
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _ignore_stop_signals()
         raise _StopSignal
 
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
     outs = ", ".join(f"{s} (local {sitl.t.local_address(i)[1]})" for i, s in enumerate(sitl.t.specs))
     mode = "lockstep" if args.lockstep else f"speedup {args.speedup:g}"
     if sitl.ep.signer is not None:
         mode += ", MAVLink 2 signing"
-    if not args.quiet:
-        print(f"a2cpid-sitl: airframe {sitl.v.af.name}, {mode}, outputs {outs}", file=sys.stderr)
     try:
-        sitl.serve(lambda: False)
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
+        if not args.quiet:
+            print(f"a2cpid-sitl: airframe {sitl.v.af.name}, {mode}, outputs {outs}", file=sys.stderr)
+        sitl.serve(lambda: False)  # until a signal unwinds it
     except _StopSignal:
         pass
     finally:
+        _ignore_stop_signals()  # the parameters are saved whole, whatever arrives now
         sitl.t.close()
         try:
             sitl.v.params.save()
