@@ -25,6 +25,8 @@ from a2cpid_mav.sitl_process import running_sitl
 
 __all__ = ["bench_soak"]
 
+_POLL_S = 0.02  # how often the window edges are checked [s of wall time]
+
 
 def bench_soak(
     config: Config,
@@ -67,7 +69,9 @@ def bench_soak(
         window_s = window_minutes * 60.0
         steps_at, wall_at, vehicle_at, next_edge = 0, wall_start, 0.0, window_s
         while thread.is_alive():
-            thread.join(0.5)
+            # Polled often: in lock-step a window of simulated time can pass in a fraction of a second
+            # of wall time, and a coarse poll would merge windows.
+            thread.join(_POLL_S)
             attitude, first = daemon._attitude, daemon._first_telemetry_ms
             vehicle_s = 0.0 if attitude is None or first is None else (attitude.time_boot_ms - first) / 1000.0
             if vehicle_s < next_edge and thread.is_alive():
