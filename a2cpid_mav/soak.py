@@ -74,9 +74,12 @@ def bench_soak(
             thread.join(_POLL_S)
             attitude, first = daemon._attitude, daemon._first_telemetry_ms
             vehicle_s = 0.0 if attitude is None or first is None else (attitude.time_boot_ms - first) / 1000.0
-            if vehicle_s < next_edge and thread.is_alive():
+            finished = not thread.is_alive()
+            if vehicle_s < next_edge and not finished:
                 continue
             steps = daemon.summary.steps
+            if finished and windows and steps == steps_at:
+                break  # the flight ended right after the last window closed: nothing left to report
             recent = (
                 daemon.summary.latency_us.latest(steps - steps_at).tolist() if steps > steps_at else [0.0]
             )
