@@ -23,9 +23,34 @@ from a2cpid_mav.daemon import Daemon, RunOptions
 from a2cpid_mav.daemon.connect import open_connection
 from a2cpid_mav.sitl_process import running_sitl
 
-__all__ = ["bench_soak"]
+__all__ = ["WindowEdges", "bench_soak"]
 
 _POLL_S = 0.02  # how often the window edges are checked [s of wall time]
+
+
+class WindowEdges:
+    """When a window's record is due: at each edge of ``window_s`` of vehicle time, and once more when
+    the flight has ended if anything was flown since the last record. Pure: the caller reads the
+    vehicle time and the step count and says when it has written a record (:meth:`close`)."""
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = window_s
+        self.next_edge_s = window_s
+        self.steps_at = 0  # the step count at the last record
+        self.records = 0
+
+    def due(self, vehicle_s: float, steps: int, *, finished: bool) -> bool:
+        if finished:
+            return self.records == 0 or steps > self.steps_at
+        return vehicle_s >= self.next_edge_s
+
+    def close(self, vehicle_s: float, steps: int) -> None:
+        """A record was written at ``vehicle_s`` with ``steps`` flown so far; edges already passed
+        (several between two polls) count as closed by it."""
+        self.steps_at = steps
+        self.records += 1
+        while self.next_edge_s <= vehicle_s:
+            self.next_edge_s += self.window_s
 
 
 def bench_soak(
@@ -66,37 +91,32 @@ def bench_soak(
         thread = threading.Thread(target=fly, name="a2cpid-soak", daemon=True)
         wall_start = time.perf_counter()
         thread.start()
-        window_s = window_minutes * 60.0
-        steps_at, wall_at, vehicle_at, next_edge = 0, wall_start, 0.0, window_s
+        edges = WindowEdges(window_minutes * 60.0)
+        wall_at, vehicle_at = wall_start, 0.0
         while thread.is_alive():
             # Polled often: in lock-step a window of simulated time can pass in a fraction of a second
             # of wall time, and a coarse poll would merge windows.
             thread.join(_POLL_S)
             attitude, first = daemon._attitude, daemon._first_telemetry_ms
             vehicle_s = 0.0 if attitude is None or first is None else (attitude.time_boot_ms - first) / 1000.0
-            finished = not thread.is_alive()
-            if vehicle_s < next_edge and not finished:
-                continue
             steps = daemon.summary.steps
-            if finished and windows and steps == steps_at:
-                break  # the flight ended right after the last window closed: nothing left to report
-            recent = (
-                daemon.summary.latency_us.latest(steps - steps_at).tolist() if steps > steps_at else [0.0]
-            )
+            if not edges.due(vehicle_s, steps, finished=not thread.is_alive()):
+                continue
+            new_steps = steps - edges.steps_at
+            recent = daemon.summary.latency_us.latest(new_steps).tolist() if new_steps > 0 else [0.0]
             now = time.perf_counter()
             record = {
                 "sim_min": round(vehicle_s / 60.0, 2),
                 "rss_mb": round(rss_mb(), 1),
-                "steps": steps - steps_at,
+                "steps": new_steps,
                 "latency_us": summarise_us([int(us * 1000) for us in recent]),
                 "realtime_factor": round((vehicle_s - vehicle_at) / max(now - wall_at, 1e-9), 1),
             }
             windows.append(record)
             if progress is not None:
                 progress(record)
-            steps_at, wall_at, vehicle_at = steps, now, vehicle_s
-            while next_edge <= vehicle_s:
-                next_edge += window_s
+            edges.close(vehicle_s, steps)
+            wall_at, vehicle_at = now, vehicle_s
         connection.close()
     if errors:
         raise errors[0]
