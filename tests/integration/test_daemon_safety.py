@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from a2cpid_mav.daemon import Phase, RunOptions
+from a2cpid_mav.daemon import Daemon, Phase, RunOptions
 from a2cpid_mav.state_file import load_state
 
-from .daemon_harness import GroundStation, flight_config, sitl_flight
+from .daemon_harness import Flight, GroundStation, flight_config, sitl_flight
 
 pytestmark = pytest.mark.slow
 
@@ -26,6 +26,15 @@ def _wait(predicate, timeout_s: float, what: str) -> float:  # type: ignore[no-u
             raise AssertionError(f"timed out waiting for {what}")
         time.sleep(0.005)
     return time.monotonic() - start
+
+
+def _flying(flight: Flight, tmp_path: Path, *, min_steps: int) -> Daemon:
+    """Start the daemon (rates mode) against ``flight``'s SITL; return it once it has flown ``min_steps``."""
+    flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
+    daemon = flight.daemon
+    assert daemon is not None
+    _wait(lambda: daemon.summary.steps > min_steps, 15.0, "the daemon to fly")
+    return daemon
 
 
 def _run_cli(url: str, state: Path, log_dir: Path, *extra: str) -> subprocess.Popen[bytes]:
@@ -56,10 +65,7 @@ def test_sigterm_writes_state_and_the_next_run_resumes(tmp_path: Path) -> None:
 
 def test_link_cut_is_detected_commands_stop_and_control_resumes(tmp_path: Path) -> None:
     with sitl_flight(tmp_path) as flight:
-        flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
-        daemon = flight.daemon
-        assert daemon is not None
-        _wait(lambda: daemon.summary.steps > 150, 15.0, "the daemon to fly")
+        daemon = _flying(flight, tmp_path, min_steps=150)
 
         os.kill(flight.sitl.process.pid, signal.SIGKILL)
         flight.sitl.process.wait()
@@ -86,10 +92,7 @@ def test_link_cut_is_detected_commands_stop_and_control_resumes(tmp_path: Path) 
 
 def test_mode_change_from_ground_station_hands_back_at_once(tmp_path: Path) -> None:
     with sitl_flight(tmp_path) as flight:
-        flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
-        daemon = flight.daemon
-        assert daemon is not None
-        _wait(lambda: daemon.summary.steps > 200, 15.0, "the daemon to fly")
+        daemon = _flying(flight, tmp_path, min_steps=200)
         gcs = GroundStation(flight.gcs_port)
         try:
             gcs.hello()
@@ -112,10 +115,7 @@ def test_mode_change_from_ground_station_hands_back_at_once(tmp_path: Path) -> N
 
 def test_the_pilot_selecting_the_mode_again_gives_control_back(tmp_path: Path) -> None:
     with sitl_flight(tmp_path) as flight:
-        flight.start(flight_config("rates"), RunOptions(log_dir=tmp_path / "logs"))
-        daemon = flight.daemon
-        assert daemon is not None
-        _wait(lambda: daemon.summary.steps > 100, 15.0, "the daemon to fly")
+        daemon = _flying(flight, tmp_path, min_steps=100)
         gcs = GroundStation(flight.gcs_port)
         try:
             gcs.hello()
