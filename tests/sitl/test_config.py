@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -50,10 +51,17 @@ def test_airframes_load_with_units() -> None:
     assert paper.drag_coeff_n_m_s2 == 7.5e-7 and paper.mass_kg == 0.65
     luk = load_airframe("luukkonen")
     assert luk.thrust_coeff_n_s2 == 2.980e-6 and luk.jz_kg_m2 == 8.801e-3
-    for name in ("paper", "luukkonen"):
-        for line in (ROOT / "configs" / "airframes" / f"{name}.yaml").read_text().splitlines():
+    for path in sorted((ROOT / "configs" / "airframes").glob("*.yaml")):
+        for line in path.read_text().splitlines():
             if ":" in line and not line.startswith("#") and not line.startswith("name"):
-                assert "#" in line and "[" in line, f"{name}: no unit comment on {line!r}"
+                assert "#" in line and "[" in line, f"{path.name}: no unit comment on {line!r}"
+
+
+def test_paper_code_airframe_is_the_paper_one_with_the_drag_of_the_authors_code() -> None:
+    paper, code = load_airframe("paper"), load_airframe("paper_code")
+    assert code.drag_coeff_n_m_s2 == 7.5e-5
+    assert dataclasses.replace(code, name=paper.name, drag_coeff_n_m_s2=paper.drag_coeff_n_m_s2) == paper
+    assert code.full_yaw_n_m == pytest.approx(100.0 * paper.full_yaw_n_m)
 
 
 def test_airframe_errors_name_file_and_key(tmp_path: Path) -> None:
