@@ -111,7 +111,10 @@ def _parser() -> argparse.ArgumentParser:
     exp_run.add_argument(
         "--controller",
         default="a2cpid,pid",
-        help="comma-separated: a2cpid, pid, tuned-pid (default a2cpid,pid)",
+        help=(
+            "comma-separated: a2cpid, pid (its static gains, nothing learned), tuned-pid (the fixed gains of "
+            "configs/tuned_pid.yaml), tuned-a2cpid (A2CPID on those static gains) (default a2cpid,pid)"
+        ),
     )
     exp_run.add_argument(
         "--seeds", type=_positive_int, default=1, help="seeds per scenario (scenario seed + 0..N-1)"

@@ -1,21 +1,21 @@
 # tuned-pid: fixed gains optimised offline by `a2cpid-mav experiment tune` (scipy Nelder-Mead on
 # log gains), scenario 'square' for 40 s, seed 0, no disturbance, nominal
 # airframe, 40 evaluations. Cost = mean attitude RMSE [deg] + 10 x z RMSE [m]:
-# 2.3291 with the static defaults, 1.9183 tuned. Laid over each scenario's
+# 2.2037 with the static defaults, 1.6241 tuned. Laid over each scenario's
 # config by `--controller tuned-pid` (axes only).
 axes:
   pitch:
     static:
-      kd: 0.12675172907671625
-      ki: 0.04029014964769171
-      kp: 0.7756636843843298
+      kd: 0.15979566009672563
+      ki: 0.04168446524386444
+      kp: 0.9708459119624484
   roll:
     static:
-      kd: 0.12675172907671625
-      ki: 0.04029014964769171
-      kp: 0.7756636843843298
+      kd: 0.15979566009672563
+      ki: 0.04168446524386444
+      kp: 0.9708459119624484
   yaw:
     static:
-      kd: 0.26064877326968794
+      kd: 0.20097265298623443
       ki: 0.0
-      kp: 3.2344470989565792
+      kp: 3.6476195105489224

@@ -41,9 +41,9 @@ __all__ = [
     "run_one",
 ]
 
-ControllerKind = Literal["a2cpid", "pid", "tuned-pid"]
+ControllerKind = Literal["a2cpid", "pid", "tuned-pid", "tuned-a2cpid"]
 Transport = Literal["udp", "memory"]
-CONTROLLERS: tuple[ControllerKind, ...] = ("a2cpid", "pid", "tuned-pid")
+CONTROLLERS: tuple[ControllerKind, ...] = ("a2cpid", "pid", "tuned-pid", "tuned-a2cpid")
 TUNED_PID_FILE = Path(__file__).resolve().parents[2] / "configs" / "tuned_pid.yaml"
 # The run's link carries what control uses, plus the SITL's truth (gusts, mass) for the figures at
 # 10 Hz (the gusts' correlation time is seconds); the SITL's other default streams are switched off.
@@ -72,17 +72,34 @@ class RunSpec:
 
 
 def controller_config(config: Config, controller: ControllerKind, seed: int) -> Config:
-    """The scenario's config flown by ``controller``: a2cpid as is; pid, tuned-pid without dynamic gains."""
+    """The scenario's config flown by ``controller``.
+
+    a2cpid: as is. pid: without dynamic gains. tuned-pid: without dynamic gains, on the static gains of
+    ``configs/tuned_pid.yaml``. tuned-a2cpid: A2CPID on those static gains, each dynamic domain scaled
+    by the factor its static gain was (the paper's K_dom = 0.5 K_s stays 0.5 K_s); a domain around a
+    static gain of 0 (the reference design's I entry) is kept as it is.
+    """
     learner = dataclasses.replace(config.learner, seed=seed)
-    if controller == "a2cpid":
-        return dataclasses.replace(config, learner=learner)
-    learner = dataclasses.replace(learner, dynamic_gains=False)
+    if controller in ("pid", "tuned-pid"):
+        learner = dataclasses.replace(learner, dynamic_gains=False)
     config = dataclasses.replace(config, learner=learner)
-    if controller == "tuned-pid":
-        overlay = load_yaml_mapping(TUNED_PID_FILE)
-        merged = deep_merge(to_mapping(config), {k: v for k, v in overlay.items() if k == "axes"})
+    if controller in ("tuned-pid", "tuned-a2cpid"):
+        axes = load_yaml_mapping(TUNED_PID_FILE).get("axes", {})
+        if controller == "tuned-a2cpid":
+            axes = {name: _with_scaled_domain(config, name, entry) for name, entry in axes.items()}
+        merged = deep_merge(to_mapping(config), {"axes": axes})
         config = from_mapping(Config, merged, source=str(TUNED_PID_FILE))
     return config
+
+
+def _with_scaled_domain(config: Config, axis: str, entry: Mapping[str, Any]) -> dict[str, Any]:
+    """An axis entry of the tuned-PID overlay plus the dynamic domain scaled with its static gains."""
+    base = getattr(config.axes, axis)
+    domain: dict[str, float] = {}
+    for gain, tuned in entry.get("static", {}).items():
+        static, dom = getattr(base.static, gain), getattr(base.dynamic_domain, gain)
+        domain[gain] = dom * float(tuned) / static if static > 0.0 else dom
+    return {**entry, "dynamic_domain": domain}
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:

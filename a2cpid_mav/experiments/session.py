@@ -54,7 +54,8 @@ def run_experiment(
         d = r["rmse_deg"]
         attitude = f"roll {d['roll']:.2f} pitch {d['pitch']:.2f} yaw {d['yaw']:.2f} deg"
         print(
-            f"[{done}/{total}] {r['scenario']:8s} {r['controller']:9s} seed {r['seed']}: RMSE {attitude}, "
+            f"[{done}/{total}] {r['scenario']:8s} {r['controller']:{_CONTROLLER_WIDTH}s} seed {r['seed']}: "
+            f"RMSE {attitude}, "
             f"z {r['rmse_z_m']:.3f} m; {r['sim_s']:.0f} s in {r['wall_s']:.1f} s (eta {eta:.0f} s)",
             file=log,
             flush=True,
@@ -69,10 +70,13 @@ def run_experiment(
     return results
 
 
+_CONTROLLER_WIDTH = max(len("controller"), *(len(c) for c in CONTROLLERS))
+
+
 def _table(results: list[dict[str, Any]]) -> str:
     heads = ("roll", "pitch", "yaw")
     lines = [
-        f"{'scenario':9s} {'controller':10s} {'seeds':>5s} "
+        f"{'scenario':9s} {'controller':{_CONTROLLER_WIDTH}s} {'seeds':>5s} "
         + " ".join(f"{h:>12s}" for h in heads)
         + "  z [m]"
     ]
@@ -80,7 +84,7 @@ def _table(results: list[dict[str, Any]]) -> str:
         d = r["rmse_deg"]
         cells = [f"{d[a]['mean']:5.2f} ± {d[a]['std']:4.2f}" for a in ("roll", "pitch", "yaw")]
         z = r["rmse_z_m"]
-        row = f"{r['scenario']:9s} {r['controller']:10s} {r['seeds']:5d} " + " ".join(
+        row = f"{r['scenario']:9s} {r['controller']:{_CONTROLLER_WIDTH}s} {r['seeds']:5d} " + " ".join(
             f"{c:>12s}" for c in cells
         )
         lines.append(f"{row}  {z['mean']:6.3f} ± {z['std']:5.3f}")

@@ -30,10 +30,12 @@ _NAMES = ("roll/pitch kp", "roll/pitch ki", "roll/pitch kd", "yaw kp", "yaw kd")
 
 def _overlay(gains: np.ndarray) -> dict[str, Any]:
     kp, ki, kd, ykp, ykd = (float(g) for g in gains)
-    attitude = {"static": {"kp": kp, "ki": ki, "kd": kd}}
-    return {
-        "axes": {"roll": attitude, "pitch": attitude, "yaw": {"static": {"kp": ykp, "ki": 0.0, "kd": ykd}}}
-    }
+
+    def attitude() -> dict[str, Any]:  # one mapping per axis: a shared one would be dumped as a YAML alias
+        return {"static": {"kp": kp, "ki": ki, "kd": kd}}
+
+    yaw = {"static": {"kp": ykp, "ki": 0.0, "kd": ykd}}
+    return {"axes": {"roll": attitude(), "pitch": attitude(), "yaw": yaw}}
 
 
 def _cost(result: dict[str, Any]) -> float:

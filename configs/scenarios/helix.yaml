@@ -1,7 +1,7 @@
 # A helix (Section IV-B): a 1 m circle every 25 s while climbing 1.5 m over the run; no disturbance.
 name: helix
 description: helix of radius 1 m, 25 s per turn, climbing 1.5 cm/s
-airframe: paper
+airframe: paper_code        # the paper's plant as its authors' code has it (see gusts.yaml)
 seed: 1
 duration_s: 100.0           # [s]
 metrics_from_s: 3.0         # [s]
@@ -20,4 +20,4 @@ controller:
   axes:
     roll: {learning_rate: 1.0e-3}
     pitch: {learning_rate: 1.0e-3}
-    yaw: {learning_rate: 1.0e-4}
+    yaw: {learning_rate: 3.0e-4, output_limit: 15.0}  # [N m] the airframe's yaw full scale

@@ -2,7 +2,7 @@
 # a quarter period apart, z = 1 m, yaw a 10 degree square wave; no disturbance.
 name: square
 description: square path at 1 m, yaw square wave of 10 deg, no disturbance
-airframe: paper
+airframe: paper_code        # the paper's plant as its authors' code has it (see gusts.yaml)
 seed: 1
 duration_s: 100.0           # [s]
 metrics_from_s: 3.0         # [s] RMSE ignores the take-off
@@ -23,4 +23,4 @@ controller:
   axes:
     roll: {learning_rate: 1.0e-3}
     pitch: {learning_rate: 1.0e-3}
-    yaw: {learning_rate: 1.0e-4}
+    yaw: {learning_rate: 3.0e-4, output_limit: 15.0}  # [N m] the airframe's yaw full scale
