@@ -118,7 +118,15 @@ def _daemon() -> Daemon:
 
 
 def _daemon_state(d: Daemon) -> tuple[Any, ...]:
-    return (d.phase, d._attitude, d._position, d._mode, d._armed, d.controller.steps, d.monitor.state)
+    return (
+        d.phase,
+        d._attitude,
+        d._position,
+        d.mode_state.mode,
+        d.mode_state.armed,
+        d.controller.steps,
+        d.monitor.state,
+    )
 
 
 def test_daemon_message_path_survives_110k_hostile_datagrams_and_counts_them() -> None:

@@ -34,6 +34,7 @@ from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions
 from a2cpid_mav.daemon.status import StatusFigures, status_line
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
+from a2cpid_mav.daemon.vehicle_mode import VehicleMode
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
@@ -86,9 +87,7 @@ class Daemon:
         self._attitude_arrival_s = 0.0
         self._stepped_ms: int | None = None
         self._position: LocalPositionNed | None = None
-        self._mode: int | None = None
-        self._armed = False
-        self._left_mode_since_handback = False
+        self.mode_state = VehicleMode(vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode])
         self._mode_retry_at_s: float | None = None  # a hand-back mode switch still to be made
         self._first_telemetry_ms: int | None = None
         self._stop: DaemonExit | None = None
@@ -186,12 +185,13 @@ class Daemon:
             vehicle_setup.ensure_raw_thrust(self.conn, observer)
         # An accepted COMMAND_ACK means the change is made: waiting for the next 1 Hz heartbeat to show
         # it would cost up to a second (a lock-step vehicle stands still all that time).
-        if cfg.flight.take_control and not self._in_our_mode:
+        modes = self.mode_state
+        if cfg.flight.take_control and not modes.in_our_mode:
             vehicle_setup.set_mode(self.conn, cfg.flight.vehicle_mode, observer)
-            self._mode = vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode]
-        if cfg.flight.arm and not self._armed:
+            modes.mode = modes.our_mode
+        if cfg.flight.arm and not modes.armed:
             vehicle_setup.arm(self.conn, observer)
-            self._armed = True
+            modes.armed = True
         self._update_phase()
 
     def _finish(self) -> None:
@@ -250,36 +250,22 @@ class Daemon:
             self.conn.send(self._last_command)
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
-        mode_changed = hb.custom_mode != self._mode
-        self._mode, self._armed = hb.custom_mode, hb.armed
-        if not self._armed_in_our_mode:
+        modes = self.mode_state
+        modes.observe(hb.custom_mode, hb.armed, handed_back=self.phase is Phase.HANDED_BACK)
+        if not modes.armed_in_our_mode:
             self._mode_retry_at_s = None  # the vehicle is out of the mode nobody commands
-        if self.phase is Phase.ACTIVE and not self._armed_in_our_mode:
+        if self.phase is Phase.ACTIVE and not modes.armed_in_our_mode:
             why = "disarmed" if not hb.armed else f"mode changed to {vehicle_setup.mode_name(hb.custom_mode)}"
             self._hand_back(f"pilot took control ({why})", switch_mode=False)
-            # The heartbeat that shows the pilot's mode is itself the vehicle leaving our mode: selecting
-            # it again takes control again. A disarm in our mode stays latched until the mode is left.
-            self._left_mode_since_handback = not self._in_our_mode
-        elif self.phase is Phase.HANDED_BACK and mode_changed and not self._in_our_mode:
-            self._left_mode_since_handback = True
+            modes.pilot_took_over()
         self._update_phase()
-
-    @property
-    def _in_our_mode(self) -> bool:
-        """The vehicle's last heartbeat showed ``flight.vehicle_mode``."""
-        return self._mode == vehicle_setup.ARDUCOPTER_MODES[self.config.flight.vehicle_mode]
-
-    @property
-    def _armed_in_our_mode(self) -> bool:
-        """The vehicle's last heartbeat showed it armed in ``flight.vehicle_mode``."""
-        return self._in_our_mode and self._armed
 
     def _update_phase(self) -> None:
         if self.phase in (Phase.ACTIVE, Phase.LINK_LOST):
             return
-        if self.phase is Phase.HANDED_BACK and not self._left_mode_since_handback:
+        if self.phase is Phase.HANDED_BACK and not self.mode_state.left_since_handback:
             return
-        if self._armed_in_our_mode and not self.quality.degraded:
+        if self.mode_state.armed_in_our_mode and not self.quality.degraded:
             self._activate()
 
     def _on_link_event(self, kind: LinkEventKind, detail: str) -> None:
@@ -318,7 +304,7 @@ class Daemon:
             self._event(f"a2cpid: link {change}", "warning")
             # Also when the link dropped out first: the vehicle still sits in our mode with nobody
             # commanding it, so give it to the hand-back mode rather than leave it to its watchdog.
-            idle_in_our_mode = self.phase is not Phase.HANDED_BACK and self._armed_in_our_mode
+            idle_in_our_mode = self.phase is not Phase.HANDED_BACK and self.mode_state.armed_in_our_mode
             if self.phase is Phase.ACTIVE or idle_in_our_mode:
                 self._hand_back(f"link {change.split(':')[0]}", switch_mode=True)
         else:
@@ -332,7 +318,6 @@ class Daemon:
         # Ages count from here: before, a lock-step vehicle's clock stands still while ours runs.
         self._attitude_age.reset()
         self._last_command = None
-        self._left_mode_since_handback = False
         self.period.restart()
         self._stepped_ms = None
         self._event("a2cpid: taking control")
@@ -341,7 +326,7 @@ class Daemon:
         self.phase = Phase.HANDED_BACK
         if self.options.stop_on_handback and self._stop is None:
             self._stop = DaemonExit.HANDED_BACK
-        self._left_mode_since_handback = False
+        self.mode_state.handed_back()
         self._event(f"a2cpid: handing back: {reason}", "warning")
         if switch_mode and self.config.flight.handback_mode != "none":
             self._switch_to_handback_mode()
@@ -359,7 +344,9 @@ class Daemon:
         except A2cpidError as err:
             self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
             # A heartbeat during the exchange may show the switch did happen (only its ACK was lost).
-            self._mode_retry_at_s = self.clock() + _MODE_RETRY_S if self._armed_in_our_mode else None
+            self._mode_retry_at_s = (
+                self.clock() + _MODE_RETRY_S if self.mode_state.armed_in_our_mode else None
+            )
         else:
             self._mode_retry_at_s = None
 

@@ -112,9 +112,9 @@ def test_thirty_percent_loss_is_reported_degraded_and_control_is_handed_back(tmp
         assert daemon is not None
         # At 30 % loss the heartbeat announcing the hand-back mode can itself be lost: wait for one.
         deadline = time.monotonic() + 5.0
-        while daemon._mode != ARDUCOPTER_MODES["ALT_HOLD"] and time.monotonic() < deadline:
+        while daemon.mode_state.mode != ARDUCOPTER_MODES["ALT_HOLD"] and time.monotonic() < deadline:
             time.sleep(0.05)
-        phase, mode, degraded = daemon.phase, daemon._mode, daemon.quality.degraded
+        phase, mode, degraded = daemon.phase, daemon.mode_state.mode, daemon.quality.degraded
         steps_then = daemon.summary.steps
         time.sleep(1.0)
         steps_later = daemon.summary.steps

@@ -1,0 +1,49 @@
+"""The hand-back latch: after a hand-back control is taken again only once our mode was left."""
+
+from __future__ import annotations
+
+from a2cpid_mav.daemon.vehicle_mode import VehicleMode
+
+GUIDED_NOGPS, LOITER, ALT_HOLD = 20, 5, 2
+
+
+def test_armed_in_our_mode_needs_both() -> None:
+    modes = VehicleMode(GUIDED_NOGPS)
+    modes.observe(GUIDED_NOGPS, False, handed_back=False)
+    assert modes.in_our_mode and not modes.armed_in_our_mode
+    modes.observe(GUIDED_NOGPS, True, handed_back=False)
+    assert modes.armed_in_our_mode
+    modes.observe(LOITER, True, handed_back=False)
+    assert not modes.in_our_mode and not modes.armed_in_our_mode
+
+
+def test_a_mode_change_by_the_pilot_is_itself_leaving_our_mode() -> None:
+    modes = VehicleMode(GUIDED_NOGPS)
+    modes.observe(GUIDED_NOGPS, True, handed_back=False)
+    modes.observe(LOITER, True, handed_back=False)  # the heartbeat that makes the hand-back
+    modes.handed_back()
+    modes.pilot_took_over()
+    assert modes.left_since_handback
+
+
+def test_a_disarm_in_our_mode_stays_latched_until_the_mode_is_left() -> None:
+    modes = VehicleMode(GUIDED_NOGPS)
+    modes.observe(GUIDED_NOGPS, False, handed_back=False)
+    modes.handed_back()
+    modes.pilot_took_over()
+    assert not modes.left_since_handback
+    modes.observe(GUIDED_NOGPS, True, handed_back=True)  # re-armed in our mode: still latched
+    assert not modes.left_since_handback
+    modes.observe(ALT_HOLD, True, handed_back=True)
+    assert modes.left_since_handback
+
+
+def test_a_daemon_hand_back_waits_for_the_mode_to_be_left() -> None:
+    modes = VehicleMode(GUIDED_NOGPS)
+    modes.observe(GUIDED_NOGPS, True, handed_back=False)
+    modes.handed_back()  # e.g. the attitude error passed its limit, or the link degraded
+    modes.observe(GUIDED_NOGPS, True, handed_back=True)
+    assert not modes.left_since_handback
+    modes.observe(LOITER, True, handed_back=True)
+    modes.observe(GUIDED_NOGPS, True, handed_back=True)
+    assert modes.left_since_handback and modes.armed_in_our_mode
