@@ -1,8 +1,9 @@
 # The paper's quadrotor as the authors' code prints it: the OS4 parameter set with the rotor drag
 # coefficient d = 7.5e-5 N m s^2, a hundred times the physical 7.5e-7 of `paper`. Their code has no
 # motors, so its yaw torque is never limited by the rotors; here d = 7.5e-5 gives the same effect:
-# 15.3 N m of yaw at full scale (1175 rad/s^2) against the physical airframe's 0.153 N m. The `gusts`
-# scenario flies it so that the paper's yaw disturbance can be matched (docs/experiments.md).
+# 15.3 N m of yaw at full scale (1175 rad/s^2) against the physical airframe's 0.153 N m. The paper's
+# scenarios `square`, `helix` and `gusts` fly it, so that its yaw gusts can be matched
+# (docs/experiments.md).
 name: paper_code
 mass_kg: 0.65               # m, nominal mass [kg]
 gravity_m_s2: 9.81          # g [m/s^2]
