@@ -38,6 +38,15 @@ def _first(results: list[dict[str, Any]], scenario: str, controller: str) -> dic
     return min(runs, key=lambda r: r["seed"]) if runs else None
 
 
+def _has_gusts(truth: dict[str, np.ndarray] | None) -> bool:
+    return truth is not None and len(truth["gust"]) > 0 and bool(np.abs(truth["gust"]).max() > 0)
+
+
+def _gusty(run: dict[str, Any]) -> bool:
+    """The run's vehicle flew through gusts (its tlog carries the SITL's gust truth)."""
+    return _has_gusts(_truth(Path(run["tlog"])) if run.get("tlog") else None)
+
+
 def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
     """Write the figures of every scenario that has the runs they need; return their paths."""
     import matplotlib
@@ -107,6 +116,11 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             ax.legend(fontsize=8)
             ax.set_title(f"{scenario}: rewards during learning")
             save(fig, f"{scenario}_rewards")
+        tuned_a2c = _first(results, scenario, "tuned-a2cpid")
+        tuned_pid = _first(results, scenario, "tuned-pid")
+        if tuned_a2c is not None and tuned_pid is not None and _gusty(tuned_a2c):
+            pair = ((tuned_a2c, "A2CPID on the tuned gains"), (tuned_pid, "tuned PID"))
+            save(_against(plt, scenario, *pair), f"{scenario}_tuned_a2cpid_vs_tuned_pid")
         if a2c is None or pid is None:
             continue
         alog, plog = read_step_log(Path(a2c["step_log"])), read_step_log(Path(pid["step_log"]))
@@ -124,7 +138,7 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             mx.set_xlabel("t [s]")
             fig.suptitle(f"{scenario}: altitude under the mass schedule")
             save(fig, f"{scenario}_altitude_mass")
-        if truth is not None and len(truth["gust"]) and np.abs(truth["gust"]).max() > 0:
+        if truth is not None and _has_gusts(truth):
             fig, ax = plt.subplots(figsize=(9, 3.5))
             tg = truth["gust_t"] - truth["gust_t"][0]
             for i, name in enumerate(("d1 (phi)", "d2 (theta)", "d3 (psi)")):
@@ -134,15 +148,25 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             ax.legend(fontsize=8)
             ax.set_title(f"{scenario}: Gauss-Markov gust disturbances")
             save(fig, f"{scenario}_gusts")
-            fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-            for ax, axis in zip(axes, ("roll", "pitch", "yaw"), strict=True):
-                deg = math.degrees(1.0)
-                ax.plot(ta, alog[f"{axis}_ref"] * deg, "k--", lw=1, label="reference")
-                ax.plot(tp, plog[axis] * deg, lw=1, label=f"PID ({pid['rmse_deg'][axis]:.2f} deg RMSE)")
-                ax.plot(ta, alog[axis] * deg, lw=1, label=f"A2CPID ({a2c['rmse_deg'][axis]:.2f} deg RMSE)")
-                ax.set_ylabel(f"{axis} [deg]")
-                ax.legend(fontsize=8, loc="upper right")
-            axes[-1].set_xlabel("t [s]")
-            fig.suptitle(f"{scenario}: A2CPID against PID")
-            save(fig, f"{scenario}_a2cpid_vs_pid")
+            save(_against(plt, scenario, (a2c, "A2CPID"), (pid, "PID")), f"{scenario}_a2cpid_vs_pid")
     return written
+
+
+def _against(
+    plt: Any, scenario: str, learner: tuple[dict[str, Any], str], baseline: tuple[dict[str, Any], str]
+) -> Any:
+    """Roll, pitch and yaw of a learning run against a fixed-gain run of the same scenario and seed."""
+    (lrun, lname), (brun, bname) = learner, baseline
+    llog, blog = read_step_log(Path(lrun["step_log"])), read_step_log(Path(brun["step_log"]))
+    tl, tb = llog["t_s"] - llog["t_s"][0], blog["t_s"] - blog["t_s"][0]
+    deg = math.degrees(1.0)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for ax, axis in zip(axes, ("roll", "pitch", "yaw"), strict=True):
+        ax.plot(tl, llog[f"{axis}_ref"] * deg, "k--", lw=1, label="reference")
+        ax.plot(tb, blog[axis] * deg, lw=1, label=f"{bname} ({brun['rmse_deg'][axis]:.2f} deg RMSE)")
+        ax.plot(tl, llog[axis] * deg, lw=1, label=f"{lname} ({lrun['rmse_deg'][axis]:.2f} deg RMSE)")
+        ax.set_ylabel(f"{axis} [deg]")
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"{scenario}: {lname} against {bname}")
+    return fig

@@ -17,8 +17,13 @@ pytestmark = pytest.mark.slow
 
 
 def test_tuned_a2cpid_learns_around_the_tuned_static_gains(tmp_path: Path) -> None:
-    (run,) = run_experiment(["gusts"], ["tuned-a2cpid"], seeds=1, jobs=1, out_dir=tmp_path, duration_s=5.0)
-    assert run["controller"] == "tuned-a2cpid" and not run["handed_back"]
+    results = run_experiment(
+        ["gusts"], ["tuned-a2cpid", "tuned-pid"], seeds=1, jobs=2, out_dir=tmp_path, duration_s=5.0
+    )
+    (run,) = [r for r in results if r["controller"] == "tuned-a2cpid"]
+    assert not run["handed_back"]
+    figure = tmp_path / "figures" / "gusts_tuned_a2cpid_vs_tuned_pid.png"
+    assert figure.stat().st_size > 10_000
     assert all(math.isfinite(v) for v in run["rmse_deg"].values())
     roll = load_yaml_mapping(TUNED_PID_FILE)["axes"]["roll"]["static"]
     log_path = Path(run["step_log"])
