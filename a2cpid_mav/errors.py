@@ -18,6 +18,7 @@ __all__ = [
     "ProtocolError",
     "PushFailedError",
     "RollbackFailedError",
+    "RunsFailedError",
     "StateFileError",
     "TransportError",
 ]
@@ -93,3 +94,12 @@ class RollbackFailedError(A2cpidError, RuntimeError):
     """A parameter set failed and restoring the changed parameters was not confirmed: check the vehicle."""
 
     exit_code = 9
+
+
+class RunsFailedError(A2cpidError, RuntimeError):
+    """Some runs of an experiment failed; the others' results were written. The exit code is that of
+    the first failure."""
+
+    def __init__(self, message: str, exit_code: int) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code

@@ -8,6 +8,7 @@ mass) recorded in the run's .tlog for the figures. Runs are independent, so seve
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -24,7 +25,7 @@ from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
 from a2cpid_mav.daemon import Daemon, DaemonExit, RunOptions, RunSummary
 from a2cpid_mav.daemon.connect import open_connection
 from a2cpid_mav.daemon.steplog import read_step_log
-from a2cpid_mav.errors import ConfigError, LinkError
+from a2cpid_mav.errors import A2cpidError, ConfigError, LinkError
 from a2cpid_mav.experiments.in_process import in_process_sitl
 from a2cpid_mav.experiments.metrics import run_metrics
 from a2cpid_mav.experiments.scenario import load_scenario
@@ -35,6 +36,7 @@ __all__ = [
     "CONTROLLERS",
     "TUNED_PID_FILE",
     "ControllerKind",
+    "RunFailure",
     "RunSpec",
     "controller_config",
     "run_many",
@@ -177,10 +179,26 @@ def _fly_in_process(
         return _fly(config, open_connection(config, run_dir, transport=link), options)
 
 
+@dataclass(frozen=True)
+class RunFailure:
+    """A run that ended in an error the package raises on purpose (no vehicle, bad file, ...)."""
+
+    spec: RunSpec
+    error: A2cpidError
+
+    def __str__(self) -> str:
+        return f"{self.spec.scenario_path.stem} {self.spec.controller} seed {self.spec.seed}: {self.error}"
+
+
 def run_many(
-    specs: Sequence[RunSpec], jobs: int, progress: Callable[[int, int, dict[str, Any]], None] | None = None
-) -> list[dict[str, Any]]:
-    """Run every spec (``jobs`` at a time, each in its own process); results in the order of ``specs``.
+    specs: Sequence[RunSpec],
+    jobs: int,
+    progress: Callable[[int, int, dict[str, Any] | RunFailure], None] | None = None,
+) -> tuple[list[dict[str, Any]], list[RunFailure]]:
+    """Run every spec (``jobs`` at a time, each in its own process).
+
+    Returns the results in the order of ``specs`` and the runs that failed: one failed run does not
+    lose the others. Errors that are not :class:`A2cpidError` (bugs) still propagate.
 
     When every process of the runs at once has a core of its own (2 per run, counting the cores this
     process may use), UDP runs busy-poll for up to 2 ms between messages instead of sleeping: in
@@ -190,20 +208,27 @@ def run_many(
     if 2 * jobs <= _usable_cores():
         specs = [dataclasses.replace(s, spin_wait_s=_SPIN_WAIT_S) if s.spin_wait_s == 0 else s for s in specs]
     results: list[dict[str, Any] | None] = [None] * len(specs)
+    failures: list[RunFailure] = []
+
+    def record(done: int, i: int, outcome: Callable[[], dict[str, Any]]) -> None:
+        reported: dict[str, Any] | RunFailure
+        try:
+            reported = results[i] = outcome()
+        except A2cpidError as err:
+            reported = RunFailure(specs[i], err)
+            failures.append(reported)
+        if progress is not None:
+            progress(done, len(specs), reported)
+
     if jobs <= 1:
         for i, spec in enumerate(specs):
-            results[i] = run_one(spec)
-            if progress is not None:
-                progress(i + 1, len(specs), results[i])  # type: ignore[arg-type]
+            record(i + 1, i, functools.partial(run_one, spec))
     else:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
             futures = {pool.submit(run_one, spec): i for i, spec in enumerate(specs)}
             for done, future in enumerate(as_completed(futures), start=1):
-                result = future.result()
-                results[futures[future]] = result
-                if progress is not None:
-                    progress(done, len(specs), result)
-    return [r for r in results if r is not None]
+                record(done, futures[future], future.result)
+    return [r for r in results if r is not None], failures
 
 
 def _usable_cores() -> int:

@@ -7,11 +7,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO, cast
 
-from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.errors import ConfigError, RunsFailedError
 from a2cpid_mav.experiments.figures import make_figures
 from a2cpid_mav.experiments.report import summarise, write_results
-from a2cpid_mav.experiments.runner import CONTROLLERS, ControllerKind, RunSpec, Transport, run_many
+from a2cpid_mav.experiments.runner import (
+    CONTROLLERS,
+    ControllerKind,
+    RunFailure,
+    RunSpec,
+    Transport,
+    run_many,
+)
 from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
+from sitl.airframe import load_airframe
+from sitl.errors import SitlError
+from sitl.scenario import load_scenario as load_sitl_scenario
 
 __all__ = ["run_experiment"]
 
@@ -37,6 +47,7 @@ def run_experiment(
     for name in scenarios:
         path = resolve_scenario(name)
         scenario = load_scenario(path)
+        _check_sitl_side(path)
         if duration_s is not None:
             path = _with_duration(path, out_dir, duration_s)
         for seed in range(scenario.seed, scenario.seed + seeds):
@@ -46,11 +57,14 @@ def run_experiment(
             )
     start = time.perf_counter()
 
-    def progress(done: int, total: int, r: dict[str, Any]) -> None:
+    def progress(done: int, total: int, r: dict[str, Any] | RunFailure) -> None:
         if log is None:
             return
         elapsed = time.perf_counter() - start
         eta = elapsed / done * (total - done)
+        if isinstance(r, RunFailure):
+            print(f"[{done}/{total}] failed: {r} (eta {eta:.0f} s)", file=log, flush=True)
+            return
         d = r["rmse_deg"]
         attitude = f"roll {d['roll']:.2f} pitch {d['pitch']:.2f} yaw {d['yaw']:.2f} deg"
         print(
@@ -61,13 +75,31 @@ def run_experiment(
             flush=True,
         )
 
-    results = run_many(specs, jobs, progress)
-    written = make_figures(out_dir, results) if figures else []
-    json_path, md_path = write_results(out_dir, results, written)
-    if log is not None:
-        print(_table(results), file=log)
-        print(f"wrote {md_path}, {json_path} and {len(written)} figures in {out_dir / 'figures'}", file=log)
+    results, failures = run_many(specs, jobs, progress)
+    if results:
+        written = make_figures(out_dir, results) if figures else []
+        json_path, md_path = write_results(out_dir, results, written)
+        if log is not None:
+            print(_table(results), file=log)
+            print(
+                f"wrote {md_path}, {json_path} and {len(written)} figures in {out_dir / 'figures'}", file=log
+            )
+    if failures:
+        kept = f"; the results of the {len(results)} that flew are in {out_dir}" if results else ""
+        raise RunsFailedError(
+            f"{len(failures)} of {len(specs)} runs failed ({'; '.join(map(str, failures))}){kept}",
+            failures[0].error.exit_code,
+        )
     return results
+
+
+def _check_sitl_side(path: Path) -> None:
+    """The SITL's part of the scenario (airframe, disturbances) is read before any run, so that a bad
+    file fails at once rather than after each run's wait for a vehicle that refused it."""
+    try:
+        load_airframe(load_sitl_scenario(path).airframe)
+    except SitlError as err:
+        raise ConfigError(f"{path}: {err}") from None
 
 
 _CONTROLLER_WIDTH = max(len("controller"), *(len(c) for c in CONTROLLERS))
