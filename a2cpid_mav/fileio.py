@@ -1,4 +1,5 @@
-"""Atomic file writes: a reader sees the old file or the new one, never a torn one."""
+"""Output directories that say why they cannot be made, and atomic file writes (a reader sees the old
+file or the new one, never a torn one)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,19 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["write_atomic"]
+from a2cpid_mav.errors import ConfigError
+
+__all__ = ["make_output_dir", "write_atomic"]
+
+
+def make_output_dir(path: Path, what: str) -> Path:
+    """Create ``path`` (and its parents) if needed; a ConfigError naming ``what`` (the option or key,
+    e.g. ``--out``) if it cannot be made or is not a directory."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(f"{what} {path}: cannot create the directory: {err.strerror or err}") from None
+    return path
 
 
 def write_atomic(path: Path, data: bytes) -> None:

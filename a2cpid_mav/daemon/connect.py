@@ -7,6 +7,7 @@ from pathlib import Path
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.fileio import make_output_dir
 from a2cpid_mav.mavlink.codec import Codec, SigningConfig, signing_key_from_passphrase, signing_timestamp_10us
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.messages import COMPANION_COMPONENT_ID
@@ -64,12 +65,14 @@ def open_connection(config: Config, log_dir: Path | None, transport: Transport |
     records a .tlog in ``log_dir`` when logging.tlog is on."""
     key_file = config.link.signing_key_file
     codec = companion_codec(Path(key_file) if key_file else None)  # before any socket is opened
+    tlog_dir = log_dir if config.logging.tlog else None
+    if tlog_dir is not None:
+        make_output_dir(tlog_dir, "log directory")
     if transport is None:
         transport = open_transport(
             config.link.connect, allow_remote=config.link.allow_remote, spin_s=config.link.spin_wait_s
         )
     tlog = None
-    if log_dir is not None and config.logging.tlog:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        tlog = TlogWriter(new_log_path(log_dir, "a2cpid", ".tlog"), flush_interval_us=_TLOG_FLUSH_US)
+    if tlog_dir is not None:
+        tlog = TlogWriter(new_log_path(tlog_dir, "a2cpid", ".tlog"), flush_interval_us=_TLOG_FLUSH_US)
     return Connection(transport, codec, tlog=tlog)

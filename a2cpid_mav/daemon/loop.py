@@ -36,6 +36,7 @@ from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.daemon.vehicle_mode import VehicleMode
 from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.fileio import make_output_dir
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.intake import TelemetryIntake
@@ -166,7 +167,7 @@ class Daemon:
         log_dir = self.options.log_dir
         if log_dir is None or not self.config.logging.step_log:
             return
-        log_dir.mkdir(parents=True, exist_ok=True)
+        make_output_dir(log_dir, "log directory")
         path = new_log_path(log_dir, "steps", ".csv")
         self.period.step_log = StepLog(path, self.controller.static_gains)
         self.summary.step_log_path = path

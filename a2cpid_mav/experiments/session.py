@@ -19,6 +19,7 @@ from a2cpid_mav.experiments.runner import (
     run_many,
 )
 from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
+from a2cpid_mav.fileio import make_output_dir
 from sitl.airframe import load_airframe
 from sitl.errors import SitlError
 from sitl.scenario import load_scenario as load_sitl_scenario
@@ -42,7 +43,7 @@ def run_experiment(
     for c in controllers:
         if c not in CONTROLLERS:
             raise ConfigError(f"--controller: unknown controller {c!r} (known: {', '.join(CONTROLLERS)})")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_output_dir(out_dir, "--out")
     specs: list[RunSpec] = []
     for name in scenarios:
         path = resolve_scenario(name)

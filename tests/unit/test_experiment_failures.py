@@ -67,3 +67,10 @@ def test_a_scenario_the_sitl_would_refuse_fails_before_any_run(
     bad.write_text("name: bad\nairframe: no_such_airframe\nreference: {kind: hover}\n")
     with pytest.raises(ConfigError, match=r"bad\.yaml: .*no_such_airframe\.yaml"):
         run_experiment([str(bad)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path / "out", figures=False)
+
+
+def test_an_output_directory_that_cannot_be_made_is_a_config_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    with pytest.raises(ConfigError, match=r"--out .*a-file/out: cannot create the directory"):
+        run_experiment(["gusts"], ["pid"], seeds=1, jobs=1, out_dir=blocker / "out", figures=False)

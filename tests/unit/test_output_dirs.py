@@ -1,0 +1,32 @@
+"""Output directories: made when missing, a clear error naming the option when they cannot be."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.fileio import make_output_dir
+
+
+def test_missing_directories_are_made(tmp_path: Path) -> None:
+    target = tmp_path / "a" / "b"
+    assert make_output_dir(target, "--out") == target and target.is_dir()
+    assert make_output_dir(target, "--out") == target  # already there: fine
+
+
+def test_a_file_in_the_way_names_the_option(tmp_path: Path) -> None:
+    (tmp_path / "a-file").write_text("")
+    with pytest.raises(ConfigError, match=r"^--out .*a-file/logs: cannot create the directory"):
+        make_output_dir(tmp_path / "a-file" / "logs", "--out")
+
+
+def test_the_daemon_refuses_a_log_directory_before_opening_the_link(tmp_path: Path) -> None:
+    (tmp_path / "a-file").write_text("")
+    config = Config()
+    assert config.logging.tlog
+    with pytest.raises(ConfigError, match="log directory"):
+        open_connection(config, tmp_path / "a-file" / "logs")
