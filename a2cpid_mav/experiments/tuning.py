@@ -22,6 +22,7 @@ from scipy.optimize import minimize
 from a2cpid_mav.config import Config
 from a2cpid_mav.experiments.runner import RunSpec, run_one
 from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
+from a2cpid_mav.fileio import make_output_dir
 
 __all__ = ["tune_pid"]
 
@@ -59,6 +60,7 @@ def tune_pid(
 
     path = resolve_scenario(scenario)
     load_scenario(path)
+    make_output_dir(out_path.parent, "--out")  # now, not after the last of the evaluations
     work = Path(tempfile.mkdtemp(prefix="a2cpid-tune-"))
     data = yaml.safe_load(path.read_text())
     data.update({"duration_s": float(duration_s), "name": f"{data.get('name', 'scenario')}-tune"})

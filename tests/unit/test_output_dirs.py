@@ -9,6 +9,7 @@ import pytest
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon.connect import open_connection
 from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.experiments import tuning
 from a2cpid_mav.fileio import make_output_dir
 
 
@@ -30,3 +31,15 @@ def test_the_daemon_refuses_a_log_directory_before_opening_the_link(tmp_path: Pa
     assert config.logging.tlog
     with pytest.raises(ConfigError, match="log directory"):
         open_connection(config, tmp_path / "a-file" / "logs")
+
+
+def test_tune_refuses_its_output_file_before_the_first_evaluation(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def must_not_fly(*_: object) -> dict[str, object]:
+        raise AssertionError("an evaluation was flown")
+
+    monkeypatch.setattr(tuning, "run_one", must_not_fly)
+    (tmp_path / "a-file").write_text("")
+    with pytest.raises(ConfigError, match="--out"):
+        tuning.tune_pid(tmp_path / "a-file" / "tuned.yaml", log=lambda _: None)
