@@ -39,7 +39,10 @@ def run_experiment(
     log: TextIO | None = None,
     transport: Transport = "udp",
 ) -> list[dict[str, Any]]:
-    """Fly every scenario with every controller for ``seeds`` seeds; write results.md/json and figures."""
+    """Fly every scenario with every controller for ``seeds`` seeds; write results.md/json and figures.
+
+    Runs that fail do not stop the others: once those are written, :class:`RunsFailedError` names them.
+    """
     for c in controllers:
         if c not in CONTROLLERS:
             raise ConfigError(f"--controller: unknown controller {c!r} (known: {', '.join(CONTROLLERS)})")
