@@ -42,11 +42,6 @@ def _has_gusts(truth: dict[str, np.ndarray] | None) -> bool:
     return truth is not None and len(truth["gust"]) > 0 and bool(np.abs(truth["gust"]).max() > 0)
 
 
-def _gusty(run: dict[str, Any]) -> bool:
-    """The run's vehicle flew through gusts (its tlog carries the SITL's gust truth)."""
-    return _has_gusts(_truth(Path(run["tlog"])) if run.get("tlog") else None)
-
-
 def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
     """Write the figures of every scenario that has the runs they need; return their paths."""
     import matplotlib
@@ -118,14 +113,16 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             save(fig, f"{scenario}_rewards")
         tuned_a2c = _first(results, scenario, "tuned-a2cpid")
         tuned_pid = _first(results, scenario, "tuned-pid")
-        if tuned_a2c is not None and tuned_pid is not None and _gusty(tuned_a2c):
+        # The SITL's truth (gusts, mass) is the scenario's: read it once, from one learning run's tlog.
+        truth_run = a2c if a2c is not None else tuned_a2c
+        truth = _truth(Path(truth_run["tlog"])) if truth_run is not None and truth_run.get("tlog") else None
+        if tuned_a2c is not None and tuned_pid is not None and _has_gusts(truth):
             pair = ((tuned_a2c, "A2CPID on the tuned gains"), (tuned_pid, "tuned PID"))
             save(_against(plt, scenario, *pair), f"{scenario}_tuned_a2cpid_vs_tuned_pid")
         if a2c is None or pid is None:
             continue
         alog, plog = read_step_log(Path(a2c["step_log"])), read_step_log(Path(pid["step_log"]))
         ta, tp = alog["t_s"] - alog["t_s"][0], plog["t_s"] - plog["t_s"][0]
-        truth = _truth(Path(a2c["tlog"])) if a2c.get("tlog") else None
         if truth is not None and len(truth["mass"]) and np.ptp(truth["mass"]) > 0:
             fig, (ax, mx) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, height_ratios=(3, 1))
             ax.plot(ta, alog["z_ref"], "k--", lw=1, label="reference")
