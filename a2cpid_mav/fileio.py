@@ -3,6 +3,7 @@ file or the new one, never a torn one)."""
 
 from __future__ import annotations
 
+import errno
 import glob
 import os
 import tempfile
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from a2cpid_mav.errors import ConfigError
 
-__all__ = ["make_output_dir", "write_atomic"]
+__all__ = ["check_writable", "make_output_dir", "write_atomic"]
 
 
 def make_output_dir(path: Path, what: str) -> Path:
@@ -29,11 +30,13 @@ def write_atomic(path: Path, data: bytes) -> None:
     The directory is created if needed. A writer killed at any moment leaves the previous file (or
     none) plus at most a stray ``.NAME.*.tmp``; the next write of the same file removes such strays
     (a file has one writer, so any temporary of it found here belongs to a writer that died).
+    A failure is the OSError of the step that failed (callers wrap it in their own typed error); one
+    before the rename leaves the previous file unchanged and removes the temporary file.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     for stray in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
         stray.unlink(missing_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp_name = _temporary(path)
     try:
         with os.fdopen(fd, "wb") as tmp:
             tmp.write(data)
@@ -48,3 +51,24 @@ def write_atomic(path: Path, data: bytes) -> None:
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+def check_writable(path: Path) -> None:
+    """Raise an OSError if :func:`write_atomic` could not write ``path``; meant for start-up, so that a
+    file that could never be written is refused before anything depends on it.
+
+    Creates the directory if needed, then creates and removes a temporary file there (named like
+    write_atomic's, so one left by a kill is removed by the next write); a directory at ``path`` is an
+    IsADirectoryError. It cannot foresee a disk that fills up later.
+    """
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = _temporary(path)
+    os.close(fd)
+    Path(tmp_name).unlink()
+
+
+def _temporary(path: Path) -> tuple[int, str]:
+    """A new temporary file ``.NAME.*.tmp`` next to ``path``: its descriptor and name."""
+    return tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)

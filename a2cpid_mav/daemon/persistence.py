@@ -3,37 +3,81 @@
 from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.errors import StateFileError
 from a2cpid_mav.state_file import capture, save_state
 
-__all__ = ["StateSaver"]
+__all__ = ["SaveReport", "StateSaver"]
+
+
+@dataclass(frozen=True)
+class SaveReport:
+    """What one :meth:`StateSaver.save` call did and found.
+
+    ``started``: a write of the current state began in the background. ``failed``: the previous write,
+    finished since the last report, failed with this error (each failure is reported exactly once, by
+    the next ``save`` or by ``close``). Truthy when a write started, as ``save`` returned before.
+    """
+
+    started: bool
+    failed: StateFileError | None = None
+
+    def __bool__(self) -> bool:
+        return self.started
 
 
 class StateSaver:
     """Snapshots the controller in the loop's thread and writes the file (atomically, see
-    :func:`~a2cpid_mav.state_file.save_state`) in one background thread, at most one write at a time."""
+    :func:`~a2cpid_mav.state_file.save_state`) in one background thread, at most one write at a time.
+
+    A write that fails (a StateFileError naming the path and the OS reason) is never lost: the next
+    :meth:`save` reports it in its :class:`SaveReport`, or :meth:`close` returns it. ``saved`` and
+    ``failed`` count the writes that have finished so far, each way.
+    """
 
     def __init__(self, path: Path | None) -> None:
         self.path = path
+        self.saved = 0
+        self.failed = 0
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="a2cpid-save")
         self._pending: Future[None] | None = None
 
-    def save(self, controller: A2CPIDController) -> bool:
-        """Start a write of what ``controller`` learned; False when there is nothing to save (no path,
-        not learning, no step yet) or the previous write is still on its way (the next call catches up)."""
-        if self.path is None or not controller.learning or controller.steps == 0:
-            return False
-        if self._pending is not None and not self._pending.done():
-            return False
-        self._pending = self._writer.submit(save_state, self.path, capture(controller))
-        return True
+    def save(self, controller: A2CPIDController) -> SaveReport:
+        """Start a write of what ``controller`` learned, and report the previous write if it failed.
 
-    def close(self) -> None:
-        """Wait for the write in flight (its error, if any, is raised here) and stop the thread."""
+        Nothing starts when there is nothing to save (no path, not learning, no step yet) or the
+        previous write is still on its way (the next call catches up). An error other than a
+        StateFileError in the writer is a bug and is raised here.
+        """
+        if self._pending is not None and not self._pending.done():
+            return SaveReport(started=False)
+        failed = self._collect()
+        if self.path is None or not controller.learning or controller.steps == 0:
+            return SaveReport(started=False, failed=failed)
+        self._pending = self._writer.submit(save_state, self.path, capture(controller))
+        return SaveReport(started=True, failed=failed)
+
+    def close(self) -> StateFileError | None:
+        """Wait for the write in flight, stop the thread and return the failure not yet reported, if
+        any (None when every write succeeded or was reported). Calling it again returns None."""
         try:
-            if self._pending is not None:
-                self._pending.result()
+            return self._collect()
         finally:
             self._writer.shutdown(wait=True)
+
+    def _collect(self) -> StateFileError | None:
+        """The outcome of the last write (waiting for it), counted once: its StateFileError, or None."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return None
+        error = pending.exception()
+        if error is None:
+            self.saved += 1
+            return None
+        if not isinstance(error, StateFileError):
+            raise error
+        self.failed += 1
+        return error

@@ -1,13 +1,18 @@
-"""Learner state on disk: round trip, resume, corrupt / truncated / incompatible files, atomic writes."""
+"""Learner state on disk: round trip, resume, corrupt / truncated / incompatible files, atomic writes,
+write errors, legacy formats."""
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import multiprocessing
 import os
 import signal
+import struct
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,7 +21,7 @@ from a2cpid_mav import state_file
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.errors import StateFileError
-from a2cpid_mav.state_file import capture, load_state, restore, save_state
+from a2cpid_mav.state_file import LearnerState, capture, check_state_path, load_state, restore, save_state
 
 REF = np.array([0.1, -0.05, 0.1, 1.0])
 
@@ -149,21 +154,223 @@ def test_the_next_save_removes_a_killed_writers_temporary_file(tmp_path: Path) -
     load_state(path)
 
 
-def test_a_version_1_file_is_read_with_the_second_moment_as_its_maximum(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+def _header_end(data: bytes) -> int:
+    (length,) = struct.unpack(">Q", data[len(state_file.MAGIC) : len(state_file.MAGIC) + 8])
+    return len(state_file.MAGIC) + 8 + int(length)
+
+
+def test_a_byte_flipped_in_the_header_is_refused(tmp_path: Path) -> None:
+    """The checksum covers magic, header length and header too: a one-digit change of the step count
+    (10 -> 90, same length, still valid JSON) and flipped bytes all over the header are refused."""
+    path = _saved(tmp_path)
+    good = path.read_bytes()
+    digit = good.index(b'"steps": 10') + len(b'"steps": ')
+    for i in [
+        digit,
+        *range(len(state_file.MAGIC) + 8),
+        *range(len(state_file.MAGIC) + 8, _header_end(good), 11),
+    ]:
+        data = bytearray(good)
+        data[i] = ord("9") if i == digit else data[i] ^ 0x40
+        path.write_bytes(bytes(data))
+        with pytest.raises(StateFileError, match=str(path)):
+            load_state(path)
+
+
+def _forged(path: Path, edit: Any) -> Path:
+    """A file whose header ``edit`` changed and that still carries a correct checksum."""
+    data = path.read_bytes()
+    end = _header_end(data)
+    header = json.loads(data[len(state_file.MAGIC) + 8 : end])
+    edit(header)
+    path.write_bytes(state_file._seal(header, data[end : -hashlib.sha256().digest_size]))
+    return path
+
+
+def _set(keys: tuple[str, ...], value: object) -> Any:
+    def edit(header: dict[str, Any]) -> None:
+        for key in keys[:-1]:
+            header = header[key]
+        header[keys[-1]] = value
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [
+        (_set(("steps",), -5), "steps"),
+        (_set(("steps",), "10"), "steps"),
+        (_set(("steps",), 10.5), "steps"),
+        (_set(("steps",), True), "steps"),
+        (lambda h: h.pop("rng_state"), "rng_state"),
+        (_set(("rng_state",), [1, 2]), "rng_state"),
+        (_set(("config",), None), "config"),
+        (_set(("fingerprint",), 7), "fingerprint"),
+        (_set(("arrays",), []), "arrays"),
+        (lambda h: h["arrays"].pop("params"), "arrays.params"),
+        (_set(("arrays", "params", "dtype"), "<f4"), "arrays.params"),
+        (_set(("arrays", "params", "dtype"), "|O"), "arrays.params"),
+        (_set(("arrays", "adam_m", "shape"), [4, 270]), "arrays.adam_m"),
+        (_set(("arrays", "adam_m", "shape"), [-4, -271]), "arrays.adam_m"),
+        (_set(("arrays", "adam_m", "shape"), 1084), "arrays.adam_m"),
+        (_set(("arrays", "last_sigma", "offset"), 10**9), "arrays.last_sigma"),
+        (_set(("arrays", "last_sigma", "nbytes"), None), "arrays.last_sigma"),
+        (_set(("format_version",), 3.0), "format version"),
+    ],
+)
+def test_a_bad_header_field_is_refused_naming_the_file_and_field(
+    tmp_path: Path, edit: Any, field: str
 ) -> None:
-    """Files written before AMSGrad (format 1, no adam_v_max) still load; AMSGrad then starts its
-    running maximum from the saved second moment."""
+    path = _forged(_saved(tmp_path), edit)
+    with pytest.raises(StateFileError, match=rf"^{path}: .*{field}"):
+        load_state(path)
+
+
+def _changed(state: LearnerState, **arrays: np.ndarray) -> LearnerState:
+    return dataclasses.replace(state, arrays={**state.arrays, **arrays})
+
+
+def _snapshot(controller: A2CPIDController) -> bytes:
+    """Everything restore may change, as bytes (capture is not used: it runs a pending learning step)."""
+    learner = controller.learner
+    parts = [learner.params, learner.adam_m, learner.adam_v, learner.adam_v_max, learner.adam_steps]
+    parts += [learner.skipped_updates, learner.zeroed_gains, controller.rejected_inputs]
+    parts += [np.asarray(controller.last_dynamic_gains), np.asarray(controller.last_sigma)]
+    rng = json.dumps(learner.rng.bit_generator.state, sort_keys=True).encode()
+    return b"".join(np.ascontiguousarray(p).tobytes() for p in parts) + rng + str(controller.steps).encode()
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (lambda s: _changed(s, skipped_updates=s.arrays["skipped_updates"].reshape(2, 2)), "skipped_updates"),
+        (lambda s: _changed(s, last_sigma=s.arrays["last_sigma"][:3]), "last_sigma"),
+        (lambda s: _changed(s, adam_steps=s.arrays["adam_steps"].astype(np.float64)), "adam_steps"),
+        (lambda s: _changed(s, adam_v_max=s.arrays["adam_v_max"][:, :-1]), "adam_v_max"),
+        (
+            lambda s: dataclasses.replace(
+                s, arrays={k: v for k, v in s.arrays.items() if k != "zeroed_gains"}
+            ),
+            "zeroed_gains",
+        ),
+        (lambda s: dataclasses.replace(s, steps=-5), "steps"),
+        (
+            lambda s: dataclasses.replace(s, rng_state={**s.rng_state, "bit_generator": "MT19937x"}),
+            "rng_state",
+        ),
+        (
+            lambda s: dataclasses.replace(
+                s, rng_state={k: v for k, v in s.rng_state.items() if k != "state"}
+            ),
+            "rng_state",
+        ),
+        (
+            lambda s: dataclasses.replace(s, rng_state={**s.rng_state, "state": {"state": -1, "inc": 1}}),
+            "rng_state",
+        ),
+    ],
+)
+def test_a_state_that_does_not_fit_is_refused_and_changes_nothing(
+    tmp_path: Path, change: Any, field: str
+) -> None:
+    path = _saved(tmp_path)
+    state = change(load_state(path))
+    controller = A2CPIDController(Config())
+    _run(controller, 3)
+    before = _snapshot(controller)
+    with pytest.raises(StateFileError, match=rf"^{path}: {field}"):
+        restore(controller, state, source=str(path))
+    assert _snapshot(controller) == before
+
+
+def test_a_shape_change_in_a_file_is_refused_by_restore(tmp_path: Path) -> None:
+    """A reshaped array that holds the same bytes passes load_state, and restore refuses it whole."""
+    path = _forged(_saved(tmp_path), _set(("arrays", "skipped_updates", "shape"), [2, 2]))
+    controller = A2CPIDController(Config())
+    before = _snapshot(controller)
+    with pytest.raises(StateFileError, match="skipped_updates"):
+        restore(controller, load_state(path), source=str(path))
+    assert _snapshot(controller) == before
+
+
+def _write_legacy(path: Path, state: LearnerState, version: int) -> None:
+    """A file as formats 1 and 2 were written: the SHA-256 of the payload in the header, no trailer."""
+    names = tuple(n for n in state_file._ARRAY_NAMES if version > 1 or n != "adam_v_max")
+    payload, table = state_file._pack(state.arrays, names)
+    header = {
+        "format_version": version,
+        "package_version": state.package_version,
+        "numpy_version": np.__version__,
+        "fingerprint": state.fingerprint,
+        "steps": state.steps,
+        "arrays": table,
+        "payload_sha256": hashlib.sha256(payload).hexdigest(),
+        "rng_state": state.rng_state,
+        "config": state.config,
+    }
+    header_bytes = json.dumps(header, sort_keys=True).encode()
+    path.write_bytes(state_file.MAGIC + struct.pack(">Q", len(header_bytes)) + header_bytes + payload)
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_legacy_file_still_loads(tmp_path: Path, version: int) -> None:
+    """Files written before the checksum covered the header (formats 1 and 2) still load, with the same
+    field checks; format 1 (before AMSGrad, no adam_v_max) starts AMSGrad's running maximum from the
+    saved second moment."""
     controller = A2CPIDController(Config())
     _run(controller, 10)
     path = tmp_path / "old.a2s"
-    names = tuple(n for n in state_file._ARRAY_NAMES if n != "adam_v_max")
-    with monkeypatch.context() as m:
-        m.setattr(state_file, "FORMAT_VERSION", 1)
-        m.setattr(state_file, "_ARRAY_NAMES", names)
-        save_state(path, capture(controller))
+    _write_legacy(path, capture(controller), version)
     loaded = load_state(path)
-    np.testing.assert_array_equal(loaded.arrays["adam_v_max"], controller.learner.adam_v)
+    assert loaded.steps == 10
+    expected_v_max = controller.learner.adam_v if version == 1 else controller.learner.adam_v_max
+    np.testing.assert_array_equal(loaded.arrays["adam_v_max"], expected_v_max)
     resumed = A2CPIDController(_amsgrad())
     restore(resumed, loaded)
-    np.testing.assert_array_equal(resumed.learner.adam_v_max, controller.learner.adam_v)
+    np.testing.assert_array_equal(resumed.learner.params, controller.learner.params)
+    np.testing.assert_array_equal(resumed.learner.adam_v_max, expected_v_max)
+    save_state(path, capture(resumed))  # the next save writes the current format
+    assert load_state(path).steps == 10
+    data = path.read_bytes()
+    assert json.loads(data[len(state_file.MAGIC) + 8 : _header_end(data)])["format_version"] == 3
+
+
+def test_a_current_file_relabelled_as_legacy_is_refused(tmp_path: Path) -> None:
+    """A corrupted version number cannot lead to the weaker legacy check: a format 3 file has no
+    payload_sha256 in its header."""
+    path = _saved(tmp_path)
+    data = path.read_bytes()
+    for version in (b"1", b"2"):
+        path.write_bytes(data.replace(b'"format_version": 3', b'"format_version": ' + version, 1))
+        with pytest.raises(StateFileError, match="payload checksum"):
+            load_state(path)
+
+
+def test_a_write_error_is_a_state_file_error_naming_path_and_reason(tmp_path: Path) -> None:
+    state = capture(A2CPIDController(Config()))
+    (tmp_path / "a-file").write_text("")
+    blocked = tmp_path / "a-file" / "learner.a2s"
+    with pytest.raises(
+        StateFileError, match=rf"^{blocked}: cannot write .*a-file exists and is not a directory"
+    ):
+        save_state(blocked, state)
+    (tmp_path / "a-dir").mkdir()
+    with pytest.raises(StateFileError, match=r"a-dir: cannot write the state file: .*directory"):
+        save_state(tmp_path / "a-dir", state)
+    assert not list((tmp_path).glob(".*.tmp")), "the temporary file is removed"
+
+
+def test_check_state_path(tmp_path: Path) -> None:
+    """The start-up check makes the directory, leaves nothing behind, and refuses what save_state would."""
+    path = tmp_path / "new" / "dir" / "learner.a2s"
+    check_state_path(path)
+    assert path.parent.is_dir() and not list(path.parent.iterdir())
+    (tmp_path / "a-file").write_text("")
+    with pytest.raises(StateFileError, match="a-file exists and is not a directory"):
+        check_state_path(tmp_path / "a-file" / "learner.a2s")
+    with pytest.raises(StateFileError, match="cannot write the state file"):
+        check_state_path(tmp_path / "new")
+    save_state(path, capture(A2CPIDController(Config())))
+    check_state_path(path)  # an existing file is fine: it is replaced, not opened
+    load_state(path)
