@@ -17,6 +17,7 @@ import numpy as np
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.errors import LinkError
 
 __all__ = ["bench_learner", "bench_loop", "rss_mb", "summarise_us"]
 
@@ -95,7 +96,8 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
     """Fly the daemon against the bundled SITL over UDP in real time and time telemetry in -> command out.
 
     The SITL runs as its own process, pinned to another core when there is one (on a vehicle the flight
-    controller is separate hardware); the daemon runs here with its logs on, as in a real flight.
+    controller is separate hardware); the daemon runs here with its logs on, as in a real flight, in a
+    temporary directory removed at the end (the figures are the result, not the logs).
     """
     from a2cpid_mav.daemon import Daemon, RunOptions
     from a2cpid_mav.daemon.connect import open_connection
@@ -103,9 +105,12 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
 
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     pin = len(cpus) >= 2
-    log_dir = Path(tempfile.mkdtemp(prefix="a2cpid-bench-"))
     key = config.link.signing_key_file
-    with running_sitl(cpu=cpus[1] if pin else None, extra_args=["--signing-key", key] if key else []) as sitl:
+    with (
+        tempfile.TemporaryDirectory(prefix="a2cpid-bench-") as log_name,
+        running_sitl(cpu=cpus[1] if pin else None, extra_args=["--signing-key", key] if key else []) as sitl,
+    ):
+        log_dir = Path(log_name)
         if pin:
             os.sched_setaffinity(0, {cpus[0]})
         try:
@@ -128,6 +133,8 @@ def bench_loop(config: Config, seconds: float, *, learn: bool = True) -> dict[st
                 os.sched_setaffinity(0, set(cpus))
     latencies = summary.latency_us.latest().tolist()
     settled = latencies[len(latencies) // 10 :]  # skip take-off transients and start-up
+    if not settled:
+        raise LinkError(f"no control step in {seconds:g} s: nothing to time (see the daemon's errors)")
     stats = summarise_us([int(us * 1000) for us in settled])
     return {
         "loop_latency_us": stats,

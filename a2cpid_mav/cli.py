@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from a2cpid_mav import __version__
-from a2cpid_mav.config import default_yaml, field_docs, load_config
+from a2cpid_mav.argtypes import positive_float, positive_int
+from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.gains.cli import add_gains_commands
 
@@ -24,8 +26,8 @@ whose dynamic gains are learned online by an actor-critic network that also iden
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    if not hasattr(args, "handler"):
-        parser.print_help()
+    if not hasattr(args, "handler"):  # a command group without its action: that group's help
+        getattr(args, "help_parser", parser).print_help()
         return 2
     try:
         code: int = args.handler(args)
@@ -45,6 +47,7 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
     config = commands.add_parser("config", help="check or document configuration files")
+    config.set_defaults(help_parser=config)
     config_commands = config.add_subparsers(title="config commands", metavar="ACTION")
     check = config_commands.add_parser(
         "check",
@@ -83,7 +86,9 @@ def _parser() -> argparse.ArgumentParser:
         help="command type (overrides control.mode); tune: tune the rate PIDs (docs/tune_mode.md)",
     )
     run.add_argument("--state", type=Path, help="learner state file: resumed from if it exists, saved to")
-    run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds of vehicle time")
+    run.add_argument(
+        "--duration", type=positive_float, metavar="S", help="stop after S seconds of vehicle time"
+    )
     run.add_argument("--no-learn", action="store_true", help="fly the saved (or initial) networks, frozen")
     run.add_argument(
         "--log-dir", type=Path, default=Path("logs"), help="where .tlog and step logs go (default logs/)"
@@ -98,6 +103,7 @@ def _parser() -> argparse.ArgumentParser:
     run.set_defaults(handler=_run)
 
     experiment = commands.add_parser("experiment", help="closed-loop experiments against the bundled SITL")
+    experiment.set_defaults(help_parser=experiment)
     experiment_commands = experiment.add_subparsers(title="experiment commands", metavar="ACTION")
     exp_run = experiment_commands.add_parser(
         "run",
@@ -117,13 +123,15 @@ def _parser() -> argparse.ArgumentParser:
         ),
     )
     exp_run.add_argument(
-        "--seeds", type=_positive_int, default=1, help="seeds per scenario (scenario seed + 0..N-1)"
+        "--seeds", type=positive_int, default=1, help="seeds per scenario (scenario seed + 0..N-1)"
     )
-    exp_run.add_argument("--jobs", type=_positive_int, default=1, help="runs at once, each its own process")
+    exp_run.add_argument("--jobs", type=positive_int, default=1, help="runs at once, each its own process")
     exp_run.add_argument(
         "--out", type=Path, default=Path("results"), help="output directory (default results/)"
     )
-    exp_run.add_argument("--duration", type=float, metavar="S", help="override every scenario's duration")
+    exp_run.add_argument(
+        "--duration", type=_scenario_duration, metavar="S", help="override every scenario's duration"
+    )
     exp_run.add_argument(
         "--transport",
         choices=("udp", "memory"),
@@ -141,9 +149,11 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument(
         "--scenario", default="square", help="scenario flown, without disturbance (default square)"
     )
-    tune.add_argument("--duration", type=float, default=40.0, help="seconds per evaluation (default 40)")
+    tune.add_argument(
+        "--duration", type=_scenario_duration, default=40.0, help="seconds per evaluation (default 40)"
+    )
     tune.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    tune.add_argument("--evaluations", type=_positive_int, default=40, help="closed-loop runs (default 40)")
+    tune.add_argument("--evaluations", type=positive_int, default=40, help="closed-loop runs (default 40)")
     tune.add_argument("--out", type=Path, help="overlay file (default configs/tuned_pid.yaml)")
     tune.set_defaults(handler=_experiment_tune)
 
@@ -152,16 +162,17 @@ def _parser() -> argparse.ArgumentParser:
         help="the main job: the bundled SITL flies the gusts scenario with A2CPID and PID; table and figures",
     )
     demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
-    demo.add_argument("--seeds", type=_positive_int, default=3, help="seeds per controller (default 3)")
+    demo.add_argument("--seeds", type=positive_int, default=3, help="seeds per controller (default 3)")
     demo.set_defaults(handler=_demo)
 
     bench = commands.add_parser("bench", help="benchmarks that print figures")
+    bench.set_defaults(help_parser=bench)
     bench_commands = bench.add_subparsers(title="benchmarks", metavar="BENCH")
     learner = bench_commands.add_parser(
         "learner",
-        help="time the full 4-axis A2CPID control step (learn, then gains and command) on one thread",
+        help="time the full 4-axis A2CPID control step (gains and command, then learn) on one thread",
     )
-    learner.add_argument("--steps", type=_positive_int, default=10_000, help="timed steps (default 10000)")
+    learner.add_argument("--steps", type=positive_int, default=10_000, help="timed steps (default 10000)")
     learner.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
     learner.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     learner.set_defaults(handler=_bench_learner)
@@ -169,10 +180,12 @@ def _parser() -> argparse.ArgumentParser:
         "loop",
         help="fly the daemon against the bundled SITL over UDP in real time; telemetry-to-command latency",
     )
-    loop.add_argument("--seconds", type=float, default=20.0, help="flight time (default 20 s)")
+    loop.add_argument("--seconds", type=positive_float, default=20.0, help="flight time (default 20 s)")
     loop.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
     loop.add_argument("--mode", choices=("rates", "torque"), help="command type (overrides control.mode)")
-    loop.add_argument("--rate", type=float, metavar="HZ", help="control rate (overrides control.rate_hz)")
+    loop.add_argument(
+        "--rate", type=positive_float, metavar="HZ", help="control rate (overrides control.rate_hz)"
+    )
     loop.add_argument("--no-learn", action="store_true", help="fly with learning off")
     loop.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     _signing_option(loop, both=True)
@@ -181,15 +194,21 @@ def _parser() -> argparse.ArgumentParser:
         "soak",
         help="a long flight against the SITL (lock-step or a speed-up): memory and latency per window",
     )
-    soak.add_argument("--minutes", type=float, default=30.0, help="simulated minutes (default 30)")
-    soak.add_argument("--window", type=float, default=5.0, help="simulated minutes per window (default 5)")
+    soak.add_argument("--minutes", type=positive_float, default=30.0, help="simulated minutes (default 30)")
     soak.add_argument(
-        "--speedup", type=float, help="SITL speed-up factor (default: lock-step, as fast as it goes)"
+        "--window", type=positive_float, default=5.0, help="simulated minutes per window (default 5)"
+    )
+    soak.add_argument(
+        "--speedup",
+        type=positive_float,
+        help="SITL speed-up factor (default: lock-step, as fast as it goes)",
     )
     soak.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
     soak.add_argument("--json", action="store_true", help="print one JSON object at the end")
     soak.set_defaults(handler=_bench_soak)
     add_gains_commands(commands)
+    gains = commands.choices["gains"]
+    gains.set_defaults(help_parser=gains)
     return parser
 
 
@@ -204,13 +223,20 @@ def _signing_option(parser: argparse.ArgumentParser, *, both: bool = False) -> N
     )
 
 
-def _positive_int(text: str) -> int:
+def _scenario_duration(text: str) -> float:
+    """An argparse type: a scenario duration in seconds, finite and at least the shortest one allowed
+    (each run would otherwise be tried and refused, naming the scenario's copy rather than the option)."""
+    from a2cpid_mav.experiments.scenario import MIN_DURATION_S
+
     try:
-        value = int(text)
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+        value = math.nan
+    if not (math.isfinite(value) and value >= MIN_DURATION_S):
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number of seconds >= {MIN_DURATION_S:g} (the shortest scenario duration), "
+            f"got {text!r}"
+        )
     return value
 
 
@@ -337,9 +363,9 @@ def _bench_loop(args: argparse.Namespace) -> int:
     from a2cpid_mav.bench import bench_loop
 
     config = load_config(args.config)
-    control = dataclasses.replace(
-        config.control, mode=args.mode or config.control.mode, rate_hz=args.rate or config.control.rate_hz
-    )
+    if args.rate is not None:
+        config = _with_rate(config, args.rate)
+    control = dataclasses.replace(config.control, mode=args.mode or config.control.mode)
     config = dataclasses.replace(config, control=control)
     if args.signing_key:
         config = dataclasses.replace(
@@ -363,6 +389,14 @@ def _bench_loop(args: argparse.Namespace) -> int:
     print(f"  achieved rate  {result['rate_hz']:8.1f} Hz over {result['steps']} steps")
     print(f"  memory         {rss['start']:8.1f} MB -> {rss['end']:.1f} MB")
     return 0
+
+
+def _with_rate(config: Config, rate_hz: float) -> Config:
+    """``config`` at the control rate of ``--rate``, held to the bounds of control.rate_hz."""
+    from a2cpid_mav.config.schema import deep_merge, from_mapping
+
+    merged = deep_merge(to_mapping(config), {"control": {"rate_hz": rate_hz}})
+    return from_mapping(Config, merged, source="--rate")
 
 
 def _bench_soak(args: argparse.Namespace) -> int:

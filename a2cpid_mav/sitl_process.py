@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -50,13 +51,18 @@ class SitlProcess:
     companion_url: str
     params_path: Path
     port: int
+    temp_dir: Path | None = None  # made for the params when none was given; removed by stop()
 
     def unattended_config(self, config: Config) -> Config:
         """``config`` for flying this SITL with nobody at the sticks (see :func:`unattended`)."""
         return unattended(config, self.companion_url)
 
     def stop(self, timeout_s: float = 5.0) -> int:
-        """SIGTERM (the SITL saves its params and exits), SIGKILL if it does not; the exit code."""
+        """SIGTERM (the SITL saves its params and exits), SIGKILL if it does not; the exit code.
+
+        The temporary directory of the params, if :func:`start_sitl` made one, is removed once the
+        process has exited (nobody asked for those params to be kept).
+        """
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGTERM)
             try:
@@ -64,6 +70,9 @@ class SitlProcess:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+        if self.temp_dir is not None:
+            shutil.rmtree(self.temp_dir, ignore_errors=True)
+            self.temp_dir = None
         return int(self.process.returncode)
 
 
@@ -79,11 +88,14 @@ def start_sitl(
 
     ``cpu`` pins the SITL to one core (the flight controller is separate hardware on a real vehicle,
     so a benchmark should not let it compete for the companion's core). ``extra_args`` go to the SITL
-    command line as they are (``--lockstep``, ``--scenario FILE``, ...).
+    command line as they are (``--lockstep``, ``--scenario FILE``, ...). Without ``params_path`` the
+    params go to a temporary directory that :meth:`SitlProcess.stop` removes.
     """
     port = free_udp_port() if port is None else port
+    temp_dir = None
     if params_path is None:
-        params_path = Path(tempfile.mkdtemp(prefix="a2cpid-sitl-")) / "eeprom.params"
+        temp_dir = Path(tempfile.mkdtemp(prefix="a2cpid-sitl-"))
+        params_path = temp_dir / "eeprom.params"
     command = [
         sys.executable,
         "-m",
@@ -95,11 +107,16 @@ def start_sitl(
     ]
     command += ["--quiet", *extra_args]
     stderr = stderr_path.open("wb") if stderr_path is not None else subprocess.DEVNULL
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+    try:
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+    except BaseException:
+        if temp_dir is not None:
+            shutil.rmtree(temp_dir, ignore_errors=True)
+        raise
     if cpu is not None and hasattr(os, "sched_setaffinity"):
         with contextlib.suppress(OSError):
             os.sched_setaffinity(process.pid, {cpu})
-    return SitlProcess(process, f"udpin:127.0.0.1:{port}", params_path, port)
+    return SitlProcess(process, f"udpin:127.0.0.1:{port}", params_path, port, temp_dir)
 
 
 @contextlib.contextmanager

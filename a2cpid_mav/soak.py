@@ -8,6 +8,7 @@ fixed ``--speedup``; the daemon flies the square path with learning and logging 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tempfile
 import threading
 import time
@@ -49,8 +50,8 @@ class WindowEdges:
         (several between two polls) count as closed by it."""
         self.steps_at = steps
         self.records += 1
-        while self.next_edge_s <= vehicle_s:
-            self.next_edge_s += self.window_s
+        if self.next_edge_s <= vehicle_s:  # the first edge after vehicle_s, in one step however many
+            self.next_edge_s = (math.floor(vehicle_s / self.window_s) + 1) * self.window_s
 
 
 def bench_soak(
@@ -69,9 +70,13 @@ def bench_soak(
     reference = ReferenceConfig(
         kind="square", center_x_m=1.0, center_y_m=1.0, period_s=40.0, start_delay_s=3.0
     )
-    log_dir = Path(tempfile.mkdtemp(prefix="a2cpid-soak-"))
     windows: list[dict[str, Any]] = []
-    with running_sitl(extra_args=sitl_args) as sitl:
+    # The daemon's logs (on, as in a flight) go to a temporary directory removed at the end.
+    with (
+        tempfile.TemporaryDirectory(prefix="a2cpid-soak-", ignore_cleanup_errors=True) as log_name,
+        running_sitl(extra_args=sitl_args) as sitl,
+    ):
+        log_dir = Path(log_name)
         run_config = dataclasses.replace(sitl.unattended_config(config), reference=reference)
         connection = open_connection(run_config, log_dir)
         daemon = Daemon(

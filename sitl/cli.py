@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import signal
 import sys
 from pathlib import Path
@@ -39,6 +40,17 @@ Exit codes: 0 clean stop (SIGINT/SIGTERM), 2 bad configuration or command line.
 """
 
 
+def _positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (a speed-up or a duration of 0, NaN or inf cannot run)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
+    return value
+
+
 def run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="a2cpid-sitl",
@@ -64,7 +76,7 @@ def run_parser() -> argparse.ArgumentParser:
         "--lockstep", action="store_true", help="advance one control period per control message"
     )
     clock.add_argument(
-        "--speedup", type=float, default=1.0, metavar="N", help="run N times real time (default 1)"
+        "--speedup", type=_positive_float, default=1.0, metavar="N", help="run N times real time (default 1)"
     )
     p.add_argument(
         "--lockstep-period-ms", type=int, default=10, metavar="MS", help="lockstep period (default 10)"
@@ -104,7 +116,7 @@ def bench_parser() -> argparse.ArgumentParser:
         description="Time plant + onboard controller + telemetry encoding (1 kHz physics, 100 Hz telemetry), "
         "no sockets. Prints physics steps/s and the real-time factor.",
     )
-    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds (default 10)")
+    p.add_argument("--seconds", type=_positive_float, default=10.0, help="simulated seconds (default 10)")
     p.add_argument("--airframe", default="paper", help="airframe name or file")
     p.add_argument(
         "--parse", action="store_true", help="also parse one MAVLink command per period (lockstep cost)"
@@ -130,8 +142,8 @@ def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None)
         raise SitlError(
             f"--lockstep-period-ms {args.lockstep_period_ms}: must be a positive multiple of the step"
         )
-    if not args.speedup > 0:
-        raise SitlError(f"--speedup {args.speedup}: must be positive")
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise SitlError(f"--speedup {args.speedup}: must be a positive finite number")
     params = ParamStore(args.params)
     params.load()
     vehicle = Vehicle(airframe, params, scenario, physics_hz=args.physics_hz, period_us=period_us)

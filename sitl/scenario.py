@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -123,7 +124,8 @@ def _mass_schedule(dist: Section, duration_s: float) -> MassSchedule:
 
 def _mass_steps(dist: Section, key: str, raw: object, duration_s: float) -> MassSchedule:
     expect = (
-        "'paper', 'none', or a list of [t_s, mass_factor] pairs with increasing t_s and factor in (0, 10]"
+        "'paper', 'none', or a list of [t_s, mass_factor] pairs with finite increasing t_s >= 0 and "
+        "factor in (0, 10]"
     )
     if raw in ("none", None):
         return MassSchedule()
@@ -136,6 +138,9 @@ def _mass_steps(dist: Section, key: str, raw: object, duration_s: float) -> Mass
     for item in raw:
         ok = isinstance(item, list | tuple) and len(item) == 2
         ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in item)
+        # NaN compares False with everything, so it must be refused by name: bisect over a NaN time
+        # would give the wrong factors.
+        ok = ok and all(math.isfinite(v) for v in item)
         if (
             not ok
             or not 0.0 < float(item[1]) <= 10.0

@@ -64,14 +64,52 @@ class FieldDoc:
     bounds: str
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader, except that a key given twice in one mapping is an error: PyYAML keeps the
+    last one silently, so a setting written twice would be decided by its position in the file.
+
+    Keys brought in by a merge (``<<: *anchor``) may be overridden, as YAML means them to be.
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        _refuse_duplicate_keys(self, node)
+        return super().construct_mapping(node, deep)
+
+
+def _refuse_duplicate_keys(loader: yaml.SafeLoader, node: yaml.MappingNode) -> None:
+    """A ConstructorError at the second occurrence of a key of ``node`` (merge keys aside)."""
+    first_line: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            seen = key in first_line
+        except TypeError:  # an unhashable key: the constructor itself refuses it
+            continue
+        if seen:
+            raise yaml.constructor.ConstructorError(
+                problem=f"key {key!r} given twice (first on line {first_line[key]})",
+                problem_mark=key_node.start_mark,
+            )
+        first_line[key] = key_node.start_mark.line + 1
+
+
 def load_yaml_mapping(path: Path) -> dict[str, Any]:
-    """Read a YAML file whose top level is a mapping (an empty file is an empty mapping)."""
+    """Read a YAML file whose top level is a mapping (an empty file is an empty mapping).
+
+    A key given twice in one mapping is an error, not the last one winning (see _UniqueKeyLoader).
+    """
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(f"{path}: cannot read: {err.strerror or err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{path}: not UTF-8 text (byte {err.start}: {err.reason}); save it as UTF-8"
+        ) from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
@@ -192,9 +230,7 @@ def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, err
         errors.append(f"{key}: expected an integer{unit_text}, got {_describe(raw)}")
         return _INVALID
     if not is_number:
-        advice = ""
-        if isinstance(raw, str) and _parses_as_float(raw):
-            advice = f" (YAML reads {raw} as text: write the mantissa with a dot, e.g. 1.0e-3)"
+        advice = _float_advice(raw) if isinstance(raw, str) else ""
         errors.append(f"{key}: expected a number{unit_text}, got {_describe(raw)}{advice}")
         return _INVALID
     value = hint(raw)
@@ -210,12 +246,26 @@ def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, err
     return value
 
 
-def _parses_as_float(text: str) -> bool:
+def _float_advice(text: str) -> str:
+    """Why YAML gave ``text`` (which Python reads as a finite number) as a string, and how to write it.
+
+    PyYAML follows YAML 1.1: a float needs a dot, with a digit before it when signed (``-0.5``, not
+    ``-.5``), and an exponent needs its sign (``1.0e+2`` and ``1.0e-3``, not ``1e-3`` or ``1.0e2``).
+    Anything else that Python reads as a number but YAML does not was quoted.
+    """
     try:
-        float(text)
+        finite = math.isfinite(float(text))
     except ValueError:
-        return False
-    return True
+        return ""
+    if not finite:
+        return ""
+    if "e" in text.lower():
+        hint = "write it as 1.0e+2 or 1.0e-3: a dot and a signed exponent"
+    elif text.lstrip("+-").startswith("."):
+        hint = "write a digit before the dot, e.g. -0.5"
+    else:
+        hint = "write the number without quotes"
+    return f" (YAML reads {text} as text: {hint})"
 
 
 def _describe(raw: Any) -> str:
@@ -257,7 +307,7 @@ def _yaml_scalar(value: Any) -> str:
     if isinstance(value, float):
         text = repr(value)
         mantissa, _, exponent = text.partition("e")
-        # YAML 1.1 (PyYAML) reads 1e-08 as text: the mantissa needs a dot.
+        # YAML 1.1 (PyYAML) reads 1e-08 as text: the mantissa needs a dot (repr signs the exponent).
         return f"{mantissa}.0e{exponent}" if exponent and "." not in mantissa else text
     if isinstance(value, int):
         return str(value)

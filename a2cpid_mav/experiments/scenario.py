@@ -10,6 +10,7 @@ merged over the defaults). Every key is validated here or by the SITL; an error 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,9 +20,17 @@ from a2cpid_mav.config import Config, ReferenceConfig, to_mapping
 from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
 
-__all__ = ["SCENARIO_DIR", "Scenario", "load_scenario", "resolve_scenario"]
+__all__ = [
+    "MIN_DURATION_S",
+    "SCENARIO_DIR",
+    "Scenario",
+    "check_duration",
+    "load_scenario",
+    "resolve_scenario",
+]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
+MIN_DURATION_S = 0.1  # the shortest scenario duration, here and in the SITL [s]
 _SITL_KEYS = ("airframe", "disturbances")
 _KEYS = (
     "name",
@@ -53,6 +62,16 @@ class Scenario:
         return dataclasses.replace(config, reference=self.reference)
 
 
+def check_duration(duration_s: float) -> float:
+    """``--duration``: a finite number of seconds, at least a scenario's shortest duration."""
+    if not (math.isfinite(duration_s) and duration_s >= MIN_DURATION_S):
+        raise ConfigError(
+            f"--duration {duration_s:g}: expected a finite number of seconds >= {MIN_DURATION_S:g} "
+            "(the shortest scenario duration)"
+        )
+    return duration_s
+
+
 def resolve_scenario(name_or_path: str) -> Path:
     """A scenario name in configs/scenarios (``gusts``) or a path to a YAML file."""
     path = Path(name_or_path)
@@ -72,9 +91,11 @@ def load_scenario(path: Path) -> Scenario:
         raise ConfigError("\n".join(errors))
 
     def number(key: str, default: float, minimum: float) -> float:
+        """A finite number >= ``minimum`` (NaN compares False with everything, so it is named here)."""
         value = data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float) or value < minimum:
-            raise ConfigError(f"{path}: {key}: expected a number >= {minimum:g}, got {value!r}")
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        if not ok or not math.isfinite(value) or value < minimum:
+            raise ConfigError(f"{path}: {key}: expected a finite number >= {minimum:g}, got {value!r}")
         return float(value)
 
     seed = data.get("seed", 0)
@@ -88,7 +109,7 @@ def load_scenario(path: Path) -> Scenario:
         path=path,
         name=str(data.get("name", path.stem)),
         description=str(data.get("description", "")),
-        duration_s=number("duration_s", 100.0, 0.1),
+        duration_s=number("duration_s", 100.0, MIN_DURATION_S),
         seed=seed,
         metrics_from_s=number("metrics_from_s", 0.0, 0.0),
         reference=reference,

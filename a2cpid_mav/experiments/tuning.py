@@ -20,9 +20,11 @@ import numpy as np
 from scipy.optimize import minimize
 
 from a2cpid_mav.config import Config
+from a2cpid_mav.config.schema import load_yaml_mapping
+from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.runner import RunSpec, run_one
-from a2cpid_mav.experiments.scenario import load_scenario, resolve_scenario
-from a2cpid_mav.fileio import make_output_dir
+from a2cpid_mav.experiments.scenario import check_duration, load_scenario, resolve_scenario
+from a2cpid_mav.fileio import check_writable
 
 __all__ = ["tune_pid"]
 
@@ -46,6 +48,14 @@ def _cost(result: dict[str, Any]) -> float:
     return float((d["roll"] + d["pitch"] + d["yaw"]) / 3.0 + 10.0 * result["rmse_z_m"])
 
 
+def _check_out(out_path: Path) -> None:
+    """The overlay file can be written (a ConfigError naming ``--out`` if not, e.g. a directory)."""
+    try:
+        check_writable(out_path)
+    except OSError as err:
+        raise ConfigError(f"--out {out_path}: cannot write the file: {err.strerror or err}") from None
+
+
 def tune_pid(
     out_path: Path,
     *,
@@ -55,36 +65,41 @@ def tune_pid(
     max_evaluations: int = 40,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Optimise the static gains; write the overlay to ``out_path``; return the summary."""
+    """Optimise the static gains; write the overlay to ``out_path``; return the summary.
+
+    The evaluations' runs go to a temporary directory, removed at the end: only the overlay is kept.
+    """
     import yaml
 
     path = resolve_scenario(scenario)
     load_scenario(path)
-    make_output_dir(out_path.parent, "--out")  # now, not after the last of the evaluations
-    work = Path(tempfile.mkdtemp(prefix="a2cpid-tune-"))
-    data = yaml.safe_load(path.read_text())
-    data.update({"duration_s": float(duration_s), "name": f"{data.get('name', 'scenario')}-tune"})
-    data.setdefault("disturbances", {})["gusts"] = {"preset": "none"}
-    tuning_scenario = work / "scenario.yaml"
-    tuning_scenario.write_text(yaml.safe_dump(data, sort_keys=False))
+    check_duration(duration_s)
+    _check_out(out_path)  # now, not after the last of the evaluations
+    data = load_yaml_mapping(path)
+    data.update({"duration_s": float(duration_s), "name": f"{data.get('name', path.stem)}-tune"})
+    data["disturbances"] = {**(data.get("disturbances") or {}), "gusts": {"preset": "none"}}
     base = Config().axes
     start = np.log([base.roll.static.kp, 0.05, base.roll.static.kd, base.yaw.static.kp, base.yaw.static.kd])
     history: list[tuple[float, np.ndarray]] = []
+    with tempfile.TemporaryDirectory(prefix="a2cpid-tune-") as work_name:
+        work = Path(work_name)
+        tuning_scenario = work / "scenario.yaml"
+        tuning_scenario.write_text(yaml.safe_dump(data, sort_keys=False))
 
-    def objective(log_gains: np.ndarray) -> float:
-        gains = np.exp(log_gains)
-        spec = RunSpec(
-            tuning_scenario, "pid", seed, work, overrides=_overlay(gains), label=f"eval{len(history)}"
+        def objective(log_gains: np.ndarray) -> float:
+            gains = np.exp(log_gains)
+            spec = RunSpec(
+                tuning_scenario, "pid", seed, work, overrides=_overlay(gains), label=f"eval{len(history)}"
+            )
+            cost = _cost(run_one(spec))
+            history.append((cost, gains))
+            log(f"  eval {len(history):3d}: cost {cost:8.4f}  " + " ".join(f"{g:.4g}" for g in gains))
+            return cost
+
+        initial_cost = objective(start)
+        result = minimize(
+            objective, start, method="Nelder-Mead", options={"maxfev": max_evaluations - 1, "xatol": 0.02}
         )
-        cost = _cost(run_one(spec))
-        history.append((cost, gains))
-        log(f"  eval {len(history):3d}: cost {cost:8.4f}  " + " ".join(f"{g:.4g}" for g in gains))
-        return cost
-
-    initial_cost = objective(start)
-    result = minimize(
-        objective, start, method="Nelder-Mead", options={"maxfev": max_evaluations - 1, "xatol": 0.02}
-    )
     best_cost, best = min(history, key=lambda item: item[0])
     header = (
         "# tuned-pid: fixed gains optimised offline by `a2cpid-mav experiment tune` (scipy Nelder-Mead on\n"
@@ -93,7 +108,10 @@ def tune_pid(
         f"# {initial_cost:.4f} with the static defaults, {best_cost:.4f} tuned. Laid over each scenario's\n"
         "# config by `--controller tuned-pid` (axes only).\n"
     )
-    out_path.write_text(header + yaml.safe_dump(_overlay(best), sort_keys=True))
+    try:
+        out_path.write_text(header + yaml.safe_dump(_overlay(best), sort_keys=True))
+    except OSError as err:
+        raise ConfigError(f"--out {out_path}: cannot write the file: {err.strerror or err}") from None
     return {
         "cost_initial": initial_cost,
         "cost_tuned": best_cost,

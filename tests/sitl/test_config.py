@@ -91,6 +91,12 @@ def test_example_scenario_and_presets() -> None:
     ("disturbances: {mass_schedule: [[0, 1], [0, 2]]}\n", "key 'disturbances.mass_schedule'"),
     ("disturbances: {mass_schedule: {steps: [[0, 2]], scale_inertia: 1}}\n", "mass_schedule.scale_inertia"),
     ("disturbances: {mass_schedule: {steps: [[0, 0]]}}\n", "key 'disturbances.mass_schedule.steps'"),
+    ("disturbances: {mass_schedule: [[.nan, 3.0]]}\n", r"key 'disturbances.mass_schedule': .*finite"),
+    ("disturbances: {mass_schedule: [[0, 1], [.nan, 3], [1, 2]]}\n", r"key 'disturbances.mass_schedule'"),
+    ("disturbances: {mass_schedule: [[0, 1], [.inf, 3]]}\n", r"key 'disturbances.mass_schedule'"),
+    ("disturbances: {mass_schedule: [[0, .nan]]}\n", r"key 'disturbances.mass_schedule'"),
+    ("seed: 1\nseed: 2\n", r"s\.yaml: not valid YAML: key 'seed' given twice \(first on line 1\)"),
+    ("disturbances: {gusts: {rho: 1, rho: 2}}\n", r"key 'rho' given twice"),
     ("disturbances: {mass_schedule: {step: [[0, 2]]}}\n", "key 'disturbances.mass_schedule.step': unknown"),
     ("disturbances: {sensor_noise: {attitude_deg: 1}}\n", "key 'disturbances.sensor_noise.attitude_deg'"),
     ("disturbances: {telemetry_latency_periods: 2.5}\n", "key 'disturbances.telemetry_latency_periods'"),
@@ -101,6 +107,31 @@ def test_scenario_errors(tmp_path: Path, body: str, match: str) -> None:
     f.write_text(body)
     with pytest.raises(ConfigError, match=match):
         load_scenario(f)
+
+
+def test_a_scenario_that_is_not_utf8_is_a_clear_error(tmp_path: Path) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_bytes(b"\xff\xfe")
+    with pytest.raises(ConfigError, match=r"s\.yaml: not UTF-8 text \(byte 0"):
+        load_scenario(f)
+
+
+def test_a_merged_key_may_be_overridden(tmp_path: Path) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text("<<: {seed: 1}\nseed: 2\n")
+    assert load_scenario(f).seed == 2
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--speedup", "inf"], ["--speedup", "0"], ["bench", "--seconds", "inf"], ["bench", "--seconds", "nan"]],
+)
+def test_cli_refuses_a_float_option_that_is_not_positive_and_finite(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2 and "expected a positive finite number" in capsys.readouterr().err
 
 
 def test_mass_schedule_mapping_form_and_tune_mass_scales_inertia(tmp_path: Path) -> None:

@@ -48,7 +48,10 @@ def test_partial_file_keeps_other_defaults(tmp_path: Path) -> None:
         ("axes:\n  yaw: 3\n", "axes.yaw: expected a mapping of keys, got int 3"),
         ("learner:\n  seed: 1.5\n", "learner.seed: expected an integer, got float 1.5"),
         ("learner:\n  learn: 'yes'\n", "learner.learn: expected true or false, got str 'yes'"),
-        ("learner:\n  adam_epsilon: 1e-8\n", "write the mantissa with a dot"),
+        ("learner:\n  adam_epsilon: 1e-8\n", "write it as 1.0e+2 or 1.0e-3: a dot and a signed exponent"),
+        ("control:\n  rate_hz: 1.0e2\n", "YAML reads 1.0e2 as text: write it as 1.0e+2 or 1.0e-3"),
+        ("reference:\n  center_x_m: -.5\n", "YAML reads -.5 as text: write a digit before the dot"),
+        ("control:\n  rate_hz: '100'\n", "YAML reads 100 as text: write the number without quotes"),
         ("learner:\n  adam_epsilon: 0.0\n", "learner.adam_epsilon: 0.0 is out of range, expected (0.0, inf]"),
         ("- 1\n- 2\n", "top level must be a mapping of keys, got list"),
         ("control: [1\n", "not valid YAML (line 2"),
@@ -78,3 +81,52 @@ def test_all_faults_of_a_file_are_reported_together(tmp_path: Path) -> None:
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(tmp_path / "absent.yaml")
+
+
+@pytest.mark.parametrize(("text", "value"), [("1.0e+2", 100.0), ("1.e+2", 100.0), ("1.0E-3", 0.001)])
+def test_the_exponent_spellings_the_advice_gives_are_read_as_numbers(
+    tmp_path: Path, text: str, value: float
+) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(f"learner:\n  adam_epsilon: {text}\n")
+    assert load_config(path).learner.adam_epsilon == value
+
+
+def test_a_file_that_is_not_utf8_is_one_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "b.yaml"
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(ConfigError, match=r"b\.yaml: not UTF-8 text \(byte 0"):
+        load_config(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        (
+            "control:\n  rate_hz: 100\n  rate_hz: 200\n",
+            "(line 3, column 3): key 'rate_hz' given twice (first on line 2)",
+        ),
+        (
+            "control: {}\nlearner: {}\ncontrol: {}\n",
+            "(line 3, column 1): key 'control' given twice (first on line 1)",
+        ),
+        ("control: {rate_hz: 1, rate_hz: 2}\n", "key 'rate_hz' given twice (first on line 1)"),
+    ],
+)
+def test_a_key_given_twice_is_an_error_naming_file_key_and_line(
+    tmp_path: Path, text: str, where: str
+) -> None:
+    path = tmp_path / "dup.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert str(info.value).startswith(f"{path}: not valid YAML") and where in str(info.value)
+
+
+def test_a_merged_key_may_be_overridden(tmp_path: Path) -> None:
+    path = tmp_path / "merge.yaml"
+    path.write_text(
+        "axes:\n  roll: &a {learning_rate: 0.01}\n  pitch:\n    <<: *a\n    learning_rate: 0.02\n"
+    )
+    config = load_config(path)
+    assert config.axes.roll.learning_rate == 0.01 and config.axes.pitch.learning_rate == 0.02

@@ -30,3 +30,10 @@ def test_a_flight_shorter_than_one_window_still_gives_one_record() -> None:
     assert edges.due(3.0, 300, finished=True)
     edges.close(3.0, 300)
     assert not edges.due(3.0, 300, finished=True)
+
+
+def test_a_window_far_shorter_than_the_poll_closes_in_one_step() -> None:
+    edges = WindowEdges(1e-6)  # the old loop stepped through the 1.8e9 edges one by one
+    edges.close(1800.0, 180_000)
+    assert 1800.0 < edges.next_edge_s <= 1800.0 + 2e-6
+    assert not edges.due(1800.0, 180_000, finished=False)

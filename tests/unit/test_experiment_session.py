@@ -1,0 +1,154 @@
+"""An experiment session checks everything before the first run: scenario names unique (runs and
+results are kept by name), controllers, the duration; and the copies made for --duration are distinct."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.experiments import runner
+from a2cpid_mav.experiments.runner import RunSpec
+from a2cpid_mav.experiments.scenario import SCENARIO_DIR, load_scenario
+from a2cpid_mav.experiments.session import run_experiment
+
+GUSTS = SCENARIO_DIR / "gusts.yaml"
+
+
+def _must_not_fly(spec: RunSpec) -> dict[str, Any]:
+    raise AssertionError(f"flew {spec}")
+
+
+def _fake_run(spec: RunSpec) -> dict[str, Any]:
+    """A result with the scenario's name and duration as the run would read them from its file."""
+    scenario = load_scenario(spec.scenario_path)
+    return {
+        "scenario": scenario.name,
+        "controller": spec.controller,
+        "seed": spec.seed,
+        "rmse_deg": {"roll": 1.0, "pitch": 1.0, "yaw": 1.0},
+        "rmse_z_m": 0.0,
+        "rmse_xy_m": 0.0,
+        "sim_s": scenario.duration_s,
+        "wall_s": 0.1,
+        "handed_back": False,
+        "scenario_file": str(spec.scenario_path),
+    }
+
+
+def _user_gusts(tmp_path: Path, name: str) -> Path:
+    """A user's scenario with the bundled one's base name, its own ``name:`` and no gusts."""
+    text = GUSTS.read_text().replace("name: gusts", f"name: {name}")
+    path = tmp_path / "mine" / "gusts.yaml"
+    path.parent.mkdir()
+    path.write_text(text.replace("preset: authors_code", "preset: none"))
+    return path
+
+
+@pytest.mark.parametrize("duration", [None, 3.0])
+def test_two_files_of_one_name_are_refused_naming_both(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, duration: float | None
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    mine = _user_gusts(tmp_path, "gusts")
+    with pytest.raises(ConfigError) as info:
+        run_experiment(
+            ["gusts", str(mine)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path / "out", duration_s=duration
+        )
+    message = str(info.value)
+    assert str(GUSTS) in message and str(mine) in message and "both scenarios are named 'gusts'" in message
+
+
+def test_one_file_given_twice_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    with pytest.raises(ConfigError, match="scenario given twice"):
+        run_experiment(["gusts", str(GUSTS)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path)
+
+
+def test_files_of_one_base_name_get_their_own_copy_with_duration(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _fake_run)
+    mine = _user_gusts(tmp_path, "calm")
+    out = tmp_path / "out"
+    results = run_experiment(
+        ["gusts", str(mine)], ["pid"], seeds=1, jobs=1, out_dir=out, duration_s=3.0, figures=False
+    )
+    assert [r["scenario"] for r in results] == ["gusts", "calm"]
+    copies = [Path(r["scenario_file"]) for r in results]
+    assert [c.name for c in copies] == ["gusts.yaml", "calm.yaml"] and all(
+        c.is_relative_to(out) for c in copies
+    )
+    assert "preset: authors_code" in copies[0].read_text() and "preset: none" in copies[1].read_text()
+    assert all(r["sim_s"] == 3.0 for r in results)
+    assert [r["seeds"] for r in _summary(out)] == [1, 1]
+
+
+def test_a_copy_keeps_a_name_that_came_from_the_file_name(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _fake_run)
+    unnamed = tmp_path / "windy.yaml"
+    unnamed.write_text("reference: {kind: hover}\nduration_s: 5.0\n")
+    results = run_experiment([str(unnamed)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path / "o", duration_s=1.0)
+    assert results[0]["scenario"] == "windy"
+
+
+def _summary(out: Path) -> list[dict[str, Any]]:
+    from a2cpid_mav.experiments.report import summarise
+
+    return summarise(json.loads((out / "results.json").read_text()))
+
+
+@pytest.mark.parametrize("duration", [math.nan, math.inf, 0.0, -1.0, 0.05])
+def test_a_duration_that_no_scenario_could_have_names_the_option(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, duration: float
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    with pytest.raises(ConfigError, match=r"^--duration .*: expected a finite number of seconds >= 0\.1"):
+        run_experiment(["gusts"], ["pid"], seeds=1, jobs=1, out_dir=tmp_path, duration_s=duration)
+
+
+@pytest.mark.parametrize(
+    ("controllers", "expected"),
+    [([], "--controller: no controller given"), (["pid", "pid"], "pid given twice")],
+)
+def test_no_controller_or_one_twice_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, controllers: list[str], expected: str
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    with pytest.raises(ConfigError, match=expected):
+        run_experiment(["gusts"], controllers, seeds=1, jobs=1, out_dir=tmp_path)
+
+
+def test_a_scenario_error_of_the_sitl_names_the_file_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("reference: {kind: hover}\ndisturbances:\n  gusts: {preset: bogus}\n")
+    with pytest.raises(ConfigError) as info:
+        run_experiment([str(bad)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path / "out")
+    assert str(info.value).count(str(bad)) == 1 and "disturbances.gusts.preset" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("line", "key"),
+    [
+        ("metrics_from_s: .nan", "metrics_from_s"),
+        ("metrics_from_s: .inf", "metrics_from_s"),
+        ("duration_s: .nan", "duration_s"),
+        ("duration_s: .inf", "duration_s"),
+    ],
+)
+def test_a_non_finite_number_in_a_scenario_is_refused_naming_file_and_key(
+    tmp_path: Path, line: str, key: str
+) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(f"reference: {{kind: hover}}\n{line}\n")
+    with pytest.raises(ConfigError, match=rf"^{path}: {key}: expected a finite number"):
+        load_scenario(path)
