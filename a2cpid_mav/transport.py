@@ -3,7 +3,7 @@
 :func:`open_transport` takes the pymavlink / MAVProxy connection strings:
 
 =========================================  =====================================================
-``udpin:HOST:PORT`` (``udp:`` is an alias)  bind and listen; replies go to the last peer heard
+``udpin:HOST:PORT`` (``udp:`` is an alias)  bind and listen; replies go to the last valid sender
 ``udpout:HOST:PORT``                        send to HOST:PORT, receive its replies
 ``tcp:HOST:PORT``                           TCP client
 ``/dev/ttyACM0,921600`` or ``serial:/dev/ttyACM0:921600``  serial port (pyserial), default 115200 baud
@@ -124,11 +124,14 @@ class _SocketTransport(_Closing):
 
 
 class UdpInTransport(_SocketTransport):
-    """UDP listener on ``(host, port)``; :meth:`send` goes to the last peer a datagram came from.
+    """UDP listener on ``(host, port)``; :meth:`send` goes to the peer the caller last accepted.
 
-    Before any peer has been heard, sends are dropped and counted in ``dropped_no_peer`` (a vehicle
-    speaks first). Port 0 picks a free port, see :attr:`local_address`. No SO_REUSEADDR: a second
-    listener on the same port fails instead of silently sharing the vehicle's datagrams.
+    :meth:`recv` notes each datagram's sender; the caller makes it the peer with :meth:`learn_sender`
+    once the datagram proved valid (a Connection does so for valid MAVLink from the vehicle), so a
+    stray or forged datagram cannot redirect what we send. Before any peer is known, sends are dropped
+    and counted in ``dropped_no_peer`` (a vehicle speaks first). Port 0 picks a free port, see
+    :attr:`local_address`. No SO_REUSEADDR: a second listener on the same port fails instead of
+    silently sharing the vehicle's datagrams.
     """
 
     def __init__(self, host: str, port: int, *, url: str | None = None) -> None:
@@ -141,7 +144,13 @@ class UdpInTransport(_SocketTransport):
             self._sock.close()
             raise TransportError(f"{self.url}: cannot bind: {err.strerror or err}") from err
         self.peer: tuple[Any, ...] | None = None
+        self.last_sender: tuple[Any, ...] | None = None
         self.dropped_no_peer = 0
+
+    def learn_sender(self) -> None:
+        """Reply to the sender of the last datagram received from now on."""
+        if self.last_sender is not None:
+            self.peer = self.last_sender
 
     def send(self, data: bytes) -> None:
         """Send one datagram to the last peer (dropped if none yet)."""
@@ -161,7 +170,7 @@ class UdpInTransport(_SocketTransport):
             data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
         except (BlockingIOError, ConnectionRefusedError):
             return None
-        self.peer = addr
+        self.last_sender = addr
         return data
 
 

@@ -38,12 +38,12 @@ from a2cpid_mav.daemon.vehicle_mode import VehicleMode
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.fileio import make_output_dir
 from a2cpid_mav.mavlink.codec import MavMessage
-from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate
-from a2cpid_mav.state_file import load_state, restore
+from a2cpid_mav.state_file import check_state_path, load_state, restore
 
 __all__ = ["Daemon"]
 
@@ -71,8 +71,11 @@ class Daemon:
         self.out = out
         self.controller = A2CPIDController(self.config)
         self.controller.learning = self.controller.learning and options.learn
-        if options.state_path is not None and options.state_path.exists():
-            restore(self.controller, load_state(options.state_path), source=str(options.state_path))
+        if options.state_path is not None:
+            # Refused now rather than lost at every save: a state that could never be written.
+            check_state_path(options.state_path)
+            if options.state_path.exists():
+                restore(self.controller, load_state(options.state_path), source=str(options.state_path))
         cfg = self.config
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.period = ControlPeriod(cfg, self.controller, self.actuation)
@@ -105,7 +108,14 @@ class Daemon:
     def run(self) -> RunSummary:
         cfg = self.config
         start_s = self.clock()
-        hb = self.conn.wait_heartbeat(cfg.link.heartbeat_wait_s, observer=self._on_message)
+        try:
+            hb = self.conn.wait_heartbeat(
+                cfg.link.heartbeat_wait_s, observer=self._on_message, stop=lambda: self._stop is not None
+            )
+        except StopRequestedError:
+            self._event("a2cpid: stopped before any vehicle was heard")
+            self.summary.reason = self._stop
+            return self.summary
         self.intake.start(hb, self.clock())
         self._on_heartbeat(hb)
         self._open_logs()
@@ -173,9 +183,13 @@ class Daemon:
         self.summary.step_log_path = path
 
     def _set_up_vehicle(self) -> None:
+        """Streams, full scales, then (if asked) our mode and arming; a stop asked meanwhile (Ctrl-C
+        during start-up) ends the set-up before the next change to the vehicle, and never arms it."""
         cfg = self.config
         observer = self._on_message
         vehicle_setup.request_streams(self.conn, cfg.control.rate_hz, observer, self.options.stream_rates_hz)
+        if self._stop is not None:
+            return
         if cfg.vehicle.read_full_scales and cfg.control.mode == "torque":
             scales, from_vehicle = vehicle_setup.read_full_scales(self.conn, self.actuation.scales, observer)
             self.actuation.scales = scales
@@ -187,21 +201,24 @@ class Daemon:
         # An accepted COMMAND_ACK means the change is made: waiting for the next 1 Hz heartbeat to show
         # it would cost up to a second (a lock-step vehicle stands still all that time).
         modes = self.mode_state
-        if cfg.flight.take_control and not modes.in_our_mode:
+        if cfg.flight.take_control and not modes.in_our_mode and self._stop is None:
             vehicle_setup.set_mode(self.conn, cfg.flight.vehicle_mode, observer)
             modes.mode = modes.our_mode
-        if cfg.flight.arm and not modes.armed:
+        if cfg.flight.arm and not modes.armed and self._stop is None:
             vehicle_setup.arm(self.conn, observer)
             modes.armed = True
         self._update_phase()
 
     def _finish(self) -> None:
-        if self.phase is Phase.ACTIVE:
-            self._hand_back("daemon stopping", switch_mode=True)
-        self._save_state()
-        self._saver.close()
-        if self.period.step_log is not None:
-            self.period.step_log.close()
+        try:
+            if self._holds_vehicle():
+                self._hand_back("daemon stopping", switch_mode=True)
+            self._save_state()
+            self._report_save_failure(self._saver.close())
+            self.summary.state_saves = self._saver.saved
+        finally:
+            if self.period.step_log is not None:
+                self.period.step_log.close()
         self.summary.total_steps = self.controller.steps
         self._event(f"a2cpid: stopped after {self.summary.steps} steps")
 
@@ -247,12 +264,16 @@ class Daemon:
         so one hiccup costs one period, not every period until the clocks drift back."""
         self.summary.stale_attitude += 1
         self._attitude_age.reset()
+        self._hold_last_command()
+
+    def _hold_last_command(self) -> None:
+        """This period is not acted on: the last command goes out again, if there is one."""
         if self.phase is Phase.ACTIVE and self._last_command is not None:
             self.conn.send(self._last_command)
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         modes = self.mode_state
-        modes.observe(hb.custom_mode, hb.armed, handed_back=self.phase is Phase.HANDED_BACK)
+        modes.observe(hb.custom_mode, hb.armed)
         if not modes.armed_in_our_mode:
             self._mode_retry_at_s = None  # the vehicle is out of the mode nobody commands
         if self.phase is Phase.ACTIVE and not modes.armed_in_our_mode:
@@ -264,9 +285,7 @@ class Daemon:
     def _update_phase(self) -> None:
         if self.phase in (Phase.ACTIVE, Phase.LINK_LOST):
             return
-        if self.phase is Phase.HANDED_BACK and not self.mode_state.left_since_handback:
-            return
-        if self.mode_state.armed_in_our_mode and not self.quality.degraded:
+        if self.mode_state.may_take_control and not self.quality.degraded:
             self._activate()
 
     def _on_link_event(self, kind: LinkEventKind, detail: str) -> None:
@@ -277,7 +296,9 @@ class Daemon:
             if was_active:
                 self.controller.reset_loop()
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
-            if kind is LinkEventKind.RESTART and self.gate is not None:
+            if kind is LinkEventKind.RESTART:
+                # A new boot: nothing of the old one's arming counts (its next heartbeat says).
+                self.mode_state.forget()
                 self.intake.restart()
                 self._unwrap.reset()
                 self._attitude_age.reset()
@@ -285,7 +306,7 @@ class Daemon:
                 self._stepped_ms = None
             if self.phase is Phase.LINK_LOST or kind is LinkEventKind.RESTART:
                 self._event(f"a2cpid: link back ({detail}); re-requesting streams")
-                self.phase = Phase.WAITING
+                self.phase = Phase.HANDED_BACK if self.mode_state.latched else Phase.WAITING
                 try:
                     vehicle_setup.request_streams(
                         self.conn,
@@ -303,10 +324,7 @@ class Daemon:
             return
         if self.quality.degraded:
             self._event(f"a2cpid: link {change}", "warning")
-            # Also when the link dropped out first: the vehicle still sits in our mode with nobody
-            # commanding it, so give it to the hand-back mode rather than leave it to its watchdog.
-            idle_in_our_mode = self.phase is not Phase.HANDED_BACK and self.mode_state.armed_in_our_mode
-            if self.phase is Phase.ACTIVE or idle_in_our_mode:
+            if self._holds_vehicle():
                 self._hand_back(f"link {change.split(':')[0]}", switch_mode=True)
         else:
             self._event(f"a2cpid: link {change}")
@@ -314,8 +332,17 @@ class Daemon:
 
     # -- control ---------------------------------------------------------------------------------
 
+    def _holds_vehicle(self) -> bool:
+        """Commanding, or the vehicle is armed in our mode and not handed back: also when the link
+        dropped out first, the vehicle then sits in our mode with nobody commanding it, so it must be
+        given to the hand-back mode rather than left to its watchdog."""
+        return self.phase is Phase.ACTIVE or (
+            not self.mode_state.latched and self.mode_state.armed_in_our_mode
+        )
+
     def _activate(self) -> None:
         self.phase = Phase.ACTIVE
+        self.mode_state.took_control()
         # Ages count from here: before, a lock-step vehicle's clock stands still while ours runs.
         self._attitude_age.reset()
         self._last_command = None
@@ -358,6 +385,7 @@ class Daemon:
         max_age_ms = self.config.safety.max_telemetry_age_s * 1000.0
         if pos is None or abs(att.time_boot_ms - pos.time_boot_ms) > max_age_ms:
             self.summary.stale_position += 1
+            self._hold_last_command()
             return
         state = vehicle_state(att, pos, self._unwrap)
         msg = self.period.command(state, self.gate.target_system, self.gate.target_component)
@@ -380,8 +408,12 @@ class Daemon:
     # -- persistence, events, status ------------------------------------------------------------
 
     def _save_state(self) -> None:
-        if self._saver.save(self.controller):
-            self.summary.state_saves += 1
+        self._report_save_failure(self._saver.save(self.controller).failed)
+        self.summary.state_saves = self._saver.saved
+
+    def _report_save_failure(self, error: A2cpidError | None) -> None:
+        if error is not None:
+            self._event(f"a2cpid: state not saved: {error}", "warning")
 
     def _event(self, text: str, severity: str = "info") -> None:
         self.summary.events.append(DaemonEvent(self.clock(), self.summary.steps, text))
@@ -408,7 +440,7 @@ class Daemon:
                 steps=self.controller.steps,
                 bad_frames=self.conn.stats.bad_frames,
                 rejected=sum(self.gate.rejects.values()) if self.gate is not None else 0,
-                late=self.summary.stale_attitude,
+                late=self.summary.stale_attitude + self.summary.stale_position,
                 loss_fraction=self.quality.tracker.loss_fraction,
             )
         )

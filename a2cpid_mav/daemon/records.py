@@ -62,8 +62,8 @@ class RunSummary:
     events: list[DaemonEvent] = field(default_factory=list)
     # The most recent latencies only: memory stays flat however long the flight.
     latency_us: RecentSamples = field(default_factory=lambda: RecentSamples(_LATENCY_WINDOW))
-    stale_position: int = 0
+    stale_position: int = 0  # periods not acted on: no position that fresh beside the attitude
     stale_attitude: int = 0  # attitude samples that arrived too late to act on
-    state_saves: int = 0
+    state_saves: int = 0  # state-file writes that finished (a failed one is a warning event)
     tlog_path: Path | None = None
     step_log_path: Path | None = None

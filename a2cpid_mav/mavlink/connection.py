@@ -20,12 +20,17 @@ from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink, is_autopilot_h
 from a2cpid_mav.mavlink.tlog import TlogWriter
 from a2cpid_mav.transport import Transport
 
-__all__ = ["Connection"]
+__all__ = ["Connection", "StopRequestedError"]
 
 T = TypeVar("T")
 
 # Bound on datagrams drained per poll, so a flood cannot starve the caller's loop.
 _MAX_CHUNKS_PER_POLL = 256
+_STOP_CHECK_S = 0.1  # a wait that may be stopped asks its ``stop`` at least this often [s]
+
+
+class StopRequestedError(Exception):
+    """A wait was abandoned because the caller's ``stop`` said so (e.g. Ctrl-C): not an error."""
 
 
 class Connection:
@@ -68,6 +73,9 @@ class Connection:
         self.target_component: int | None = None
         self.messages_in = 0
         self.messages_out = 0
+        # A listener (udpin) replies to a sender only once a datagram of it held valid (with signing:
+        # verified) MAVLink from the vehicle: junk or a forged frame cannot redirect the command stream.
+        self._learn_sender: Callable[[], None] | None = getattr(transport, "learn_sender", None)
 
     @property
     def url(self) -> str:
@@ -100,7 +108,10 @@ class Connection:
         data = self.transport.recv(timeout_s)
         chunks = 0
         while data is not None:
-            out.extend(self.codec.decode(data))
+            decoded = self.codec.decode(data)
+            if decoded and self._learn_sender is not None and self._from_vehicle(decoded):
+                self._learn_sender()
+            out.extend(decoded)
             chunks += 1
             if chunks >= _MAX_CHUNKS_PER_POLL:
                 break
@@ -113,16 +124,28 @@ class Connection:
                     self.tlog.write(msg, stamp)
         return out
 
+    def _from_vehicle(self, msgs: list[MavMessage]) -> bool:
+        """Any of ``msgs`` from the vehicle (from anyone before the vehicle is known)."""
+        target = self.target_system
+        return target is None or any(m.get_srcSystem() == target for m in msgs)
+
     def wait_heartbeat(
-        self, timeout_s: float, *, observer: Callable[[MavMessage], None] | None = None
+        self,
+        timeout_s: float,
+        *,
+        observer: Callable[[MavMessage], None] | None = None,
+        stop: Callable[[], bool] | None = None,
     ) -> Heartbeat:
         """Wait for an autopilot's HEARTBEAT and take the target ids from its source.
 
         Heartbeats of ground stations, onboard computers (ours included) and autopilot INVALID are skipped.
-        ``observer`` sees every received message. Raises :class:`LinkError` naming the URL and timeout.
+        ``observer`` sees every received message. Raises :class:`LinkError` naming the URL and timeout,
+        and :class:`StopRequestedError` as soon as ``stop`` (asked at least every 0.1 s) returns True.
         """
         deadline = self.clock() + timeout_s
         while True:
+            if stop is not None and stop():
+                raise StopRequestedError(f"stopped while waiting for a heartbeat on {self.url}")
             remaining = deadline - self.clock()
             if remaining <= 0:
                 s = self.codec.stats
@@ -130,7 +153,7 @@ class Connection:
                     f"no autopilot heartbeat on {self.url} within {timeout_s:g} s "
                     f"({s.bytes_in} bytes, {s.frames_ok} valid frames, {s.bad_frames} bad frames received)"
                 )
-            for msg in self.poll(remaining):
+            for msg in self.poll(remaining if stop is None else min(remaining, _STOP_CHECK_S)):
                 if observer is not None:
                     observer(msg)
                 hb = from_mavlink(msg)

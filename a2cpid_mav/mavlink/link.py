@@ -116,11 +116,12 @@ class LinkMonitor:
             )
         self._last_hb_s = now_s
 
-    def on_telemetry(self, time_boot_ms: int, now_s: float) -> None:
+    def on_telemetry(self, time_boot_ms: int, now_s: float, *, usable: bool = True) -> None:
         """Record a telemetry sample stamped ``time_boot_ms`` [ms since vehicle boot] received at ``now_s``.
 
         Pass every sample from the target, also those the gate rejected as out of order: a reboot shows
-        up exactly as samples that are far too old.
+        up exactly as samples that are far too old. Only a ``usable`` sample (one the gate passed)
+        counts as fresh telemetry: a vehicle that sends nothing but NaN or stale samples is a lost link.
         """
         newest = self._max_boot_ms
         behind = newest is not None and time_boot_ms < newest - self.reorder_ms
@@ -140,7 +141,8 @@ class LinkMonitor:
             self._max_boot_ms = time_boot_ms
         elif newest is None or time_boot_ms > newest:
             self._max_boot_ms = time_boot_ms
-        self._last_tel_s = now_s
+        if usable:
+            self._last_tel_s = now_s
 
     def update(self, now_s: float) -> list[LinkEvent]:
         """Re-evaluate at ``now_s`` [s]; returns the events since the last call, oldest first."""
@@ -158,7 +160,7 @@ class LinkMonitor:
             if not hb_fresh:
                 stale.append(f"no heartbeat for {self.heartbeat_age_s(now_s):.2f} s")
             if not tel_fresh:
-                stale.append(f"no telemetry for {self.telemetry_age_s(now_s):.2f} s")
+                stale.append(f"no usable telemetry for {self.telemetry_age_s(now_s):.2f} s")
             events.append(LinkEvent(LinkEventKind.LOST, now_s, "link lost: " + ", ".join(stale)))
         return events
 

@@ -41,7 +41,9 @@ def test_sitl_restart_is_detected_and_nothing_is_commanded_until_rearmed(tmp_pat
         _wait(
             lambda: any("re-requesting streams" in e.text for e in daemon.summary.events), 10.0, "re-detect"
         )
-        _wait(lambda: daemon.phase is Phase.WAITING and daemon._attitude is not None, 10.0, "fresh telemetry")
+        # Waiting, or handed back if the new boot's disarmed heartbeat came before the link-loss timeout.
+        idle = (Phase.WAITING, Phase.HANDED_BACK)
+        _wait(lambda: daemon.phase in idle and daemon._attitude is not None, 10.0, "fresh telemetry")
         time.sleep(1.0)  # the vehicle streams, disarmed: the daemon must stay silent meanwhile
         steps_waiting = daemon.summary.steps
         gcs = GroundStation(flight.gcs_port)

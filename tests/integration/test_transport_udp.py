@@ -44,10 +44,41 @@ def test_udpin_udpout_round_trip() -> None:
             assert server.dropped_no_peer == 1
             client.send(b"ping")
             assert server.recv(RECV_S) == b"ping"
+            assert server.peer is None, "a datagram alone does not choose where replies go"
+            server.learn_sender()
             assert server.peer is not None
             server.send(b"pong")
             assert client.recv(RECV_S) == b"pong"
             assert client.recv(0.0) is None
+
+
+def test_a_stray_datagram_cannot_redirect_the_command_stream() -> None:
+    # A listener replies to the sender of the last valid MAVLink from the vehicle, not to whoever
+    # sent last: here a junk datagram arrives after the vehicle's frame.
+    with _udpin() as server:
+        conn = Connection(server, Codec(1, 191))
+        port = server.local_address[1]
+        with (
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger,
+        ):
+            for sock in (vehicle, stranger):
+                sock.bind(("127.0.0.1", 0))
+                sock.settimeout(0.3)
+            mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+            vehicle.sendto(mav.heartbeat_encode(2, 3, 0, 0, 3).pack(mav), ("127.0.0.1", port))
+            assert conn.wait_heartbeat(RECV_S).sysid == 1
+            stranger.sendto(b"\x00 garbage, not MAVLink", ("127.0.0.1", port))
+            other = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)  # valid, but not the vehicle
+            stranger.sendto(other.heartbeat_encode(6, 8, 0, 0, 4).pack(other), ("127.0.0.1", port))
+            deadline = time.monotonic() + RECV_S
+            while conn.messages_in < 2:  # the junk, then the valid heartbeat of another system
+                assert time.monotonic() < deadline, "the stranger's datagrams never arrived"
+                conn.poll(0.05)
+            conn.send(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+            assert vehicle.recvfrom(1024)[0], "the command goes to the vehicle"
+            with pytest.raises(TimeoutError):
+                stranger.recvfrom(1024)
 
 
 def test_spinning_transports_deliver_and_time_out() -> None:

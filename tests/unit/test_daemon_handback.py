@@ -10,6 +10,7 @@ from a2cpid_mav.daemon import Daemon, Phase, RunOptions, vehicle_setup
 from a2cpid_mav.errors import LinkError
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.link import LinkEventKind
 from a2cpid_mav.mavlink.telemetry import Heartbeat
 from a2cpid_mav.transport import memory_pair
 
@@ -107,3 +108,37 @@ def test_after_the_daemons_own_hand_back_the_mode_must_be_left_and_selected_agai
     assert daemon.phase is Phase.HANDED_BACK
     daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
     assert daemon.phase is Phase.ACTIVE
+
+
+def test_the_latch_holds_through_a_link_loss(flying: Flying, monkeypatch: pytest.MonkeyPatch) -> None:
+    daemon, _, _, _ = flying
+    monkeypatch.setattr(vehicle_setup, "request_streams", lambda *args, **kwargs: None)
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS, armed=False))  # the pilot disarms in our mode
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))  # and re-arms there: latched
+    daemon._on_link_event(LinkEventKind.LOST, "no telemetry for 0.6 s")
+    daemon._on_link_event(LinkEventKind.UP, "heartbeat and telemetry fresh")
+    assert daemon.phase is Phase.HANDED_BACK, "a telemetry gap must not release the pilot's latch"
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
+    assert daemon.phase is Phase.HANDED_BACK
+    daemon._on_heartbeat(_heartbeat(ALT_HOLD))
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))
+    assert daemon.phase is Phase.ACTIVE
+
+
+def test_a_restart_waits_for_the_new_boots_heartbeat(flying: Flying, monkeypatch: pytest.MonkeyPatch) -> None:
+    daemon, _, _, _ = flying
+    monkeypatch.setattr(vehicle_setup, "request_streams", lambda *args, **kwargs: None)
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 60000 to 300")
+    assert daemon.phase is Phase.WAITING, "the old boot's arming must not count for the new one"
+    daemon._on_heartbeat(_heartbeat(MODES["STABILIZE"], armed=False))  # how a new boot comes up
+    assert daemon.phase is Phase.WAITING
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))  # a ground station set our mode and armed
+    assert daemon.phase is Phase.ACTIVE
+
+
+def test_a_stop_while_the_link_is_lost_still_switches_to_the_hand_back_mode(flying: Flying) -> None:
+    daemon, _, calls, answers = flying
+    answers.append(True)
+    daemon._on_link_event(LinkEventKind.LOST, "no usable telemetry for 0.6 s")
+    daemon._finish()  # the vehicle still sits armed in our mode with nobody commanding it
+    assert calls == ["ALT_HOLD"]

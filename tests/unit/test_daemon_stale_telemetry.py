@@ -5,10 +5,11 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.daemon import Daemon, RunOptions
+from a2cpid_mav.daemon import Daemon, Phase, RunOptions
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
-from a2cpid_mav.mavlink.telemetry import TelemetryGate
+from a2cpid_mav.mavlink.messages import companion_heartbeat
+from a2cpid_mav.mavlink.telemetry import LocalPositionNed, TelemetryGate, from_mavlink
 from a2cpid_mav.transport import memory_pair
 
 
@@ -36,3 +37,20 @@ def test_attitude_delayed_past_the_limit_is_never_the_one_acted_on() -> None:
     now[0] = 100.31
     daemon._on_message(_attitude(1060))
     assert daemon._attitude.time_boot_ms == 1060
+
+
+def test_a_position_too_old_for_the_attitude_holds_the_last_command() -> None:
+    a, vehicle = memory_pair()
+    daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None)
+    daemon.intake.gate = TelemetryGate(1, 1)
+    daemon._on_message(_attitude(5000))
+    position = from_mavlink(mavlink2.MAVLink_local_position_ned_message(1000, 0, 0, -1, 0, 0, 0))
+    assert isinstance(position, LocalPositionNed)
+    daemon._position = position  # 4 s older than the attitude
+    daemon.phase = Phase.ACTIVE
+    daemon._last_command = companion_heartbeat()  # stands for the last command sent
+    daemon._control_step()
+    assert daemon.summary.stale_position == 1 and daemon.summary.steps == 0
+    assert daemon.conn.messages_out == 1, "the last command is held, as for a late attitude"
+    assert vehicle.recv(0.1) is not None
+    assert "late 1" in daemon._status_line()

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.mavlink.intake import TelemetryIntake
-from a2cpid_mav.mavlink.link import LinkMonitor, LinkQuality
+from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat
 
 _VEHICLE = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -48,7 +48,7 @@ def test_vehicle_telemetry_passes_and_feeds_the_monitor() -> None:
     assert isinstance(sample, Attitude) and abs(sample.roll_rad - 0.1) < 1e-7  # float32 on the wire
     assert intake.monitor.telemetry_age_s(2.0) == 0.0
     assert intake.offer(_attitude(100), 2.1) is None  # the same sample again: out of order
-    assert intake.monitor.telemetry_age_s(2.1) == 0.0  # but the monitor heard it
+    assert abs(intake.monitor.telemetry_age_s(2.1) - 0.1) < 1e-9  # it does not keep the link up
     assert intake.quality is not None and intake.quality.tracker.received == 3
 
 
@@ -66,3 +66,27 @@ def test_restart_forgets_the_stream_order() -> None:
     assert intake.offer(_attitude(100), 1.1) is None  # older than the last sample
     intake.restart()
     assert isinstance(intake.offer(_attitude(200), 1.2), Attitude)
+
+
+def test_a_vehicle_sending_only_refused_samples_is_a_lost_link() -> None:
+    intake = _intake()
+    intake.start(Heartbeat(1, 1, 2, 3, 129, 20, 4, True), 0.0)
+    assert intake.offer(_attitude(1000), 0.1) is not None
+    intake.monitor.update(0.1)
+    nan = _decoded(_VEHICLE, _VEHICLE.attitude_encode(1010, float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0))
+    now = 0.1
+    for _ in range(7):
+        now += 0.1
+        intake.offer(_heartbeat(_VEHICLE), now)
+        assert intake.offer(nan, now) is None
+    events = intake.monitor.update(now)
+    assert [e.kind for e in events] == [LinkEventKind.LOST]
+    assert "no usable telemetry for 0.70 s" in events[0].detail
+
+
+def test_refused_samples_still_show_a_restart() -> None:
+    intake = _intake()
+    intake.start(Heartbeat(1, 1, 2, 3, 129, 20, 4, True), 0.0)
+    assert intake.offer(_attitude(90_000), 1.0) is not None
+    assert intake.offer(_attitude(100), 1.1) is None  # the new boot's first sample: refused by the gate
+    assert LinkEventKind.RESTART in [e.kind for e in intake.monitor.update(1.1)]
