@@ -84,14 +84,20 @@ def default_backup_path(directory: Path, sysid: int, reason: str) -> Path:
     return path
 
 
-def write_backup(path: Path, backup: Backup) -> None:
-    """Write ``backup`` to ``path`` atomically; the directory is created if needed."""
+def write_backup(path: Path, backup: Backup, *, what: str = "--backup-dir") -> None:
+    """Write ``backup`` to ``path`` atomically; the directory is created if needed.
+
+    A file that cannot be written is a ConfigError naming ``what`` (the option or key that chose the
+    directory) and the path, not a traceback: the callers write it before the first change."""
     text = (
         "# a2cpid-mav gains backup: restore with\n"
         f"#   a2cpid-mav gains revert --connect URL --backup {path}\n"
         + yaml.safe_dump(backup.to_mapping(), sort_keys=False, default_flow_style=None)
     )
-    write_atomic(path, text.encode("utf-8"))
+    try:
+        write_atomic(path, text.encode("utf-8"))
+    except OSError as err:
+        raise ConfigError(f"{what} {path.parent}: cannot write {path.name}: {err.strerror or err}") from None
 
 
 def read_backup(path: Path) -> Backup:

@@ -10,6 +10,7 @@ from typing import Any
 
 import yaml
 
+from a2cpid_mav.argtypes import positive_float
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 
@@ -57,7 +58,7 @@ def add_gains_commands(subparsers: Any) -> None:
     _log_args(push)
     push.add_argument(
         "--max-change",
-        type=float,
+        type=positive_float,
         metavar="PCT",
         help="largest change per param [%%] (default: the profile's)",
     )
@@ -77,7 +78,7 @@ def _log_args(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--window",
-        type=float,
+        type=positive_float,
         default=10.0,
         metavar="S",
         help="averaging window [s of vehicle time], default 10",
@@ -92,7 +93,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "--backup-dir", type=Path, default=Path("."), help="where the backup file goes (default: current dir)"
     )
     parser.add_argument(
-        "--heartbeat-wait", type=float, default=10.0, metavar="S", help="wait for the vehicle (default 10 s)"
+        "--heartbeat-wait",
+        type=positive_float,
+        default=10.0,
+        metavar="S",
+        help="wait for the vehicle (default 10 s)",
     )
     parser.add_argument(
         "--signing-key",
@@ -136,38 +141,48 @@ def _confirm(prompt: str) -> bool:
 
 
 def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: float, run: Any) -> int:
+    """Connect, wait for the vehicle and ``run(link, vehicle, options)``; SIGTERM acts as Ctrl-C meanwhile
+    (a push interrupted either way restores what it changed)."""
     from a2cpid_mav.daemon.connect import companion_codec
+    from a2cpid_mav.fileio import make_output_dir
     from a2cpid_mav.gains.backup import default_backup_path
     from a2cpid_mav.gains.session import PushOptions, VehicleInfo
-    from a2cpid_mav.gains.transaction import ConnectionParamLink
+    from a2cpid_mav.gains.transaction import ConnectionParamLink, sigterm_as_interrupt
     from a2cpid_mav.mavlink.connection import Connection
     from a2cpid_mav.transport import open_transport
 
     max_change = getattr(args, "max_change", None)
     if max_change is not None and not max_change > 0:
         raise ConfigError(f"--max-change: expected a positive percentage, got {max_change!r}")
+    if not args.dry_run:  # an unusable directory is told before any parameter is read, not after 'y'
+        make_output_dir(args.backup_dir, "--backup-dir")
     codec = companion_codec(getattr(args, "signing_key", None))
-    connection = Connection(open_transport(args.connect), codec)
-    try:
-        hb = connection.wait_heartbeat(args.heartbeat_wait)
-        link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)
-        link.last_heartbeat = hb
+    with sigterm_as_interrupt():
+        connection = Connection(open_transport(args.connect), codec)
+        try:
+            hb = connection.wait_heartbeat(args.heartbeat_wait)
+            link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)
+            link.last_heartbeat = hb
 
-        def armed() -> bool:
-            return bool(link.last_heartbeat is not None and link.last_heartbeat.armed)
+            def armed() -> bool:
+                latest = link.refresh()
+                return bool(latest is not None and latest.armed)
 
-        vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed)
-        options = PushOptions(
-            dry_run=args.dry_run,
-            yes=args.yes,
-            allow_armed=args.allow_armed,
-            max_change_pct=max_change,
-            backup_path=lambda reason: default_backup_path(args.backup_dir, hb.sysid, reason),
-        )
-        code: int = run(link, vehicle, options)
-        return code
-    finally:
-        connection.close()
+            def armed_now() -> bool:
+                return link.fresh_heartbeat(args.heartbeat_wait).armed
+
+            vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed, armed_now)
+            options = PushOptions(
+                dry_run=args.dry_run,
+                yes=args.yes,
+                allow_armed=args.allow_armed,
+                max_change_pct=max_change,
+                backup_path=lambda reason: default_backup_path(args.backup_dir, hb.sysid, reason),
+            )
+            code: int = run(link, vehicle, options)
+            return code
+        finally:
+            connection.close()
 
 
 def _push(args: argparse.Namespace) -> int:

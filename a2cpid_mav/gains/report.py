@@ -2,9 +2,10 @@
 
 Built from a learner state file (:func:`a2cpid_mav.state_file.load_state`) and optionally the per-step
 log (docs/daemon.md), whose ``a_kp_d, a_ki_d, a_kd_d`` columns over the last ``window_s`` seconds of
-vehicle time give the averaged increments. Effective gains = static + averaged dynamic if a log is given,
-else static + the current dynamic increments. Gains are in the daemon's units for the mode flown
-(:data:`COMMAND_UNITS`).
+vehicle time give the averaged increments. Effective gains are what the daemon's PID multiplies the
+errors by, max(static + increment, 0) per gain (:meth:`a2cpid_mav.control.pid.IncrementalPID.output`
+cuts a negative total at zero): with a log the mean of that over the window's rows, else that of the
+current increments. Gains are in the daemon's units for the mode flown (:data:`COMMAND_UNITS`).
 """
 
 from __future__ import annotations
@@ -116,13 +117,13 @@ def build_report(
     if mode not in COMMAND_UNITS:
         raise StateFileError(f"{source}: saved control mode {mode!r} is neither 'rates' nor 'torque'")
     dynamic = np.asarray(state.arrays["last_dynamic_gains"], dtype=np.float64).reshape(len(AXIS_NAMES), 3)
-    means, rows = (None, 0) if log_path is None else _log_means(log_path, window_s)
+    windows, rows = (None, 0) if log_path is None else _log_windows(log_path, window_s)
     reports = []
     for i, axis in enumerate(AXIS_NAMES):
         dyn = Gains(*(float(v) for v in dynamic[i]))
-        mean = None if means is None else means[axis]
-        inc = mean if mean is not None else dyn
-        effective = Gains(*(s + d for s, d in zip(static[axis], inc, strict=True)))
+        window = None if windows is None else windows[axis]
+        mean = None if window is None else Gains(*(float(v) for v in window.mean(axis=0)))
+        effective = _effective(static[axis], window if window is not None else dynamic[i])
         health = {name: int(np.asarray(state.arrays[name]).reshape(-1)[i]) for name in _HEALTH}
         sigma = float(np.asarray(state.arrays["last_sigma"]).reshape(-1)[i])
         reports.append(AxisReport(axis, static[axis], dyn, mean, effective, sigma, health))
@@ -131,7 +132,16 @@ def build_report(
     )
 
 
-def _log_means(path: Path, window_s: float) -> tuple[dict[str, Gains | None], int]:
+def _effective(static: Gains, increments: np.ndarray) -> Gains:
+    """The gains the daemon's PID applies, max(K_s + K_d, 0) per gain, for one row of increments (3,)
+    or the mean of them over rows (n, 3): each row cut at zero first, as each step was flown."""
+    gains = np.maximum(np.asarray(static, dtype=np.float64) + np.atleast_2d(increments), 0.0)
+    return Gains(*(float(v) for v in gains.mean(axis=0)))
+
+
+def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | None], int]:
+    """Per axis the finite increment rows (n, 3) of the last ``window_s`` [s] (None if none), and the
+    number of rows in the window."""
     try:
         log = read_step_log(path)
     except (OSError, ValueError) as err:
@@ -140,7 +150,7 @@ def _log_means(path: Path, window_s: float) -> tuple[dict[str, Gains | None], in
     if t is None or t.size == 0 or not np.isfinite(t).any():
         raise ConfigError(f"{path}: step log has no rows with a time t_s")
     in_window = t >= np.nanmax(t) - window_s
-    out: dict[str, Gains | None] = {}
+    out: dict[str, np.ndarray | None] = {}
     for axis in AXIS_NAMES:
         cols = [f"{axis}_{k}_d" for k in Gains._fields]
         missing = [c for c in cols if c not in log]
@@ -148,7 +158,7 @@ def _log_means(path: Path, window_s: float) -> tuple[dict[str, Gains | None], in
             raise ConfigError(f"{path}: step log lacks column(s) {', '.join(missing)}")
         values = np.stack([log[c][in_window] for c in cols], axis=1)  # (rows, 3)
         finite = np.isfinite(values).all(axis=1)
-        out[axis] = Gains(*(float(v) for v in values[finite].mean(axis=0))) if finite.any() else None
+        out[axis] = values[finite] if finite.any() else None
     return out, int(in_window.sum())
 
 

@@ -3,10 +3,13 @@ against one vehicle, with I/O passed in.
 
 1. read the current values (PARAM_REQUEST_READ) and show the review (param, old, new, change %);
 2. refuse non-finite values, values outside the profile bounds, steps above the maximum, an armed vehicle
-   (unless allowed); ask for confirmation unless told yes;
+   (unless allowed); ask for confirmation unless told yes, then check the armed state again on a
+   heartbeat received after the answer (the prompt may have waited for minutes);
 3. write a backup of the old values before the first change and print its path;
-4. set each param, confirmed by its PARAM_VALUE echo (timeout and retries);
-5. on any failure restore every param already touched, verify, and fail with a report.
+4. set each param, confirmed by its PARAM_VALUE echo (timeout and retries), the armed state checked
+   before each;
+5. on any failure (Ctrl-C and SIGTERM included) restore every param already touched, verify, and fail
+   with a report.
 """
 
 from __future__ import annotations
@@ -41,11 +44,16 @@ TUNE_RESULT = "tune-result"
 
 @dataclass(frozen=True)
 class VehicleInfo:
+    """The vehicle pushed to; ``armed`` reads what arrived since and answers from the newest heartbeat's
+    SAFETY_ARMED bit; ``armed_now`` answers from a heartbeat received after the call (it waits for one),
+    for after a wait of unknown length (the confirmation prompt); None: ``armed`` serves both."""
+
     sysid: int
     compid: int
     autopilot: int
     url: str
-    armed: Callable[[], bool]  # the latest heartbeat's SAFETY_ARMED bit
+    armed: Callable[[], bool]
+    armed_now: Callable[[], bool] | None = None
 
 
 @dataclass(frozen=True)
@@ -118,7 +126,16 @@ def plan_push(
 
 
 def plan_revert(link: ParamLink, vehicle: VehicleInfo, backup: Backup, options: PushOptions) -> Plan:
-    """Review of restoring ``backup``: no profile bounds and no step limit, the values were the vehicle's."""
+    """Review of restoring ``backup``: no profile bounds and no step limit, the values were the vehicle's.
+
+    A tune-mode result (reason ``tune-result``) is refused before anything is read: its values are new
+    gains, not the vehicle's old ones, and ``push --tuned`` applies them with bounds and a step limit."""
+    if backup.reason == TUNE_RESULT:
+        raise GainsRefusedError(
+            f"the file's reason is {TUNE_RESULT!r}: it holds new gains from tune mode, not a backup of the "
+            "vehicle's values; apply it with 'gains push --tuned FILE' (profile bounds and maximum step); "
+            "nothing changed"
+        )
     bounds = {p.name: (-math.inf, math.inf) for p in backup.params}
     return _plan_file(link, vehicle, backup, options, "backup", bounds, None)
 
@@ -172,6 +189,17 @@ def _plan_file(
     )
 
 
+def _refuse_if_armed(vehicle: VehicleInfo, reason: str, *, after_prompt: bool) -> None:
+    """Step 2's armed refusal once more, after the confirmation and before the backup and first set.
+
+    The review's armed state is from before the prompt, which may have waited for minutes: after it,
+    only a heartbeat received since tells (``armed_now``); without a prompt the newest one read does."""
+    armed = vehicle.armed_now if after_prompt and vehicle.armed_now is not None else vehicle.armed
+    if armed():
+        when = "while the confirmation was awaited" if after_prompt else "meanwhile"
+        raise GainsRefusedError(f"{reason} refused, nothing changed: the vehicle was armed {when}")
+
+
 def execute(
     link: ParamLink,
     vehicle: VehicleInfo,
@@ -194,8 +222,11 @@ def execute(
     if options.dry_run:
         out(f"dry run: {len(changes)} param(s) would change; nothing was sent")
         return 0
-    if not options.yes and not confirm(f"apply {len(changes)} change(s) to system {vehicle.sysid}? [y/N] "):
+    asked = not options.yes
+    if asked and not confirm(f"apply {len(changes)} change(s) to system {vehicle.sysid}? [y/N] "):
         raise GainsRefusedError(f"{reason} not confirmed, nothing changed")
+    if not options.allow_armed:
+        _refuse_if_armed(vehicle, reason, after_prompt=asked)
     path = options.backup_path(reason)
     backup = Backup(
         params=tuple(BackupParam(c.param, c.old, c.param_type) for c in changes),
@@ -207,7 +238,7 @@ def execute(
         reason=reason,
         created_utc=utc_now(),
     )
-    write_backup(path, backup)
+    write_backup(path, backup, what="--backup-dir")
     out(f"backup of the old values: {path}")
 
     def guard() -> str | None:

@@ -6,15 +6,31 @@ over a :class:`~a2cpid_mav.mavlink.connection.Connection`) and against an in-mem
 
 A parameter counts as touched from the moment its PARAM_SET is first sent: an unconfirmed set may still
 have been applied (the echo, not the set, may be what got lost), so the rollback restores it too.
+
+A Ctrl-C (KeyboardInterrupt, and SIGTERM inside :func:`sigterm_as_interrupt`) in the middle of the sets
+is a failure like any other: what was touched is restored and verified, and the usual typed error is
+raised. While restoring, SIGINT and SIGTERM only print a note: a second Ctrl-C must not cut the restore
+short and leave half the gains applied.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from types import FrameType
 from typing import Protocol
 
-from a2cpid_mav.errors import A2cpidError, ParamError, ParamRefusedError, PushFailedError, RollbackFailedError
+from a2cpid_mav.errors import (
+    A2cpidError,
+    LinkError,
+    ParamError,
+    ParamRefusedError,
+    PushFailedError,
+    RollbackFailedError,
+)
 from a2cpid_mav.gains.plan import ParamChange
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
@@ -22,7 +38,11 @@ from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.params import ParamReader, ParamSetTransaction, ParamValue, values_match
 from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink
 
-__all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes"]
+__all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes", "sigterm_as_interrupt"]
+
+#: The argument of the KeyboardInterrupt that :func:`sigterm_as_interrupt` raises, to name the signal.
+_SIGTERM = "SIGTERM"
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class ParamLink(Protocol):
@@ -57,26 +77,34 @@ def apply_changes(
     """Set every change in order; raise PushFailedError / RollbackFailedError after restoring on failure.
 
     ``guard()`` is asked before each set; a non-None answer (e.g. "vehicle armed") aborts like a failure.
+    A KeyboardInterrupt during the sets aborts like a failure too (restore, verify, typed error).
     """
     report = ApplyReport()
     touched: list[ParamChange] = []
-    for change in changes:
-        reason = guard()
-        if reason is not None:
-            report.failed, report.error = change.param, f"aborted before {change.param}: {reason}"
-            break
-        touched.append(change)
-        try:
-            link.set(change.param, change.new, change.param_type)
-        except A2cpidError as err:
-            report.failed, report.error = change.param, str(err)
-            break
-        report.applied.append(change.param)
-        log(f"set {change.param} = {change.new:.6g} (was {change.old:.6g}), confirmed by its echo")
+    current = changes[0] if changes else None
+    try:
+        for change in changes:
+            current = change
+            reason = guard()
+            if reason is not None:
+                report.failed, report.error = change.param, f"aborted before {change.param}: {reason}"
+                break
+            touched.append(change)
+            try:
+                link.set(change.param, change.new, change.param_type)
+            except A2cpidError as err:
+                report.failed, report.error = change.param, str(err)
+                break
+            report.applied.append(change.param)
+            log(f"set {change.param} = {change.new:.6g} (was {change.old:.6g}), confirmed by its echo")
+    except KeyboardInterrupt as interrupt:
+        name = current.param if current is not None else "the first set"
+        report.failed, report.error = name, f"interrupted by {_interrupt_name(interrupt)} at {name}"
     if report.failed is None:
         return report
-    log(f"push failed: {report.error}; restoring {len(touched)} param(s)")
-    _rollback(link, touched, report, log)
+    with _interrupts_deferred(log):
+        log(f"push failed: {report.error}; restoring {len(touched)} param(s)")
+        _rollback(link, touched, report, log)
     where = f" (backup: {backup_path})" if backup_path else ""
     summary = (
         f"{report.error}; applied before the failure: {', '.join(report.applied) or 'none'}; "
@@ -89,6 +117,48 @@ def apply_changes(
             f"'a2cpid-mav gains revert --backup FILE'{where}"
         )
     raise PushFailedError(summary + where)
+
+
+def _interrupt_name(interrupt: KeyboardInterrupt) -> str:
+    return _SIGTERM if interrupt.args == (_SIGTERM,) else "Ctrl-C (SIGINT)"
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Inside the block SIGTERM raises KeyboardInterrupt, so a ``kill`` takes the Ctrl-C path (restore
+    what was changed) instead of ending the process with half the gains applied. Main thread only
+    (elsewhere Python cannot install handlers): then the block runs unchanged."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(_signum: int, _frame: FrameType | None) -> None:
+        raise KeyboardInterrupt(_SIGTERM)
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
+@contextmanager
+def _interrupts_deferred(log: Callable[[str], None]) -> Iterator[None]:
+    """Inside the block SIGINT and SIGTERM only log a note (main thread; elsewhere they cannot be
+    caught anyway): the restore they would cut short is what puts the vehicle's gains back."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def note(signum: int, _frame: FrameType | None) -> None:
+        log(f"{signal.Signals(signum).name} ignored: restoring the changed parameters first")
+
+    previous = {sig: signal.signal(sig, note) for sig in _STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def _rollback(
@@ -119,10 +189,19 @@ class ConnectionParamLink:
     """:class:`ParamLink` over a Connection whose target was found by ``wait_heartbeat``.
 
     Tracks the vehicle's heartbeats seen meanwhile (:attr:`last_heartbeat`) so a push can stop if the
-    vehicle is armed in the middle of it.
+    vehicle is armed in the middle of it. Every message it consumes (during an exchange or a drain) is
+    also passed to ``forward``, if given: a caller that has its own message loop (tune mode) would
+    otherwise never see what arrived while a parameter exchange was running (e.g. the pilot's abort).
     """
 
-    def __init__(self, connection: Connection, policy: RetryPolicy, *, probe_timeout_s: float = 0.3) -> None:
+    def __init__(
+        self,
+        connection: Connection,
+        policy: RetryPolicy,
+        *,
+        probe_timeout_s: float = 0.3,
+        forward: Callable[[MavMessage], None] | None = None,
+    ) -> None:
         if connection.target_system is None or connection.target_component is None:
             raise ParamError(f"{connection.url}: no vehicle yet (wait for its heartbeat first)")
         self.connection = connection
@@ -130,11 +209,14 @@ class ConnectionParamLink:
         self.probe_policy = RetryPolicy(probe_timeout_s, 1)
         self.target = (connection.target_system, connection.target_component)
         self.last_heartbeat: Heartbeat | None = None
+        self.forward = forward
 
     def _observe(self, msg: MavMessage) -> None:
         hb = from_mavlink(msg)
         if isinstance(hb, Heartbeat) and (hb.sysid, hb.compid) == self.target:
             self.last_heartbeat = hb
+        if self.forward is not None:
+            self.forward(msg)
 
     def _bound_s(self, policy: RetryPolicy) -> float:
         return policy.timeout_s * (policy.retries + 1) + 2.0
@@ -148,6 +230,32 @@ class ConnectionParamLink:
                 return
             for msg in msgs:
                 self._observe(msg)
+
+    def refresh(self) -> Heartbeat | None:
+        """Consume what has arrived (heartbeats included) and return the newest heartbeat of the target.
+
+        Between exchanges nothing reads the connection: without this, :attr:`last_heartbeat` is as old
+        as the last exchange, e.g. from before a confirmation prompt that waited for the user."""
+        self._drain()
+        return self.last_heartbeat
+
+    def fresh_heartbeat(self, timeout_s: float) -> Heartbeat:
+        """The target's next heartbeat after everything already queued was consumed.
+
+        What is queued may be old (a socket buffer that filled up while nobody read keeps its oldest
+        datagrams), so only a heartbeat that arrives after the drain tells the vehicle's state now.
+        Raises LinkError if none comes within ``timeout_s`` [s]."""
+        self._drain()
+        seen = self.last_heartbeat
+        deadline = self.connection.clock() + timeout_s
+        while (remaining := deadline - self.connection.clock()) > 0:
+            for msg in self.connection.poll(remaining):
+                self._observe(msg)
+            if self.last_heartbeat is not None and self.last_heartbeat is not seen:
+                return self.last_heartbeat
+        raise LinkError(
+            f"no heartbeat from system {self.target[0]} on {self.connection.url} within {timeout_s:g} s"
+        )
 
     def read(self, name: str) -> ParamValue:
         self._drain()

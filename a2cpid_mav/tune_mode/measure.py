@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from a2cpid_mav.argtypes import positive_float, positive_int
 from a2cpid_mav.mavlink.params import values_match
 from a2cpid_mav.sitl_process import free_udp_port, start_sitl
 from a2cpid_mav.tune_mode.pilot import ScriptedPilot
@@ -120,10 +121,10 @@ def _wait_for_tuner(pilot: ScriptedPilot, tuner: subprocess.Popen[bytes], timeou
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m a2cpid_mav.tune_mode.measure", description=__doc__)
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=positive_int, default=5)
     parser.add_argument("--first-seed", type=int, default=1)
-    parser.add_argument("--duration", type=float, default=60.0, help="flight time [s] (default 60)")
-    parser.add_argument("--speed", type=float, default=3.0, help="times real time (default 3)")
+    parser.add_argument("--duration", type=positive_float, default=60.0, help="flight time [s] (default 60)")
+    parser.add_argument("--speed", type=positive_float, default=3.0, help="times real time (default 3)")
     parser.add_argument("--config", type=Path, help="config overlay for the tuner")
     parser.add_argument("--json", type=Path, help="write the runs to this JSON file")
     args = parser.parse_args(argv)

@@ -29,9 +29,17 @@ def read_originals(link: ParamLink, names: Sequence[str]) -> list[BackupParam]:
 
 
 def write_param_file(
-    path: Path, params: Sequence[BackupParam], *, sysid: int, compid: int, url: str, reason: str
+    path: Path,
+    params: Sequence[BackupParam],
+    *,
+    sysid: int,
+    compid: int,
+    url: str,
+    reason: str,
+    what: str = "tune.backup_dir",
 ) -> Path:
-    """A backup-format file (``gains revert --backup`` applies it) of ``params``; returns ``path``."""
+    """A backup-format file of ``params`` (``gains revert --backup`` restores a backup, ``gains push
+    --tuned`` applies a tune result); returns ``path``. Unwritable: ConfigError naming ``what``."""
     backup = Backup(
         params=tuple(params),
         sysid=sysid,
@@ -42,7 +50,7 @@ def write_param_file(
         reason=reason,
         created_utc=utc_now(),
     )
-    write_backup(path, backup)
+    write_backup(path, backup, what=what)
     return path
 
 

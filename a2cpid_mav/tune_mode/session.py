@@ -30,11 +30,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.fileio import make_output_dir
 from a2cpid_mav.gains.backup import BackupParam, default_backup_path
 from a2cpid_mav.gains.session import TUNE_RESULT
 from a2cpid_mav.gains.transaction import ConnectionParamLink
 from a2cpid_mav.mavlink.codec import MavMessage
-from a2cpid_mav.mavlink.connection import Connection
+from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
@@ -127,15 +128,26 @@ class TuneSession:
             self.summary.detail = "stop requested"
 
     def run(self) -> TuneSummary:
-        hb = self.conn.wait_heartbeat(self.config.link.heartbeat_wait_s, observer=self._on_message)
+        # An unusable directory is told before anything is read or changed (ConfigError, exit 2).
+        directory = make_output_dir(Path(self.tune.backup_dir), "tune.backup_dir")
+        try:
+            hb = self.conn.wait_heartbeat(
+                self.config.link.heartbeat_wait_s,
+                observer=self._on_message,
+                stop=lambda: self._stop is not None,
+            )
+        except StopRequestedError:  # Ctrl-C before any vehicle was heard: nothing read or changed
+            self.summary.reason = self._stop
+            return self.summary
         self.intake.start(hb, self.clock())
         self._heartbeat = hb
         policy = RetryPolicy(0.3, 3)
-        self.link = ConnectionParamLink(self.conn, policy)
+        # Forwarded: what arrives while a PARAM_SET awaits its echo (the pilot's DO_AUTOTUNE_ENABLE 0,
+        # a disarm) reaches the session as if its own loop had read it.
+        self.link = ConnectionParamLink(self.conn, policy, forward=self._on_message)
         names = [*gain_params(), "GCS_PID_MASK"]
         self._originals = read_originals(self.link, names)
         self.summary.originals = {p.name: p.value for p in self._originals}
-        directory = Path(self.tune.backup_dir)
         self.summary.backup_path = path = default_backup_path(directory, hb.sysid, "tune")
         write_param_file(
             path, self._originals, sysid=hb.sysid, compid=hb.compid, url=self.conn.url, reason="tune"
@@ -263,6 +275,8 @@ class TuneSession:
             self._write(self.writer.plan(proposal, now_s))
 
     def _write(self, sets: list[tuple[str, float]]) -> None:
+        """Set one write round, each confirmed; stop at the first failure or stop request (a message
+        forwarded during a set, e.g. the pilot's abort, may have asked for it)."""
         assert self.link is not None and self.writer is not None
         for name, value in sets:
             if self._stop is not None:
@@ -274,6 +288,8 @@ class TuneSession:
                 return
             self.writer.confirmed(name, pv.value)
             self.summary.writes += 1
+            if self._stop is not None:
+                return
 
     def _check_duration(self) -> None:
         if self.duration_s is None or self._attitude is None or self._first_ms is None:

@@ -6,6 +6,11 @@ station on a second SITL output, which loses nothing, reads back what the vehicl
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -159,3 +164,47 @@ def test_dry_run_bounds_nan_and_max_step_change_nothing(
             assert reason in capsys.readouterr().err
         assert _values(gcs) == original
         assert not (tmp_path / "backups").exists() or not list((tmp_path / "backups").iterdir())
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_signal_mid_push_restores_what_was_set_and_says_so(tmp_path: Path, sig: signal.Signals) -> None:
+    # ATC_ANG_RLL_P is set and confirmed; ATC_ANG_PIT_P's echoes are lost (its set keeps retrying), and
+    # then the user presses Ctrl-C (or the process is sent SIGTERM). The echoes come back for the restore.
+    state = {"pitch_set": False, "dropping": True}
+
+    def pitch_echoes(msg: Any) -> bool:
+        is_pitch = msg.get_type() == "PARAM_VALUE" and msg.param_id == "ATC_ANG_PIT_P"
+        return bool(is_pitch and state["pitch_set"] and state["dropping"])
+
+    def watch(msg: Any) -> None:
+        if msg.get_type() == "PARAM_SET" and msg.param_id == "ATC_ANG_PIT_P":
+            state["pitch_set"] = True
+
+    with lossy_vehicle(tmp_path, pitch_echoes, watch) as (url, _proxy, gcs):
+        original = _values(gcs)
+        (tmp_path / "gains.yaml").write_text(GAINS)
+        profile = _profile(tmp_path)
+        data = yaml.safe_load(profile.read_text()) | {"params": {"timeout_s": 0.5, "retries": 6}}
+        profile.write_text(yaml.safe_dump(data))
+        argv = ["gains", "push", "--connect", url, "--profile", str(profile), "--yes"]
+        argv += ["--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(tmp_path / "backups")]
+        push = subprocess.Popen(
+            [sys.executable, "-m", "a2cpid_mav", *argv],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        )
+        assert push.stdout is not None
+        for line in push.stdout:
+            if line.startswith("set ATC_ANG_RLL_P"):
+                break
+        time.sleep(0.3)  # ATC_ANG_PIT_P's set is retrying (3.5 s in all)
+        push.send_signal(sig)
+        state["dropping"] = False
+        _out, err = push.communicate(timeout=20.0)
+        name = "SIGTERM" if sig == signal.SIGTERM else "Ctrl-C (SIGINT)"
+        assert push.returncode == 8, err
+        assert f"interrupted by {name} at ATC_ANG_PIT_P" in err
+        assert "restored and verified: ATC_ANG_PIT_P, ATC_ANG_RLL_P" in err and "backup:" in err
+        assert _values(gcs) == original

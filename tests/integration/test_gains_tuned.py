@@ -61,7 +61,7 @@ def test_push_tuned_reviews_refuses_then_sets_backs_up_and_reverts(
             assert "not a tune-mode result" in capsys.readouterr().err
             other = _tuned_file(tmp_path / "other.yaml", TUNED, sysid=2)
             assert push(other, "--yes") == 7
-            assert gains() == originals and not backups.exists()
+            assert gains() == originals and list(backups.iterdir()) == []  # made up front, left empty
 
             assert push(good, "--yes") == 0
             out = capsys.readouterr().out

@@ -46,3 +46,71 @@ def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
         main(["bench", "learner", "--steps", "0"])
     assert info.value.code == 2
     assert "positive integer" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("group", ["config", "experiment", "bench", "gains"])
+def test_a_group_without_its_action_prints_that_groups_help(
+    group: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([group]) == 2
+    assert capsys.readouterr().out.startswith(f"usage: a2cpid-mav {group} ")
+
+
+@pytest.mark.parametrize(
+    ("argv", "option"),
+    [
+        (["bench", "loop", "--seconds", "0"], "--seconds"),
+        (["bench", "loop", "--rate", "nan"], "--rate"),
+        (["bench", "soak", "--minutes", "0.1", "--window", "0"], "--window"),
+        (["bench", "soak", "--minutes", "nan"], "--minutes"),
+        (["bench", "soak", "--speedup", "inf"], "--speedup"),
+        (["run", "--duration", "-5"], "--duration"),
+        (["run", "--duration", "nan"], "--duration"),
+        (["gains", "push", "--connect", "udpin:127.0.0.1:0", "--max-change", "0"], "--max-change"),
+        (["gains", "dump", "--state", "x.a2s", "--window", "nan"], "--window"),
+        (
+            ["gains", "revert", "--connect", "udpin:127.0.0.1:0", "--backup", "b", "--heartbeat-wait", "-1"],
+            "--heartbeat-wait",
+        ),
+    ],
+)
+def test_a_float_option_that_is_not_positive_and_finite_is_refused_before_anything_runs(
+    argv: list[str], option: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    assert f"argument {option}: expected a positive finite number" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "0", "-1", "0.05"])
+@pytest.mark.parametrize("command", [["run", "square"], ["tune"]])
+def test_an_experiment_duration_is_checked_before_the_runs_and_the_error_says_why(
+    command: list[str], value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["experiment", *command, "--duration", value])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --duration: expected a finite number of seconds >= 0.1 (the shortest scenario" in err
+
+
+def test_a_rate_out_of_the_configs_bounds_is_refused_naming_the_option(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["bench", "loop", "--rate", "1000", "--seconds", "1"]) == 2
+    assert "--rate: control.rate_hz: 1000.0 is out of range" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("controllers", [",", ""])
+def test_an_empty_controller_list_is_an_error(
+    controllers: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["experiment", "run", "square", "--controller", controllers, "--out", str(tmp_path)]) == 2
+    assert "--controller: no controller given" in capsys.readouterr().err
+
+
+def test_bench_learner_help_says_the_order_the_benchmark_times(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    assert "(gains and command, then learn)" in " ".join(capsys.readouterr().out.split())

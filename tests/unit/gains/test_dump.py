@@ -12,6 +12,7 @@ import pytest
 from a2cpid_mav.cli import main
 from a2cpid_mav.config import AXIS_NAMES, Config
 from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.control.pid import PidErrors
 from a2cpid_mav.daemon.steplog import step_log_columns
 from a2cpid_mav.gains.gainsfile import load_gains_file
 from a2cpid_mav.state_file import capture, save_state
@@ -48,8 +49,8 @@ def test_json_shape_and_values(tmp_path: Path, capsys: pytest.CaptureFixture[str
         dyn = controller.last_dynamic_gains[i]
         assert entry["dynamic"] == pytest.approx(dict(zip(("kp", "ki", "kd"), dyn, strict=True)))
         eff = entry["effective"]
-        assert eff == pytest.approx(
-            {k: static.as_tuple()[j] + dyn[j] for j, k in enumerate(("kp", "ki", "kd"))}
+        assert eff == pytest.approx(  # as the daemon's PID applies them: cut at zero
+            {k: max(static.as_tuple()[j] + dyn[j], 0.0) for j, k in enumerate(("kp", "ki", "kd"))}
         )
         assert entry["steps"] == 40 and entry["mode"] == "torque" and entry["dynamic_mean"] is None
         assert entry["sigma"] == pytest.approx(float(controller.last_sigma[i]))
@@ -75,6 +76,41 @@ def test_step_log_window_average(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert roll["log_rows"] == 11
     assert roll["dynamic_mean"] == pytest.approx({"kp": 0.24, "ki": 0.0, "kd": 0.01})
     assert roll["effective"] == pytest.approx({"kp": 0.5 + 0.24, "ki": 0.0, "kd": 0.2 + 0.01})
+
+
+def test_a_negative_increment_on_a_zero_static_gain_is_cut_at_zero_as_the_pid_does(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    controller = make_state(tmp_path / "s.a2s")
+    controller.last_dynamic_gains[0, 1] = -0.004  # roll Ki: static 0, a legitimate increment within +-0.1
+    save_state(tmp_path / "s.a2s", capture(controller))
+    roll = _dump(capsys, "--state", str(tmp_path / "s.a2s"))["roll"]
+    assert roll["dynamic"]["ki"] == pytest.approx(-0.004)  # type: ignore[index]
+    # What the daemon's PID multiplies each error by: a unit error on one term at a time gives the gain.
+    for j, k in enumerate(("kp", "ki", "kd")):
+        unit = np.zeros((4, 3))
+        unit[0, j] = 0.01
+        command = controller.pid.output(PidErrors(unit), controller.last_dynamic_gains).command
+        assert roll["effective"][k] == pytest.approx(command[0] / 0.01)  # type: ignore[index]
+    assert roll["effective"]["ki"] == 0.0  # type: ignore[index]  # max(0 - 0.004, 0), not -0.004
+
+
+def test_the_window_average_is_of_the_gains_each_step_flew(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    make_state(tmp_path / "s.a2s")
+    columns = step_log_columns()
+    log = tmp_path / "steps.csv"
+    rows = []
+    for k in range(10):  # roll ki_d alternates -0.02, +0.02 on a static Ki of 0: the PID flew 0, 0.02, ...
+        row = {c: "" for c in columns} | {"t_s": str(float(k))}
+        for axis in AXIS_NAMES:
+            row |= {f"{axis}_kp_d": "0", f"{axis}_ki_d": str(0.02 if k % 2 else -0.02), f"{axis}_kd_d": "0"}
+        rows.append(",".join(row[c] for c in columns))
+    log.write_text("# a2cpid_mav step log\n" + ",".join(columns) + "\n" + "\n".join(rows) + "\n")
+    roll = _dump(capsys, "--state", str(tmp_path / "s.a2s"), "--log", str(log), "--window", "100")["roll"]
+    assert roll["dynamic_mean"] == pytest.approx({"kp": 0.0, "ki": 0.0, "kd": 0.0})
+    assert roll["effective"] == pytest.approx({"kp": 0.5, "ki": 0.01, "kd": 0.2})
 
 
 def test_dump_output_is_a_gains_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

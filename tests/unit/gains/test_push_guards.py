@@ -1,0 +1,145 @@
+"""``gains push`` / ``revert`` through the CLI against an in-memory vehicle (real MAVLink framing): Ctrl-C
+and SIGTERM mid-push restore what was set, arming during the prompt refuses, a tune result is not a
+backup, an unusable --backup-dir is told before anything is read."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from types import FrameType
+
+import pytest
+
+from a2cpid_mav.cli import main
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.gains.backup import BackupParam, read_backup, write_backup
+from a2cpid_mav.gains.session import TUNE_RESULT
+from a2cpid_mav.tune_mode.restore import write_param_file
+
+from .fakes import MemoryVehicle
+
+ANGLE_P = {"ATC_ANG_RLL_P": 4.5, "ATC_ANG_PIT_P": 4.5, "ATC_ANG_YAW_P": 4.5}
+ROLL_PITCH = "mode: rates\nroll: {kp: 5.0, ki: 0, kd: 0}\npitch: {kp: 4.0, ki: 0, kd: 0}\n"
+
+
+@pytest.fixture
+def vehicle(monkeypatch: pytest.MonkeyPatch) -> Iterator[MemoryVehicle]:
+    """The vehicle every ``--connect`` URL reaches in these tests."""
+    with MemoryVehicle(ANGLE_P) as v:
+        monkeypatch.setattr("a2cpid_mav.transport.open_transport", lambda url, **_kw: v.near)
+        yield v
+
+
+def _push(tmp_path: Path, gains: str = ROLL_PITCH, *extra: str) -> int:
+    (tmp_path / "gains.yaml").write_text(gains)
+    argv = ["gains", "push", "--connect", "udpin:127.0.0.1:14540", "--profile", "ardupilot"]
+    argv += ["--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(tmp_path / "backups")]
+    return main([*argv, "--heartbeat-wait", "2", *extra])
+
+
+def _interrupt_at_pitch(sig: signal.Signals, again_at_restore: bool = False) -> object:
+    """An ``on_set`` that sends ``sig`` to this process while ATC_ANG_PIT_P's set awaits its (lost) echo,
+    and, if asked, ``sig`` again while ATC_ANG_RLL_P is being restored."""
+    sent = []
+
+    def on_set(_vehicle: MemoryVehicle, name: str, value: float) -> bool:
+        if name == "ATC_ANG_PIT_P" and not sent:
+            sent.append(name)
+            os.kill(os.getpid(), sig)
+            return False
+        if again_at_restore and name == "ATC_ANG_RLL_P" and value == 4.5:
+            os.kill(os.getpid(), sig)
+        return True
+
+    return on_set
+
+
+def test_ctrl_c_mid_push_restores_and_a_second_ctrl_c_does_not_cut_the_restore(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    vehicle.on_set = _interrupt_at_pitch(signal.SIGINT, again_at_restore=True)  # type: ignore[assignment]
+    assert _push(tmp_path, ROLL_PITCH, "--yes") == 8
+    out, err = capsys.readouterr()
+    assert "set ATC_ANG_RLL_P = 5" in out and "SIGINT ignored: restoring" in out
+    assert "interrupted by Ctrl-C (SIGINT) at ATC_ANG_PIT_P" in err
+    assert "restored and verified: ATC_ANG_PIT_P, ATC_ANG_RLL_P" in err
+    (backup,) = (tmp_path / "backups").iterdir()
+    assert f"(backup: {backup})" in err
+    assert vehicle.vehicle.params == ANGLE_P  # the restore was sent and verified despite the 2nd Ctrl-C
+    assert ("ATC_ANG_RLL_P", 4.5) in vehicle.sets
+
+
+def test_sigterm_mid_push_takes_the_same_path_and_the_handler_is_put_back(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def unhandled(_signum: int, _frame: FrameType | None) -> None:
+        raise RuntimeError("SIGTERM reached the process's own handler: the push did not handle it")
+
+    previous = signal.signal(signal.SIGTERM, unhandled)
+    try:
+        vehicle.on_set = _interrupt_at_pitch(signal.SIGTERM)  # type: ignore[assignment]
+        assert _push(tmp_path, ROLL_PITCH, "--yes") == 8
+        assert signal.getsignal(signal.SIGTERM) is unhandled
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    err = capsys.readouterr().err
+    assert "interrupted by SIGTERM at ATC_ANG_PIT_P" in err and "restored and verified" in err
+    assert vehicle.vehicle.params == ANGLE_P
+
+
+def test_armed_while_the_prompt_waits_refuses_before_any_set(
+    tmp_path: Path,
+    vehicle: MemoryVehicle,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    def arm_then_answer_yes(_prompt: str) -> bool:
+        vehicle.armed = True
+        time.sleep(0.35)  # the user takes a while: armed heartbeats arrive, nobody reads them
+        return True
+
+    monkeypatch.setattr("a2cpid_mav.gains.cli._confirm", arm_then_answer_yes)
+    assert _push(tmp_path, "mode: rates\nroll: {kp: 5.0, ki: 0, kd: 0}\n") == 7
+    err = capsys.readouterr().err
+    assert "armed while the confirmation was awaited" in err and "nothing changed" in err
+    assert vehicle.sets == [] and list((tmp_path / "backups").iterdir()) == []  # no backup either
+
+
+def test_revert_refuses_a_tune_result(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tuned = write_param_file(
+        tmp_path / "tuned.yaml", [BackupParam("ATC_ANG_RLL_P", 40.0, 9)], sysid=1, compid=1, url="x",
+        reason=TUNE_RESULT,
+    )  # fmt: skip
+    argv = ["gains", "revert", "--connect", "udpin:127.0.0.1:14540", "--backup", str(tuned), "--yes"]
+    assert main([*argv, "--backup-dir", str(tmp_path / "backups"), "--heartbeat-wait", "2"]) == 7
+    assert "gains push --tuned" in capsys.readouterr().err
+    assert [m for m in vehicle.vehicle.received if m.get_type().startswith("PARAM")] == []
+    assert vehicle.vehicle.params == ANGLE_P
+
+
+def test_an_unusable_backup_dir_is_an_option_error_before_anything_is_read(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "notadir").write_text("")
+    (tmp_path / "gains.yaml").write_text(ROLL_PITCH)
+    argv = ["gains", "push", "--connect", "udpin:127.0.0.1:14540", "--profile", "ardupilot", "--yes"]
+    argv += ["--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(tmp_path / "notadir" / "sub")]
+    assert main(argv) == 2
+    assert f"--backup-dir {tmp_path / 'notadir' / 'sub'}" in capsys.readouterr().err
+    assert vehicle.vehicle.received == []
+
+
+def test_a_backup_that_cannot_be_written_names_the_option(tmp_path: Path) -> None:
+    (tmp_path / "notadir").write_text("")
+    path = tmp_path / "notadir" / "b.yaml"
+    backup = read_backup(write_param_file(tmp_path / "ok.yaml", [BackupParam("A", 1.0, 9)], sysid=1,
+                                          compid=1, url="x", reason="push"))  # fmt: skip
+    with pytest.raises(ConfigError, match=r"--backup-dir .*notadir: cannot write b\.yaml"):
+        write_backup(path, backup)
+    with pytest.raises(ConfigError, match=r"tune\.backup_dir"):
+        write_param_file(path, backup.params, sysid=1, compid=1, url="x", reason="tune")

@@ -1,0 +1,85 @@
+"""TuneSession against an in-memory vehicle (real MAVLink framing): what arrives during a parameter
+exchange reaches the session, and an unusable backup directory is refused before anything is read."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.transport import memory_pair
+from a2cpid_mav.tune_mode import TuneExit, TuneSession
+
+from ..gains.fakes import MemoryVehicle
+from .test_tune_parts import DEFAULTS
+
+PARAMS = {**DEFAULTS, "GCS_PID_MASK": 0.0}  # the session first sets the mask: one PARAM_SET before tuning
+
+
+def _session(vehicle: MemoryVehicle, backup_dir: Path) -> TuneSession:
+    base = Config()
+    config = dataclasses.replace(
+        base,
+        tune=dataclasses.replace(base.tune, backup_dir=str(backup_dir)),
+        logging=dataclasses.replace(base.logging, tlog=False),
+    )
+    return TuneSession(config, open_connection(config, None, transport=vehicle.near), out=None)
+
+
+def _autotune_off(vehicle: MemoryVehicle, _name: str, _value: float) -> bool:
+    """The pilot's abort from the ground station, arriving while the set awaits its echo."""
+    vehicle.send_from_gcs(
+        mavlink2.MAVLink_command_long_message(0, 0, mavlink2.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, *[0.0] * 7)
+    )
+    return True
+
+
+def test_the_pilots_abort_during_a_parameter_set_stops_the_session(tmp_path: Path) -> None:
+    with MemoryVehicle(PARAMS, on_set=_autotune_off) as vehicle:
+        session = _session(vehicle, tmp_path)
+        # Without the abort the session waits for the vehicle to arm: stop it after 3 s so that a lost
+        # abort fails the test instead of hanging it.
+        timer = threading.Timer(3.0, session.request_stop)
+        timer.start()
+        try:
+            summary = session.run()
+        finally:
+            timer.cancel()
+        assert summary.reason is TuneExit.PILOT and "DO_AUTOTUNE_ENABLE 0" in summary.detail
+        acks = [m for m in vehicle.vehicle.received if m.get_type() == "COMMAND_ACK"]
+        assert [int(m.command) for m in acks][:1] == [mavlink2.MAV_CMD_DO_AUTOTUNE_ENABLE]
+        assert summary.restored and vehicle.vehicle.params["GCS_PID_MASK"] == 0.0
+        session.conn.close()
+
+
+def test_an_unusable_backup_dir_is_refused_before_anything_is_read(tmp_path: Path) -> None:
+    (tmp_path / "notadir").write_text("")
+    with MemoryVehicle(PARAMS) as vehicle:
+        session = _session(vehicle, tmp_path / "notadir" / "sub")
+        with pytest.raises(ConfigError, match=r"tune\.backup_dir"):
+            session.run()
+        assert vehicle.vehicle.received == []
+        session.conn.close()
+
+
+def test_a_stop_before_the_vehicle_is_heard_reads_and_changes_nothing(tmp_path: Path) -> None:
+    base = Config()
+    config = dataclasses.replace(
+        base,
+        tune=dataclasses.replace(base.tune, backup_dir=str(tmp_path)),
+        logging=dataclasses.replace(base.logging, tlog=False),
+        link=dataclasses.replace(base.link, heartbeat_wait_s=10.0),
+    )
+    ours, _ = memory_pair()
+    session = TuneSession(config, open_connection(config, None, transport=ours), out=None)
+    session.request_stop()  # Ctrl-C while it waits for the vehicle
+    summary = session.run()
+    assert summary.reason is TuneExit.STOPPED and summary.backup_path is None and summary.writes == 0
+    assert session.conn.messages_out == 0
+    session.conn.close()
