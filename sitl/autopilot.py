@@ -13,10 +13,20 @@ from typing import NamedTuple
 
 from .params import ParamStore
 
-__all__ = ["GUIDED_MODES", "Autopilot", "Mode", "Output", "RatePid", "Sensed", "quat_to_euler_frd"]
+__all__ = [
+    "GUIDED_MODES",
+    "Autopilot",
+    "Mode",
+    "Output",
+    "RatePid",
+    "Sensed",
+    "level_angles",
+    "quat_to_euler_frd",
+]
 
 LAND_DISARM_DELAY_US = 1_000_000
 _DEG = math.pi / 180.0
+_PI = math.pi
 LEVEL_LIMIT_RAD = math.radians(25.0)
 
 
@@ -63,6 +73,17 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def level_angles(phi: float, theta: float) -> tuple[float, float]:
+    """Roll and pitch of the attitude (phi, theta) in the principal ranges (-pi..pi, -pi/2..pi/2).
+
+    The same rotation as the Euler angles given, whatever turns they have accumulated: the ZYX angles of
+    its rotation matrix (third row -sin(theta), sin(phi) cos(theta), cos(phi) cos(theta)), so an upright
+    vehicle after a flip (phi = 2 pi, or phi = theta = pi) is level.
+    """
+    ct = math.cos(theta)
+    return math.atan2(math.sin(phi) * ct, math.cos(phi) * ct), math.asin(_clip(math.sin(theta), -1.0, 1.0))
 
 
 def quat_to_euler_frd(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
@@ -176,8 +197,10 @@ class Autopilot:
             return False, "Arm: Mode not armable"
         if not force and self.params["ARMING_CHECK"] >= 1:
             s = self._last_sensed
-            if s is not None and (abs(s.phi) > LEVEL_LIMIT_RAD or abs(s.theta) > LEVEL_LIMIT_RAD):
-                return False, "PreArm: vehicle not level"
+            if s is not None:
+                roll, pitch = level_angles(s.phi, s.theta)
+                if abs(roll) > LEVEL_LIMIT_RAD or abs(pitch) > LEVEL_LIMIT_RAD:
+                    return False, "PreArm: vehicle not level"
             fresh = self.mode in GUIDED_MODES and self._fresh(self._last_t_us)
             if fresh and self._raw_thrust_demand() > self.params["MOT_THST_HOVER"]:
                 return False, "PreArm: offboard thrust above hover"
@@ -311,8 +334,15 @@ class Autopilot:
 
         if angles is not None:
             lim = P["ATC_RATE_MAX"] * _DEG
-            r0 = P["ATC_ANG_RLL_P"] * (angles[0] - s.phi)
-            r1 = P["ATC_ANG_PIT_P"] * (angles[1] - s.theta)
+            # Errors the short way round: after a flip phi (or theta) is 2 pi, which is level again.
+            e0 = angles[0] - s.phi
+            if not -_PI <= e0 <= _PI:
+                e0 = _wrap(e0)
+            e1 = angles[1] - s.theta
+            if not -_PI <= e1 <= _PI:
+                e1 = _wrap(e1)
+            r0 = P["ATC_ANG_RLL_P"] * e0
+            r1 = P["ATC_ANG_PIT_P"] * e1
             r2 = P["ATC_ANG_YAW_P"] * _wrap(angles[2] - s.psi)
             rates = (
                 -lim if r0 < -lim else lim if r0 > lim else r0,

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import messages as M  # noqa: N812
 from .signing import Signer
-from .streams import STREAM_GROUPS, StreamSchedule, build_message
+from .streams import DATA_STREAMS, STREAM_GROUPS, StreamSchedule, build_message
 from .vehicle import Vehicle
 from .wire import pack
 
@@ -65,6 +65,7 @@ class Link:
     name: str
     mav: Any = field(default_factory=lambda: mavlink.MAVLink(None, srcSystem=SYSID, srcComponent=COMPID))
     overrides: dict[int, int] = field(default_factory=dict)  # msgid -> interval us, -1 = off
+    stream_rates: dict[int, int] = field(default_factory=dict)  # REQUEST_DATA_STREAM: msgid -> us, -1 off
     next_due: dict[int, int] = field(default_factory=dict)
     out: list[bytes] = field(default_factory=list)
 
@@ -341,6 +342,30 @@ class Endpoint:
             return _ACCEPTED
         return _UNSUPPORTED
 
+    def _request_data_stream(self, link: Link, m: Any) -> None:
+        """REQUEST_DATA_STREAM (66), as ArduPilot: set the rate [Hz] of a MAV_DATA_STREAM_* group (ALL: every
+        group) on this link; start_stop 0 or rate 0 stops it. It replaces what SET_MESSAGE_INTERVAL had set
+        for the group's messages (a later SET_MESSAGE_INTERVAL wins again). No reply; unknown groups and
+        start_stop other than 0/1 are ignored."""
+        start_stop = int(m.start_stop)
+        if start_stop not in (0, 1):
+            return
+        sid = int(m.req_stream_id)
+        if sid == mavlink.MAV_DATA_STREAM_ALL:
+            msgids = [mid for group in DATA_STREAMS.values() for mid in group]
+        elif sid in DATA_STREAMS:
+            msgids = list(DATA_STREAMS[sid])
+        else:
+            return
+        hz = int(m.req_message_rate) if start_stop else 0
+        iv = round(1e6 / hz) if hz > 0 else -1
+        now = self.v.time_us
+        for mid in msgids:
+            link.stream_rates[mid] = iv
+            link.overrides.pop(mid, None)
+            link.next_due[mid] = now
+        self.streams.reschedule()
+
     def _set_mode(self, link: Link, m: Any) -> None:
         if int(m.base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self.ap.set_mode(int(m.custom_mode))
@@ -369,6 +394,7 @@ _HANDLERS: dict[str, Callable[[Endpoint, Link, Any], None]] = {
     "COMMAND_LONG": Endpoint._command,
     "COMMAND_INT": Endpoint._command,
     "SET_MODE": Endpoint._set_mode,
+    "REQUEST_DATA_STREAM": Endpoint._request_data_stream,
     "RC_CHANNELS_OVERRIDE": Endpoint._rc_channels_override,
     "MISSION_REQUEST_LIST": Endpoint._mission_request_list,
     "TIMESYNC": Endpoint._timesync,

@@ -3,7 +3,7 @@
 Paper frame: x north, y west, z up; phi, theta, psi. On the wire::
 
     LOCAL_POSITION_NED  x = x,  y = -y,  z = -z   (velocities likewise)
-    ATTITUDE            roll = phi, pitch = -theta, yaw = wrap(-psi)
+    ATTITUDE            roll = phi, pitch = -theta, yaw = -psi   (principal ranges, see attitude_rpy)
     rates               rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'
 """
 
@@ -25,6 +25,7 @@ __all__ = [
     "HOME_LON_DEG",
     "attitude",
     "attitude_quaternion",
+    "attitude_rpy",
     "attitude_target",
     "autopilot_version",
     "euler_to_quat",
@@ -74,6 +75,24 @@ def wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+_PI = math.pi
+_HALF_PI = 0.5 * math.pi
+
+
+def attitude_rpy(phi: float, theta: float, psi: float) -> tuple[float, float, float]:
+    """FRD (roll, pitch, yaw) of the paper-frame Euler angles in MAVLink's principal ranges.
+
+    Roll and yaw -pi..pi, pitch -pi/2..pi/2 (as ArduPilot's and as the ZYX angles of ATTITUDE_QUATERNION):
+    the plant integrates Euler angles, which after a flip read 2 pi (or theta beyond 90 deg) for the same
+    rotation.
+    """
+    if -_PI <= phi <= _PI and -_HALF_PI <= theta <= _HALF_PI:
+        return phi, -theta, wrap_pi(-psi)
+    if math.cos(theta) < 0.0:  # the same rotation as (phi + pi, pi - theta, psi + pi)
+        phi, theta, psi = phi + _PI, _PI - theta, psi + _PI
+    return wrap_pi(phi), -wrap_pi(theta), wrap_pi(-psi)
+
+
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """ZYX Euler angles -> unit quaternion (w, x, y, z), the MAVLink convention."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
@@ -99,16 +118,13 @@ def heartbeat(mav: Any, ap: Autopilot) -> bytes:
 
 
 def attitude(mav: Any, s: Snapshot) -> bytes:
+    phi, theta = s.phi, s.theta
+    if -_PI <= phi <= _PI and -_HALF_PI <= theta <= _HALF_PI:  # the usual case, inline (high rate)
+        roll, pitch, yaw = phi, -theta, wrap_pi(-s.psi)
+    else:
+        roll, pitch, yaw = attitude_rpy(phi, theta, s.psi)
     return pack_fields(
-        mav,
-        _ATT,
-        (s.time_us // 1000) & 0xFFFFFFFF,
-        s.phi,
-        -s.theta,
-        wrap_pi(-s.psi),
-        s.dphi,
-        -s.dtheta,
-        -s.dpsi,
+        mav, _ATT, (s.time_us // 1000) & 0xFFFFFFFF, roll, pitch, yaw, s.dphi, -s.dtheta, -s.dpsi
     )
 
 

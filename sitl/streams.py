@@ -12,7 +12,7 @@ from . import messages as M  # noqa: N812
 from .params import ParamStore
 from .vehicle import Vehicle
 
-__all__ = ["STREAM_GROUPS", "StreamLink", "StreamSchedule", "build_message"]
+__all__ = ["DATA_STREAMS", "STREAM_GROUPS", "StreamLink", "StreamSchedule", "build_message"]
 
 # msgid -> param giving its default rate [Hz]
 STREAM_GROUPS: dict[int, str] = {
@@ -30,11 +30,33 @@ STREAM_GROUPS: dict[int, str] = {
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: "SR_SIM_HZ",  # SIM_MASS: the current mass [kg]
 }
 
+# REQUEST_DATA_STREAM's MAV_DATA_STREAM_* groups -> the streams above that ArduPilot (GCS_MAVLink's
+# STREAM_*_msgs tables) sends in that group; groups whose messages this SITL does not produce are empty.
+# ATTITUDE_QUATERNION, ATTITUDE_TARGET, EXTENDED_SYS_STATE and the SIM_* truth are in no group there either.
+DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    mavlink.MAV_DATA_STREAM_RAW_SENSORS: (),  # RAW_IMU, SCALED_PRESSURE ...
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (mavlink.MAVLINK_MSG_ID_SYS_STATUS,),  # + GPS_RAW_INT ...
+    mavlink.MAV_DATA_STREAM_RC_CHANNELS: (
+        mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+        mavlink.MAVLINK_MSG_ID_RC_CHANNELS,
+    ),
+    mavlink.MAV_DATA_STREAM_RAW_CONTROLLER: (),  # SERVO_OUT (RC_CHANNELS_SCALED)
+    mavlink.MAV_DATA_STREAM_POSITION: (
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    ),
+    mavlink.MAV_DATA_STREAM_EXTRA1: (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_PID_TUNING),
+    mavlink.MAV_DATA_STREAM_EXTRA2: (),  # VFR_HUD
+    mavlink.MAV_DATA_STREAM_EXTRA3: (),  # AHRS, SYSTEM_TIME, VIBRATION ...
+}
+
 
 class StreamLink(Protocol):
-    """What the schedule keeps per output: SET_MESSAGE_INTERVAL overrides and next due times [us]."""
+    """What the schedule keeps per output: SET_MESSAGE_INTERVAL overrides, REQUEST_DATA_STREAM rates and
+    next due times [us]."""
 
-    overrides: dict[int, int]  # msgid -> interval us, -1 = off (0 or absent: the SR_* default)
+    overrides: dict[int, int]  # msgid -> interval us, -1 = off (0 or absent: the stream default)
+    stream_rates: dict[int, int]  # msgid -> interval us, -1 = off: its group's rate (absent: SR_*)
     next_due: dict[int, int]
 
 
@@ -55,8 +77,14 @@ class StreamSchedule:
         self._next_any = 0
 
     def interval_us(self, link: StreamLink, msgid: int) -> int:
-        """Current interval of a stream on a link [us]; -1 = off."""
+        """Current interval of a stream on a link [us]; -1 = off.
+
+        SET_MESSAGE_INTERVAL's, else the link's REQUEST_DATA_STREAM rate of its group, else SR_*."""
         iv = link.overrides.get(msgid, 0)
+        if iv != 0:
+            return iv
+        if link.stream_rates:
+            iv = link.stream_rates.get(msgid, 0)
         return iv if iv != 0 else self._default_interval(msgid)
 
     def _default_interval(self, msgid: int) -> int:

@@ -135,8 +135,17 @@ class Vehicle:
         self._pver = P.version
         self.gusts.reconfigure(self._gust_cfg())
         self._gusty = self.gusts.cfg.rho > 0.0
+        if not self._gusty:
+            # Gusts off: no gust acts (plant, accelerometer, SIM_GUST) and none is left to resume from.
+            self.gust = (0.0, 0.0, 0.0, 0.0)
+            self.gusts.d[:] = (0.0, 0.0, 0.0, 0.0)
         self._noise = (P["SIM_NOISE_ATT"], P["SIM_NOISE_RATE"], P["SIM_NOISE_POS"])
-        self._latency = int(P["SIM_TLM_LAT"])
+        latency = int(P["SIM_TLM_LAT"])
+        if latency != self._latency:
+            # The history is recorded only while latency is on: a new value starts from a fresh one
+            # (never replaying snapshots from before a pause).
+            self._history.clear()
+            self._latency = latency
         # The controller runs SCHED_LOOP_RATE times per simulated second on physics-step boundaries
         # (e.g. 400 Hz at 1 kHz physics: every 3, 2, 3, 2 ... steps, with the true dt each time).
         self._ctrl_inc = min(int(P["SCHED_LOOP_RATE"]) * self.step_us, 1_000_000)
@@ -196,7 +205,8 @@ class Vehicle:
         self.az = self._vertical_accel()
         ap = self.autopilot
         last = self._last_ctrl_us
-        dt = (self.time_us - last) * 1e-6 if last is not None else self._ctrl_inc * 1e-12
+        # First run: the nominal period 1 / SCHED_LOOP_RATE, i.e. 1e6 / _ctrl_inc physics steps of step_us.
+        dt = (self.time_us - last) * 1e-6 if last is not None else self.step_us / self._ctrl_inc
         self._last_ctrl_us = self.time_us
         out = ap.update(self.time_us, dt, self.sensed(), self.plant.on_ground)
         w2 = self._w2 = self.motors.command(

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl import messages as msgs
 from sitl.airframe import load_airframe
-from sitl.autopilot import Mode
+from sitl.autopilot import Mode, quat_to_euler_frd
 from sitl.endpoint import Endpoint
 from sitl.params import INT32, REAL32, ParamStore
 from sitl.vehicle import Vehicle
@@ -308,3 +308,72 @@ def test_messages_for_another_component_go_to_the_output_it_was_heard_on() -> No
     ep.links[1].out.clear()
     ep.receive(0, bytes(broadcast_to_other_system.pack(gcs)))
     assert ep.links[1].out == [] and ep.count.tx_routed == 2
+
+
+@pytest.mark.parametrize(
+    "euler",
+    [
+        (0.3, -0.2, 2.5),
+        (0.3 + 2 * math.pi, -0.2, 2.5),
+        (6.274, 0.1, -7.0),
+        (0.2, 2.0, 0.5),
+        (-1.0, -4.0, 3.0),
+    ],
+)
+def test_attitude_on_the_wire_in_principal_ranges(euler: tuple[float, float, float]) -> None:
+    """After a flip the plant's Euler angles read 2 pi or beyond 90 deg: ATTITUDE still shows roll, yaw in
+    -pi..pi and pitch in -pi/2..pi/2, the ZYX angles of the ATTITUDE_QUATERNION sent with it."""
+    ep, peer = make()
+    ep.v.plant.s[3:6] = euler
+    ep.poll()
+    out = peer.drain()
+    (att,) = of_type(out, "ATTITUDE")
+    (q,) = of_type(out, "ATTITUDE_QUATERNION")
+    assert -math.pi <= att.roll <= math.pi and -math.pi <= att.yaw <= math.pi
+    assert -math.pi / 2 <= att.pitch <= math.pi / 2
+    zyx = quat_to_euler_frd(q.q1, q.q2, q.q3, q.q4)
+    assert (att.roll, att.pitch, att.yaw) == pytest.approx(zyx, abs=1e-5)
+
+
+def _count(ep: Endpoint, peer: Peer, seconds: float) -> dict[str, int]:
+    seen: dict[str, int] = {}
+    for _ in range(round(seconds * 100)):
+        ep.v.advance(10_000)
+        ep.poll()
+        for m in peer.drain():
+            seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+    return seen
+
+
+def test_request_data_stream_groups_per_link() -> None:
+    params = ParamStore(None)
+    ep = Endpoint(Vehicle(load_airframe("paper"), params), ["gcs", "companion"])
+    peer = Peer(ep)
+    rds = peer.mav.request_data_stream_encode
+    assert peer.send(rds(1, 1, mavlink.MAV_DATA_STREAM_ALL, 2, 1)) == []  # no reply, as ArduPilot
+    peer.send(rds(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 5, 0))  # start_stop 0: stop the group
+    peer.send(rds(1, 1, mavlink.MAV_DATA_STREAM_RC_CHANNELS, 0, 1))  # rate 0: stop too
+    peer.send(rds(1, 1, mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, 7, 2))  # start_stop 2: ignored
+    peer.send(rds(1, 1, 99, 7, 1))  # unknown group: ignored
+    seen = _count(ep, peer, 2.0)
+    assert seen["ATTITUDE"] == 5 and seen["SYS_STATUS"] == 5  # EXTRA1, EXTENDED_STATUS at 2 Hz from t = 0
+    for t in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "RC_CHANNELS", "SERVO_OUTPUT_RAW"):
+        assert t not in seen
+    # streams in no ArduPilot group keep their SR_* rates
+    assert seen["ATTITUDE_QUATERNION"] in (100, 101) and seen["EXTENDED_SYS_STATE"] in (2, 3)
+    # the other output is untouched
+    assert ep.links[1].stream_rates == {}
+    assert ep.streams.interval_us(ep.links[1], mavlink.MAVLINK_MSG_ID_ATTITUDE) == 20_000
+    # SET_MESSAGE_INTERVAL on one message of a group still works, 0 goes back to the group's rate ...
+    att_id = mavlink.MAVLINK_MSG_ID_ATTITUDE
+    peer.send(peer.mav.command_long_encode(1, 1, 511, 0, att_id, 100_000, 0, 0, 0, 0, 0))
+    assert _count(ep, peer, 1.0)["ATTITUDE"] in (10, 11)  # applied from now: one more at the start
+    peer.send(peer.mav.command_long_encode(1, 1, 511, 0, att_id, 0, 0, 0, 0, 0, 0))
+    assert _count(ep, peer, 1.0)["ATTITUDE"] in (2, 3)
+    # ... and a later REQUEST_DATA_STREAM for the group replaces it again
+    peer.send(peer.mav.command_long_encode(1, 1, 511, 0, att_id, -1, 0, 0, 0, 0, 0))
+    peer.send(rds(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 10, 1))
+    assert _count(ep, peer, 1.0)["ATTITUDE"] in (10, 11)  # applied from now: one more at the start
+    peer.send(rds(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 20, 1))
+    seen = _count(ep, peer, 1.0)
+    assert seen["LOCAL_POSITION_NED"] in (20, 21) and seen["GLOBAL_POSITION_INT"] in (20, 21)

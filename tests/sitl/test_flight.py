@@ -168,3 +168,27 @@ def test_arming_checks() -> None:
 def test_quaternion_round_trip() -> None:
     e = (0.3, -0.2, 2.5)
     assert quat_to_euler_frd(*euler_to_quat(*e)) == pytest.approx(e)
+
+
+def test_roll_and_pitch_errors_wrap_after_a_flip() -> None:
+    """An upright vehicle whose Euler roll (or pitch) reads one full turn holds level where it is."""
+    for k in (3, 4):
+        v = make()
+        v.plant.s[2], v.plant.on_ground = 30.0, False
+        v.plant.s[k] = 2.0 * math.pi - 0.2
+        trace = fly(v, 1.5, thrust=0.5)
+        angles = [row[k] for row in trace]
+        assert min(angles) > 1.5 * math.pi  # the old loop unwound a whole turn back towards 0
+        assert angles[-1] == pytest.approx(2.0 * math.pi, abs=0.05)
+
+
+def test_level_check_uses_principal_angles() -> None:
+    for phi, theta in ((2.0 * math.pi, 0.0), (0.0, -2.0 * math.pi), (math.pi, math.pi)):  # all upright
+        v = Vehicle(load_airframe("paper"), ParamStore())
+        v.plant.s[3], v.plant.s[4] = phi, theta
+        v.step()
+        assert v.autopilot.arm(force=False) == (True, "")
+    v = Vehicle(load_airframe("paper"), ParamStore())
+    v.plant.s[3] = 2.0 * math.pi + math.radians(40.0)
+    v.step()
+    assert v.autopilot.arm(force=False) == (False, "PreArm: vehicle not level")

@@ -104,3 +104,49 @@ def test_unknown_message_ids_counted() -> None:
     frame = struct.pack("<BBBBBBBHB", 253, 4, 0, 0, 0, 255, 190, 0xBEEF, 0x0A) + b"abcd\x00\x00"
     ep.receive(0, frame)
     assert ep.count.rx_unknown == 1 and ep.links[0].out == []
+
+
+def test_gusts_switched_off_in_flight_leave_no_gust() -> None:
+    v = hover_vehicle(Scenario(gusts=GUST_PRESETS["authors_code"]))
+    v.params.set("SIM_GUST_Z_K", 0.5)
+    fly(v, 1.0)
+    assert v.gust != (0.0, 0.0, 0.0, 0.0)
+    v.params.set("SIM_GUST_RHO", 0.0)
+    fly(v, 0.1)
+    assert v.gust == (0.0, 0.0, 0.0, 0.0)  # seen by the accelerometer (az) and SIM_GUST
+    assert v.gusts.d == [0.0, 0.0, 0.0, 0.0]
+    v.params.set("SIM_GUST_RHO", 5.0)  # back on: a fresh process, not the frozen one
+    v.step()
+    assert max(abs(g) for g in v.gust) < 1.0
+
+
+def test_latency_re_enabled_does_not_replay_old_history() -> None:
+    v = Vehicle(load_airframe("paper"), ParamStore(), Scenario(telemetry_latency_periods=5))
+    fly(v, 0.5)
+    assert v.snapshot().time_us == v.time_us - 50_000
+    v.params.set("SIM_TLM_LAT", 0.0)
+    fly(v, 1.0)
+    assert v.snapshot().time_us == v.time_us
+    v.params.set("SIM_TLM_LAT", 5.0)
+    last = v.time_us
+    for _ in range(10):
+        fly(v, 0.01)
+        t = v.snapshot().time_us
+        assert last <= t <= v.time_us  # never back to before the pause
+        last = t
+    assert t == v.time_us - 50_000
+
+
+def test_first_controller_dt_is_one_loop_period() -> None:
+    v = Vehicle(load_airframe("paper"), ParamStore())
+    seen: list[float] = []
+    update = v.autopilot.update
+
+    def spy(t_us: int, dt: float, *args: object) -> object:
+        seen.append(dt)
+        return update(t_us, dt, *args)  # type: ignore[arg-type]
+
+    v.autopilot.update = spy  # type: ignore[method-assign]
+    v.advance(10_000)
+    assert seen[0] == pytest.approx(1.0 / 400.0)  # SCHED_LOOP_RATE at 1 kHz physics
+    assert seen[1:] == pytest.approx([0.003, 0.002, 0.003])  # then the true spacing (3, 2, 3 ... ms)
