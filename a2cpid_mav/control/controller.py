@@ -13,6 +13,7 @@ identifier's are exact.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -67,6 +68,7 @@ class _QueuedLearning(NamedTuple):
     measured: FloatArray
     previous_state: FloatArray
     valid: BoolArray
+    next_command: FloatArray  # u(k+1), the command computed from ``measured``: the critic's v(k+1) input
 
 
 class A2CPIDController:
@@ -125,6 +127,8 @@ class A2CPIDController:
         """One control period: the command from ``measured``; the learning step it completes is queued.
 
         A learning step still queued from the previous period runs first (see :meth:`learn_pending`).
+        An axis with a non-finite input, and every axis when ``dt_s`` is not a positive number, holds
+        its last command, keeps its PID state and is counted in ``rejected_inputs``.
         """
         self.learn_pending()
         reference = np.asarray(reference, dtype=np.float64)
@@ -138,6 +142,11 @@ class A2CPIDController:
             reference_rate = np.asarray(reference_rate, dtype=np.float64)
             total = total + reference_rate
         valid = np.isfinite(total)
+        if not (math.isfinite(dt_s) and dt_s > 0.0):
+            # No usable period: no axis advances (its PID state stays as it was, its last command is
+            # held); any positive dt keeps the arithmetic of the discarded values finite.
+            valid[:] = False
+            dt_s = 1.0
         all_valid = bool(valid.all())
         previous_state = measured if self._previous_state is None else self._previous_state
         safe_reference = reference
@@ -152,8 +161,7 @@ class A2CPIDController:
             if reference_rate is not None:
                 reference_rate = np.where(valid, reference_rate, 0.0)
 
-        if self._pending is not None and self.learning:
-            self._queued = _QueuedLearning(self._pending, measured, previous_state, valid)
+        completed = self._pending if self.learning else None  # the transition ``measured`` completes
 
         errors = self.pid.errors(
             safe_reference, measured, dt_s, measured_rate, reference_rate, active=None if all_valid else valid
@@ -171,6 +179,8 @@ class A2CPIDController:
         command, _, gain_slope = self.pid.output(errors, dynamic)
         if not all_valid:
             command = np.where(valid, command, last_command)
+        if completed is not None:
+            self._queued = _QueuedLearning(completed, measured, previous_state, valid, command)
 
         self._pending = _Pending(
             trace=trace,
@@ -194,7 +204,7 @@ class A2CPIDController:
         if queued is None:
             return None
         self._queued = None
-        stats = self._learn(queued.pending, queued.measured, queued.previous_state, queued.valid)
+        stats = self._learn(queued)
         self.last_sigma = stats.sigma
         return stats
 
@@ -206,15 +216,16 @@ class A2CPIDController:
         if pending is None:
             return
         applied = np.asarray(applied, dtype=np.float64)
+        if self._queued is not None:  # it is also the u(k+1) of the transition still to be learned
+            self._queued = self._queued._replace(next_command=applied)
         identifier_input = pending.identifier_input.copy()
         identifier_input[:, 0] = applied / self.learner.settings.command_scale
         self._pending = pending._replace(command=applied, identifier_input=identifier_input)
         self._commands = (applied, self._commands[1])
 
-    def _learn(
-        self, pending: _Pending, measured: FloatArray, previous_state: FloatArray, valid: BoolArray
-    ) -> LearnStats:
-        next_input = self.learner.identifier_input(pending.command, measured, previous_state)
+    def _learn(self, queued: _QueuedLearning) -> LearnStats:
+        pending, measured, valid = queued.pending, queued.measured, queued.valid
+        next_input = self.learner.identifier_input(queued.next_command, measured, queued.previous_state)
         transition = Transition(
             trace=pending.trace,
             errors=pending.errors,

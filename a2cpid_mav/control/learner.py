@@ -9,11 +9,11 @@ commands by ``command_scale``; the spread bound ``sigma_domain`` likewise):
                              s_m = mu + sigma * eps,  eps ~ N(0, 1)   (the estimate of s(k))
     critic                   z -> v(k)
 
-Here s(k-1) is the newest measurement when u(k) is computed and s(k) the one that follows it. When
-s(k) arrives:
+Here s(k-1) is the newest measurement when u(k) is computed and s(k) the one that follows it. Once
+s(k) has arrived and u(k+1) has been computed from it:
 
     R       = -r1 (s_m - s)^2 - r2 (ds_m - ds)^2 - r3 u^2 - r_track (s_m - s_ref)^2
-    delta   = R + gamma v(k+1) - v(k),   v(k+1) = critic([u(k), s(k), s(k-1)])
+    delta   = R + gamma v(k+1) - v(k),   v(k+1) = critic([u(k+1), s(k), s(k-1)])
     L_a     = w1 (s_m - s)^2 (eta + |delta|) + w2 sqrt(2 pi e sigma^2)
     L_c     = w3 delta^2,   L_t = L_a + L_c
 
@@ -130,9 +130,10 @@ class Transition(NamedTuple):
     """One completed transition k -> k+1 of every axis.
 
     trace, errors (axes, 3) and gain_slope (axes, 3) = du/dK_d are those of the step that produced u(k);
-    identifier_input is z(k) = [u(k), s(k-1), s(k-2)] scaled, next_identifier_input
-    [u(k), s(k), s(k-1)] scaled; measured is s(k) and reference s_ref of step k (physical units);
-    previous_estimate_error is (s_m - s) of the previous transition, scaled (for the r2 term).
+    identifier_input is z(k) = [u(k), s(k-1), s(k-2)] scaled, next_identifier_input z(k+1) =
+    [u(k+1), s(k), s(k-1)] scaled (u(k+1) is computed from s(k) before the step learns); measured is
+    s(k) and reference s_ref of step k (physical units); previous_estimate_error is (s_m - s) of the
+    previous transition, scaled (for the r2 term).
     """
 
     trace: TunerTrace

@@ -9,6 +9,7 @@ import pytest
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.control.learner import Transition
 
 from .plants import fly_roll, roll_config
 
@@ -74,6 +75,20 @@ def test_non_finite_input_is_held_counted_and_never_propagates() -> None:
     assert np.all(np.isfinite(step.command))
 
 
+@pytest.mark.parametrize("bad_dt_s", [np.nan, np.inf, 0.0, -0.01])
+def test_a_period_that_is_not_a_positive_number_holds_every_axis(bad_dt_s: float) -> None:
+    controller = A2CPIDController(Config())
+    ref = np.array([0.1, 0.0, 0.0, 1.0])
+    controller.step(ref, np.zeros(4), 0.01)  # no measured rates: the derivative divides by dt
+    good = controller.step(ref, np.full(4, 0.001), 0.01)
+    held = controller.step(ref, np.full(4, 0.002), bad_dt_s)
+    assert not held.valid.any() and np.array_equal(held.command, good.command)
+    assert controller.health.rejected_inputs.tolist() == [1, 1, 1, 1]
+    after = controller.step(ref, np.full(4, 0.003), 0.01)
+    assert np.all(np.isfinite(after.command)) and np.all(np.isfinite(after.errors))
+    assert np.all(np.isfinite(controller.learner.params))
+
+
 def test_non_finite_update_is_skipped_and_gains_fall_back_to_static() -> None:
     config = Config()
     controller = A2CPIDController(config)
@@ -120,13 +135,9 @@ def test_adam_matches_torch_adam(amsgrad: bool) -> None:
     np.testing.assert_allclose(learner.params, expected, rtol=1e-10, atol=1e-13)
 
 
-def test_recorded_applied_command_is_what_the_identifier_learns_from() -> None:
-    controller = A2CPIDController(Config())
-    ref = np.array([0.1, 0.0, 0.0, 1.0])
-    controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
-    applied = np.array([0.3, -0.2, 0.01, 2.0])
-    controller.record_applied_command(applied)
-    captured = []
+def _record_transitions(controller: A2CPIDController) -> list[Transition]:
+    """The transitions ``controller``'s learner learns from from now on, in order."""
+    captured: list[Transition] = []
     learn = controller.learner.learn
 
     def recording_learn(transition, active):  # type: ignore[no-untyped-def]
@@ -134,11 +145,37 @@ def test_recorded_applied_command_is_what_the_identifier_learns_from() -> None:
         return learn(transition, active)
 
     controller.learner.learn = recording_learn  # type: ignore[method-assign]
-    controller.step(ref, np.full(4, 0.01), 0.01, np.zeros(4))
+    return captured
+
+
+def test_recorded_applied_command_is_what_the_identifier_learns_from() -> None:
+    controller = A2CPIDController(Config())
+    ref = np.array([0.1, 0.0, 0.0, 1.0])
+    controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    applied = np.array([0.3, -0.2, 0.01, 2.0])
+    controller.record_applied_command(applied)
+    captured = _record_transitions(controller)
+    following = controller.step(ref, np.full(4, 0.01), 0.01, np.zeros(4)).command
     assert not captured, "the learning step waits for learn_pending (or the next step)"
     stats = controller.learn_pending()
     (transition,) = captured
     scale = controller.learner.settings.command_scale
     np.testing.assert_array_equal(transition.identifier_input[:, 0], applied / scale)
-    np.testing.assert_array_equal(transition.next_identifier_input[:, 0], applied / scale)
+    # v(k+1) is the critic's value of z(k+1) = [u(k+1), s(k), s(k-1)]: the next command, not u(k).
+    assert not np.array_equal(following, applied)
+    np.testing.assert_array_equal(transition.next_identifier_input[:, 0], following / scale)
     assert stats is not None
+
+
+def test_the_applied_command_is_also_the_next_transitions_u_k_plus_1() -> None:
+    controller = A2CPIDController(Config())
+    ref = np.array([0.1, 0.0, 0.0, 1.0])
+    controller.step(ref, np.zeros(4), 0.01, np.zeros(4))
+    controller.step(ref, np.full(4, 0.01), 0.01, np.zeros(4))  # queues the first transition
+    applied = np.array([0.3, -0.2, 0.01, 2.0])
+    controller.record_applied_command(applied)  # the autopilot flew this instead of the command
+    captured = _record_transitions(controller)
+    controller.learn_pending()
+    (transition,) = captured
+    scale = controller.learner.settings.command_scale
+    np.testing.assert_array_equal(transition.next_identifier_input[:, 0], applied / scale)
