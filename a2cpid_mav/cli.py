@@ -35,7 +35,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except A2cpidError as err:
         print(f"a2cpid-mav: error: {err}", file=sys.stderr)
         return err.exit_code
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # what was interrupted cleaned up after itself (e.g. a push rolled back)
+        print("a2cpid-mav: interrupted", file=sys.stderr)
         return 130
 
 

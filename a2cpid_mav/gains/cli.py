@@ -151,9 +151,7 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
     from a2cpid_mav.mavlink.connection import Connection
     from a2cpid_mav.transport import open_transport
 
-    max_change = getattr(args, "max_change", None)
-    if max_change is not None and not max_change > 0:
-        raise ConfigError(f"--max-change: expected a positive percentage, got {max_change!r}")
+    max_change = getattr(args, "max_change", None)  # positive and finite: checked by argparse
     if not args.dry_run:  # an unusable directory is told before any parameter is read, not after 'y'
         make_output_dir(args.backup_dir, "--backup-dir")
     codec = companion_codec(getattr(args, "signing_key", None))

@@ -114,3 +114,14 @@ def test_bench_learner_help_says_the_order_the_benchmark_times(capsys: pytest.Ca
     with pytest.raises(SystemExit):
         main(["bench", "--help"])
     assert "(gains and command, then learn)" in " ".join(capsys.readouterr().out.split())
+
+
+def test_ctrl_c_says_interrupted_and_exits_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def interrupted(_args: object) -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("a2cpid_mav.cli._config_check", interrupted)
+    assert main(["config", "check", "configs/default.yaml"]) == 130
+    assert "a2cpid-mav: interrupted" in capsys.readouterr().err
