@@ -122,7 +122,7 @@ class CommandTransaction(RetryingExchange[CommandAck]):
             return []
         result = int(msg.result)
         if result == MAV_RESULT_IN_PROGRESS:
-            self._extend(now_s)
+            self._in_progress(now_s)
         elif result == MAV_RESULT_ACCEPTED:
             self._finish(CommandAck(self.command, result, int(msg.progress), int(msg.result_param2)))
         else:
@@ -135,7 +135,13 @@ class CommandTransaction(RetryingExchange[CommandAck]):
         return []
 
     def _timeout_error(self, waited_s: float) -> A2cpidError:
+        name = f"{command_name(self.command)} ({self.command})"
+        peer = f"{self.target_system}/{self.target_component}"
+        if self._working:
+            return CommandError(
+                f"{name}: {peer} answered IN_PROGRESS, then no final COMMAND_ACK within "
+                f"{self.in_progress_timeout_s:g} s ({waited_s:.1f} s in all)"
+            )
         return CommandError(
-            f"{command_name(self.command)} ({self.command}): no COMMAND_ACK from "
-            f"{self.target_system}/{self.target_component} after {self.attempts} sends over {waited_s:.1f} s"
+            f"{name}: no COMMAND_ACK from {peer} after {self.attempts} sends over {waited_s:.1f} s"
         )

@@ -60,15 +60,21 @@ class RetryingExchange(Generic[T]):
     """Base of request / answer exchanges: send, wait ``timeout_s``, resend up to ``retries`` times.
 
     Subclasses implement :meth:`_request` (the messages of try number ``attempt``, 1-based),
-    :meth:`_handle` (look at one received message; call :meth:`_finish` or :meth:`_fail`) and
-    :meth:`_timeout_error` (the error once every try went unanswered).
+    :meth:`_handle` (look at one received message; call :meth:`_finish` or :meth:`_fail`, :meth:`_extend`
+    on progress, :meth:`_in_progress` when the peer says it is still working) and :meth:`_timeout_error`
+    (the error once every try went unanswered, or once a peer that said it was working fell silent).
     """
+
+    # A peer that answered "in progress" may stay silent this long [s] before the exchange fails; it
+    # repeats its progress answer while it works (MAVLink's long-running commands).
+    in_progress_timeout_s = 5.0
 
     def __init__(self, policy: RetryPolicy | None = None) -> None:
         self.policy = policy if policy is not None else RetryPolicy()
         self._attempt = 0
         self._deadline: float | None = None
         self._started_s: float | None = None
+        self._working = False  # the peer said it is working: no more resends
         self._done = False
         self._value: T | None = None
         self._error: A2cpidError | None = None
@@ -110,9 +116,10 @@ class RetryingExchange(Generic[T]):
         """Advance time to ``now_s`` [s]: resend on timeout, or fail once the retries are used up."""
         if self._done or self._deadline is None or now_s < self._deadline:
             return []
-        if self._attempt <= self.policy.retries:
+        if self._attempt <= self.policy.retries and not self._working:
             return self._send(now_s)
-        self._fail(self._timeout_error(now_s - (self._started_s or now_s)))
+        started_s = now_s if self._started_s is None else self._started_s
+        self._fail(self._timeout_error(now_s - started_s))
         return []
 
     def result(self) -> T:
@@ -129,8 +136,14 @@ class RetryingExchange(Generic[T]):
         return self._request(self._attempt)
 
     def _extend(self, now_s: float) -> None:
-        """Keep waiting another ``timeout_s`` without resending (the peer said it is working on it)."""
+        """Keep waiting another ``timeout_s`` before the next resend (the peer made progress)."""
         self._deadline = now_s + self.policy.timeout_s
+
+    def _in_progress(self, now_s: float) -> None:
+        """The peer said it is working on it: never resend (that would start the work again), wait up
+        to :attr:`in_progress_timeout_s` for its next answer."""
+        self._working = True
+        self._deadline = now_s + self.in_progress_timeout_s
 
     def _finish(self, value: T) -> None:
         self._value = value

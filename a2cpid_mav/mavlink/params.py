@@ -261,9 +261,11 @@ class ParamListFetcher(RetryingExchange[Mapping[str, ParamValue]]):
         if pv.count <= 0 or not 0 <= pv.index < pv.count:
             return []  # e.g. index 65535: an echo outside the list
         if self._count != pv.count:
-            # First answer, or the vehicle's list changed size: index positions are only valid per count.
+            # First answer, or the vehicle's list changed size: index positions are only valid per
+            # count (a parameter inserted shifts the others), so what came under the old one is dropped.
             self._count = pv.count
-            self._by_index = {i: p for i, p in self._by_index.items() if i < pv.count}
+            self._by_index = {}
+            self._outstanding = set()
         if pv.index not in self._by_index:
             self._by_index[pv.index] = pv
             self._progress = True

@@ -26,9 +26,13 @@ def run_tune(config: Config, args: argparse.Namespace) -> int:
     finally:
         connection.close()
     reason = summary.reason.value if summary.reason else "stopped"
+    if summary.restored:
+        outcome = f"original gains restored and verified; backup {summary.backup_path}"
+    else:
+        outcome = "no gain was read or changed"
     print(
         f"a2cpid-mav tune: {reason} ({summary.detail}); {summary.steps} steps, {summary.writes} gain writes; "
-        f"original gains restored and verified; backup {summary.backup_path}"
+        + outcome
         + (f"; tuned gains in {summary.tuned_path}" if summary.tuned_path else "")
     )
     return 0

@@ -58,6 +58,7 @@ __all__ = ["TuneExit", "TuneSession", "TuneSummary"]
 
 _PID_MASK_ALL = 7
 _MAX_GAP_PERIODS = 5.0
+_MIN_FRAME_GAP_S = 0.5  # tuning with no complete PID_TUNING frame for this long (or 5 periods) stops
 _STREAMS = (mavlink2.MAVLINK_MSG_ID_PID_TUNING, mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET)
 _RC_RATE_HZ = 10.0  # RC_CHANNELS, for the abort switch: a flip acts within 0.1 s
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
@@ -83,6 +84,7 @@ class TuneSummary:
     originals: dict[str, float] = field(default_factory=dict)
     final_gains: dict[str, float] = field(default_factory=dict)  # on the vehicle just before restoring
     events: list[str] = field(default_factory=list)
+    rejected_pid_tuning: int = 0  # PID_TUNING samples with a non-finite field (or an unknown axis)
 
 
 class TuneSession:
@@ -119,6 +121,7 @@ class TuneSession:
         self._target_rp: tuple[float, float] | None = None
         self._first_ms: int | None = None
         self._stepped_ms: int | None = None
+        self._frame_ms: int | None = None  # vehicle time of the last complete frame (or of tuning start)
         self._originals: list[BackupParam] = []
 
     def request_stop(self) -> None:
@@ -214,6 +217,8 @@ class TuneSession:
             self._attitude = accepted
             if self._first_ms is None:
                 self._first_ms = accepted.time_boot_ms
+            if self._started is not None:
+                self._check_attitude(accepted)
         elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_RC_CHANNELS:
             switch = rc_switch_abort(msg, self.tune.abort_rc_channel, self.tune.abort_rc_pwm_us)
             if switch is not None:
@@ -222,7 +227,9 @@ class TuneSession:
             self._target_rp = _quaternion_roll_pitch(tuple(float(q) for q in msg.q))
         elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_PID_TUNING:
             rate = rate_sample(msg)
-            if rate is not None:
+            if rate is None:
+                self.summary.rejected_pid_tuning += 1
+            else:
                 self.frame.offer(rate)
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
@@ -236,6 +243,22 @@ class TuneSession:
         if reason is not None:
             self._abort(TuneExit.PILOT, reason)
 
+    def _check_attitude(self, att: Attitude) -> None:
+        """The in-flight checks that must not wait for PID_TUNING: the attitude error, and PID_TUNING
+        itself (stopped, or NaN on an axis, it would otherwise leave the written gains unwatched)."""
+        if self._frame_ms is None:
+            self._frame_ms = att.time_boot_ms  # tuning started: frames are due from now
+        gap_s = (att.time_boot_ms - self._frame_ms) / 1000.0
+        if gap_s > max(_MIN_FRAME_GAP_S, _MAX_GAP_PERIODS / self.tune.rate_hz):
+            self._abort(TuneExit.ABNORMAL, f"no complete, finite PID_TUNING frame for {gap_s:.1f} s")
+            return
+        if self._target_rp is not None:
+            reason = attitude_error(
+                att.roll_rad, att.pitch_rad, *self._target_rp, self.tune.max_attitude_error_rad
+            )
+            if reason is not None:
+                self._abort(TuneExit.ABNORMAL, reason)
+
     def _step(self) -> None:
         att = self._attitude
         assert self.tuner is not None and self.writer is not None
@@ -244,7 +267,7 @@ class TuneSession:
             return  # a resent frame (same vehicle time): nothing new happened
         period_s = 1.0 / self.tune.rate_hz
         dt_s = period_s if self._stepped_ms is None else (att.time_boot_ms - self._stepped_ms) / 1000.0
-        self._stepped_ms = att.time_boot_ms
+        self._stepped_ms = self._frame_ms = att.time_boot_ms
         if dt_s <= 0.0:
             return
         if dt_s > _MAX_GAP_PERIODS * period_s:
@@ -252,11 +275,7 @@ class TuneSession:
             self.oscillation.reset()
             dt_s = period_s
         errors = np.array([s.error_rad_s for s in samples])
-        reason = self.oscillation.update(errors, dt_s)
-        if reason is None and self._target_rp is not None:
-            reason = attitude_error(
-                att.roll_rad, att.pitch_rad, *self._target_rp, self.tune.max_attitude_error_rad
-            )
+        reason = self.oscillation.update(errors, dt_s)  # the attitude error: on every ATTITUDE
         if reason is not None:
             self._abort(TuneExit.ABNORMAL, reason)
             return

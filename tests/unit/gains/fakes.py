@@ -51,10 +51,16 @@ class MemoryVehicle:
     Heartbeats every 0.1 s (armed while :attr:`armed`), answers PARAM_REQUEST_READ / PARAM_SET /
     COMMAND_LONG like :class:`~tests.unit.mavlink.mav_peers.FakeVehicle` (whose ``received`` records
     every message). ``on_set(self, name, value)`` runs before each PARAM_SET is applied; False loses the
-    set and its echo. :meth:`send_from_gcs` injects a ground station's message (system 255).
+    set and its echo. ``stream(self, time_boot_ms)`` gives the messages to stream, 50 times a second.
+    :meth:`send_from_gcs` injects a ground station's message (system 255).
     """
 
-    def __init__(self, params: dict[str, float], on_set: Callable[..., bool] | None = None) -> None:
+    def __init__(
+        self,
+        params: dict[str, float],
+        on_set: Callable[..., bool] | None = None,
+        stream: Callable[..., list[MavMessage]] | None = None,
+    ) -> None:
         from a2cpid_mav.mavlink.codec import Codec
         from a2cpid_mav.transport import memory_pair
 
@@ -64,6 +70,7 @@ class MemoryVehicle:
         self.vehicle = FakeVehicle(params=dict(params))
         self.armed = False
         self.on_set = on_set
+        self.stream = stream
         self._codec, self._gcs, self._decoder = Codec(1, 1), Codec(255, 190), Codec(1, 1)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -88,12 +95,18 @@ class MemoryVehicle:
         self._far.send(self._codec.encode(msg))
 
     def _run(self) -> None:
-        next_heartbeat = 0.0
+        next_heartbeat = next_stream = 0.0
+        booted = time.monotonic() - 10.0  # time_boot_ms starts at 10 s
         while not self._stop.is_set():
-            if time.monotonic() >= next_heartbeat:
+            now = time.monotonic()
+            if now >= next_heartbeat:
                 base_mode = 1 | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
                 self._send(mavlink2.MAVLink_heartbeat_message(2, 3, base_mode, 0, 4, 3))
-                next_heartbeat = time.monotonic() + 0.1
+                next_heartbeat = now + 0.1
+            if self.stream is not None and now >= next_stream:
+                for msg in self.stream(self, int((now - booted) * 1000)):
+                    self._send(msg)
+                next_stream = now + 0.02
             data = self._far.recv(0.01)
             for msg in self._decoder.decode(data) if data is not None else []:
                 hook = self.on_set if msg.get_type() == "PARAM_SET" else None

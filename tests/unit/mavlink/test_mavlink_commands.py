@@ -73,10 +73,23 @@ def test_in_progress_waits_without_resending() -> None:
     txn = _arm()
     txn.start(0.0)
     txn.on_message(wire(mavlink2.MAVLink_command_ack_message(400, 5, 50, 0, *COMPANION)), 0.4)
-    assert txn.on_tick(0.6) == []  # deadline moved to 0.9
-    assert txn.deadline_s == pytest.approx(0.9)
-    txn.on_message(wire(mavlink2.MAVLink_command_ack_message(400, 0, 100, 0, *COMPANION)), 0.8)
+    assert txn.deadline_s == pytest.approx(0.4 + txn.in_progress_timeout_s)
+    for now in (0.6, 1.0, 2.0, 4.0):  # past every resend time of the policy: still no resend
+        assert txn.on_tick(now) == []
+    txn.on_message(wire(mavlink2.MAVLink_command_ack_message(400, 0, 100, 0, *COMPANION)), 4.2)
     assert txn.result().progress == 100 and txn.attempts == 1
+
+
+def test_in_progress_then_silence_fails_without_a_resend() -> None:
+    txn = _arm()
+    txn.start(0.0)
+    txn.on_message(wire(mavlink2.MAVLink_command_ack_message(400, 5, 50, 0, *COMPANION)), 0.4)
+    assert txn.on_tick(0.4 + txn.in_progress_timeout_s) == [] and txn.done
+    with pytest.raises(
+        CommandError, match=r"answered IN_PROGRESS, then no final COMMAND_ACK .*5\.4 s in all"
+    ):
+        txn.result()
+    assert txn.attempts == 1
 
 
 def test_bad_params_refused() -> None:

@@ -185,3 +185,18 @@ def test_list_fetch_without_any_answer_fails() -> None:
     with pytest.raises(ParamError, match="no PARAM_VALUE"):
         fetcher.result()
     assert fetcher.attempts == 3
+
+
+def test_list_fetch_restarts_when_the_vehicles_list_changes_size() -> None:
+    def value(names: list[str], i: int) -> MavMessage:
+        return wire(mavlink2.MAVLink_param_value_message(names[i].encode(), float(i), 9, len(names), i))
+
+    old = [f"A{i}" for i in range(10)]
+    new = [*old[:2], "NEW", *old[2:]]  # a parameter inserted: every index from 2 on moves
+    fetcher = ParamListFetcher(1, 1, RetryPolicy(0.5, 3))
+    fetcher.start(0.0)
+    for i in range(5):
+        fetcher.on_message(value(old, i), 0.01 * i)
+    for i in range(11):
+        fetcher.on_message(value(new, i), 0.1 + 0.01 * i)
+    assert list(fetcher.result()) == new, "nothing of the old numbering may stand in for the new"

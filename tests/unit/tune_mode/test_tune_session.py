@@ -4,6 +4,7 @@ exchange reaches the session, and an unusable backup directory is refused before
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 from pathlib import Path
 
@@ -83,3 +84,34 @@ def test_a_stop_before_the_vehicle_is_heard_reads_and_changes_nothing(tmp_path: 
     assert summary.reason is TuneExit.STOPPED and summary.backup_path is None and summary.writes == 0
     assert session.conn.messages_out == 0
     session.conn.close()
+
+
+@pytest.mark.parametrize("failure", ["stopped", "nan"])
+def test_pid_tuning_that_stops_or_turns_nan_ends_tuning_and_restores(tmp_path: Path, failure: str) -> None:
+    # Without PID_TUNING the in-flight checks would have nothing to run on while the written gains stay.
+    healthy = threading.Event()
+    healthy.set()
+
+    def stream(vehicle: MemoryVehicle, time_boot_ms: int) -> list[mavlink2.MAVLink_message]:
+        t_s = time_boot_ms / 1000.0
+        messages = [mavlink2.MAVLink_attitude_message(time_boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]
+        if healthy.is_set() or failure == "nan":
+            desired = 20.0 * math.sin(2.0 * t_s) if healthy.is_set() else math.nan
+            messages += [
+                mavlink2.MAVLink_pid_tuning_message(axis, desired, 0.8 * desired, 0.0, 0.0, 0.0, 0.0)
+                for axis in (1, 2, 3)
+            ]
+        return messages
+
+    with MemoryVehicle(PARAMS, stream=stream) as vehicle:
+        vehicle.armed = True
+        session = _session(vehicle, tmp_path)
+        session.duration_s = 20.0  # the bound if the failure went unnoticed
+        threading.Timer(1.5, healthy.clear).start()
+        summary = session.run()
+        session.conn.close()
+    assert summary.reason is TuneExit.ABNORMAL, summary.detail
+    assert "no complete, finite PID_TUNING frame" in summary.detail
+    assert summary.restored and summary.tuned_path is None
+    assert (summary.rejected_pid_tuning > 0) == (failure == "nan")
+    assert all(vehicle.vehicle.params[name] == value for name, value in PARAMS.items())
