@@ -4,6 +4,7 @@ the companion's mode; a fake clock drives the daemon and the switch itself is re
 from __future__ import annotations
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import Daemon, Phase, RunOptions, vehicle_setup
@@ -11,7 +12,7 @@ from a2cpid_mav.errors import LinkError
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.link import LinkEventKind
-from a2cpid_mav.mavlink.telemetry import Heartbeat
+from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate, from_mavlink
 from a2cpid_mav.transport import memory_pair
 
 MODES = vehicle_setup.ARDUCOPTER_MODES
@@ -142,3 +143,35 @@ def test_a_stop_while_the_link_is_lost_still_switches_to_the_hand_back_mode(flyi
     daemon._on_link_event(LinkEventKind.LOST, "no usable telemetry for 0.6 s")
     daemon._finish()  # the vehicle still sits armed in our mode with nobody commanding it
     assert calls == ["ALT_HOLD"]
+
+
+def _attitude_and_position(roll_rad: float, time_boot_ms: int = 5000) -> tuple[Attitude, LocalPositionNed]:
+    att = from_mavlink(mavlink2.MAVLink_attitude_message(time_boot_ms, roll_rad, 0.0, 0.0, 0.0, 0.0, 0.0))
+    pos = from_mavlink(mavlink2.MAVLink_local_position_ned_message(time_boot_ms, 0, 0, -1, 0, 0, 0))
+    assert isinstance(att, Attitude) and isinstance(pos, LocalPositionNed)
+    return att, pos
+
+
+def test_an_attitude_error_over_the_limit_hands_back_and_switches_mode(flying: Flying) -> None:
+    daemon, _, calls, answers = flying
+    answers.append(True)
+    limit = daemon.config.safety.max_attitude_error_rad
+    daemon.intake.gate = TelemetryGate(1, 1)
+    daemon._attitude, daemon._position = _attitude_and_position(limit + 0.2)  # level reference
+    daemon._control_step()
+    assert daemon.phase is Phase.HANDED_BACK and calls == ["ALT_HOLD"]
+    assert daemon.summary.steps == 0 and daemon.conn.messages_out == 0, "no command for that period"
+    assert any("attitude error" in e.text and "over the limit" in e.text for e in daemon.summary.events)
+    assert daemon.mode_state.latched
+
+
+def test_no_control_is_taken_while_the_link_is_degraded(flying: Flying) -> None:
+    daemon, _, _, answers = flying
+    answers.append(True)
+    daemon._on_heartbeat(_heartbeat(ALT_HOLD))  # the pilot takes over ...
+    daemon.quality.degraded = True  # ... the link is degraded meanwhile
+    daemon._on_heartbeat(_heartbeat(GUIDED_NOGPS))  # ... and selects our mode again
+    assert daemon.phase is Phase.HANDED_BACK, "not while the link is degraded"
+    daemon.quality.degraded = False
+    daemon._update_phase()  # what _check_quality does once the link is restored
+    assert daemon.phase is Phase.ACTIVE

@@ -52,3 +52,25 @@ def test_a_stop_during_the_set_up_never_sets_the_mode_or_arms(monkeypatch: pytes
     summary = daemon.run()
     assert changes == [], "a cancelled run leaves the vehicle's mode and arming as they were"
     assert summary.reason is DaemonExit.STOPPED and summary.steps == 0
+
+
+def test_a_stop_during_the_mode_switch_never_arms(monkeypatch: pytest.MonkeyPatch) -> None:
+    daemon, vehicle = _daemon(arm=True)
+    changes: list[str] = []
+
+    def set_mode(conn: Connection, mode: str, observer: object) -> None:
+        changes.append(mode)
+        daemon.request_stop()  # Ctrl-C while the mode change was being acknowledged
+
+    monkeypatch.setattr(vehicle_setup, "request_streams", lambda *args: None)
+    monkeypatch.setattr(vehicle_setup, "set_mode", set_mode)
+    monkeypatch.setattr(vehicle_setup, "arm", lambda conn, observer: changes.append("arm"))
+    monkeypatch.setattr(vehicle_setup, "read_full_scales", lambda conn, scales, observer: (scales, False))
+    monkeypatch.setattr(vehicle_setup, "ensure_raw_thrust", lambda conn, observer: None)
+    vehicle.send(
+        mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3, 3
+        )
+    )
+    daemon.run()
+    assert changes == ["GUIDED_NOGPS"], "the mode was switched, but a vehicle is never armed after a stop"

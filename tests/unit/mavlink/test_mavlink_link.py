@@ -2,7 +2,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from a2cpid_mav.mavlink.link import LinkEvent, LinkEventKind, LinkMonitor, LinkState, SequenceTracker
+from a2cpid_mav.mavlink.link import (
+    LinkEvent,
+    LinkEventKind,
+    LinkMonitor,
+    LinkQuality,
+    LinkState,
+    SequenceTracker,
+)
 
 
 def _kinds(events: list[LinkEvent]) -> list[LinkEventKind]:
@@ -114,3 +121,25 @@ def test_restart_soon_after_boot_is_detected_from_a_run_of_old_samples() -> None
     assert "1510 to 40" in restart.detail and mon.restarts == 1
     mon.on_telemetry(50, 0.08)  # the new boot's clock is the newest now
     assert mon.restarts == 1
+
+
+def _send_with_loss(quality: LinkQuality, seq: int, groups: int, kept: int, of: int) -> int:
+    """``groups`` groups of ``of`` sequence numbers, the first ``kept`` of each received; the next seq."""
+    for _ in range(groups):
+        for i in range(of):
+            if i < kept:
+                quality.on_seq(seq % 256)
+            seq += 1
+    return seq
+
+
+def test_link_quality_degrades_above_the_limit_and_recovers_only_below_half_of_it() -> None:
+    quality = LinkQuality(0.2)
+    seq = _send_with_loss(quality, 0, 60, 7, 10)  # 30 % loss over 600 expected frames
+    change = quality.update()
+    assert change is not None and change.startswith("degraded") and quality.degraded
+    seq = _send_with_loss(quality, seq, 60, 17, 20)  # 15 %: below the limit, not below half of it
+    assert quality.update() is None and quality.degraded
+    _send_with_loss(quality, seq, 60, 19, 20)  # 5 % over the whole window now
+    change = quality.update()
+    assert change is not None and change.startswith("restored") and not quality.degraded

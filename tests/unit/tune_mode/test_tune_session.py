@@ -112,6 +112,8 @@ def test_pid_tuning_that_stops_or_turns_nan_ends_tuning_and_restores(tmp_path: P
         session.conn.close()
     assert summary.reason is TuneExit.ABNORMAL, summary.detail
     assert "no complete, finite PID_TUNING frame" in summary.detail
+    gap_s = float(summary.detail.split(" for ")[1].split(" s")[0])
+    assert gap_s < 1.0, "stopped soon after the gap passed its limit (0.5 s at the default rate)"
     assert summary.restored and summary.tuned_path is None
     assert (summary.rejected_pid_tuning > 0) == (failure == "nan")
     assert all(vehicle.vehicle.params[name] == value for name, value in PARAMS.items())
