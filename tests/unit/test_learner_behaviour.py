@@ -9,7 +9,7 @@ import pytest
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
-from a2cpid_mav.control.learner import Transition
+from a2cpid_mav.control.learner import LearnStats, Transition
 
 from .plants import fly_roll, roll_config
 
@@ -179,3 +179,54 @@ def test_the_applied_command_is_also_the_next_transitions_u_k_plus_1() -> None:
     (transition,) = captured
     scale = controller.learner.settings.command_scale
     np.testing.assert_array_equal(transition.next_identifier_input[:, 0], applied / scale)
+
+
+def test_an_axis_whose_update_is_skipped_keeps_its_previous_estimate_error() -> None:
+    controller = A2CPIDController(Config())
+    ref = np.array([0.1, -0.05, 0.1, 1.0])
+    for _ in range(3):
+        controller.step(ref, np.full(4, 0.02), 0.01, np.zeros(4))
+    controller.step(ref, np.array([0.03, np.nan, 0.03, 0.03]), 0.01, np.zeros(4))
+    before = controller._previous_estimate_error.copy()
+    stats = controller.learn_pending()  # the transition into the NaN period: skipped on pitch only
+    assert stats is not None and stats.updated.tolist() == [True, False, True, True]
+    after = controller._previous_estimate_error
+    assert after[1] == before[1] and np.all(after[[0, 2, 3]] != before[[0, 2, 3]])
+
+
+def test_a_non_finite_loss_skips_that_axis_even_with_finite_gradients(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    controller = A2CPIDController(Config())
+    learner = controller.learner
+    gradients = learner.gradients
+
+    def nan_loss_on_yaw(transition: Transition, noise: np.ndarray) -> tuple[LearnStats, np.ndarray]:
+        stats, grads = gradients(transition, noise)
+        return stats._replace(loss=np.where([False, False, True, False], np.nan, stats.loss)), grads
+
+    monkeypatch.setattr(learner, "gradients", nan_loss_on_yaw)
+    ref = np.array([0.1, -0.05, 0.1, 1.0])
+    for _ in range(2):
+        controller.step(ref, np.full(4, 0.02), 0.01, np.zeros(4))
+    params, steps = learner.params.copy(), learner.adam_steps.copy()
+    stats = controller.learn_pending()
+    assert stats is not None and stats.updated.tolist() == [True, True, False, True]
+    np.testing.assert_array_equal(learner.params[2], params[2])
+    assert not np.array_equal(learner.params[0], params[0])
+    np.testing.assert_array_equal(learner.adam_steps - steps, [1, 1, 0, 1])
+    assert learner.skipped_updates.tolist() == [0, 0, 1, 0]
+
+
+def test_adam_skips_an_axis_whose_new_weights_would_not_be_finite() -> None:
+    learner = A2CPIDController(Config()).learner
+    params, m = learner.params.copy(), learner.adam_m.copy()
+    grads = np.full_like(params, 0.1)
+    grads[1, 0] = np.inf  # finite loss, but the step itself turns the weights into NaN
+    with np.errstate(invalid="ignore"):  # inf / inf on that axis is the point
+        ok = learner._adam(grads, np.ones(4, dtype=bool))
+    assert ok.tolist() == [True, False, True, True]
+    np.testing.assert_array_equal(learner.params[1], params[1])
+    np.testing.assert_array_equal(learner.adam_m[1], m[1])
+    assert not np.array_equal(learner.params[0], params[0])
+    assert learner.adam_steps.tolist() == [1, 0, 1, 1] and learner.skipped_updates.tolist() == [0, 1, 0, 0]

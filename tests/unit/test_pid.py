@@ -95,3 +95,21 @@ def test_invariants_output_and_integral_stay_within_limits(
         command = pid.output(errs, np.zeros((1, 3))).command
         assert abs(command[0]) <= u_limit
         assert abs(errs.integral[0]) <= i_limit
+
+
+def test_an_inactive_axis_keeps_its_integral_and_resumes_like_its_twin() -> None:
+    def pid() -> IncrementalPID:
+        ones = np.ones(2)
+        return IncrementalPID(
+            np.array([[1.0, 2.0, 0.5]] * 2), PidLimits(10.0 * ones, 100.0 * ones, 0.0 * ones)
+        )
+
+    ref, zero = np.array([1.0, 1.0]), np.zeros((2, 3))
+    held, twin = pid(), pid()
+    before = held.errors(ref, np.array([0.2, 0.2]), 0.1).integral[0]
+    twin.errors(ref, np.array([0.2, 0.2]), 0.1)
+    # The controller gives an untrusted axis a zero error; the PID itself must not need that.
+    skipped = held.errors(ref, np.array([np.nan, 0.3]), 0.1, active=np.array([False, True]))
+    assert skipped.integral[0] == before
+    after = held.output(held.errors(ref, np.array([0.4, 0.4]), 0.1), zero).command[0]
+    assert after == twin.output(twin.errors(ref, np.array([0.4, 0.4]), 0.1), zero).command[0]

@@ -374,3 +374,24 @@ def test_check_state_path(tmp_path: Path) -> None:
     save_state(path, capture(A2CPIDController(Config())))
     check_state_path(path)  # an existing file is fine: it is replaced, not opened
     load_state(path)
+
+
+def test_a_failed_rename_leaves_the_previous_file_as_it_was(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = _saved(tmp_path)
+    first = path.read_bytes()
+    controller = A2CPIDController(Config())
+    _run(controller, 20)
+
+    def no_rename(src: object, dst: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    # The new file only ever replaces the old one by the rename: a copy over it could be torn.
+    monkeypatch.setattr("a2cpid_mav.fileio.os.replace", no_rename)
+    with pytest.raises(StateFileError, match="No space left on device"):
+        save_state(path, capture(controller))
+    monkeypatch.undo()
+    assert path.read_bytes() == first
+    assert load_state(path).steps == 10
+    assert not list(tmp_path.glob(".*.tmp")), "the temporary file is removed"

@@ -21,6 +21,7 @@ class FakeLink:
     fail_sets: set[str] = field(default_factory=set)  # the next set of these is applied, its echo lost
     refuse: set[str] = field(default_factory=set)  # sets of these names are refused (old value echoed)
     dead_after: int | None = None  # after this many sets, nothing is confirmed any more (link gone)
+    stuck: set[str] = field(default_factory=set)  # sets of these are echoed as applied, change nothing
     sets: list[tuple[str, float]] = field(default_factory=list)
     on_set: object = None
 
@@ -38,6 +39,8 @@ class FakeLink:
         self.sets.append((name, value))
         if name in self.refuse:
             raise ParamRefusedError(name, value, self.values[name])
+        if name in self.stuck:  # a lying vehicle: the echo confirms, a fresh read tells the truth
+            return ParamValue(name, to_float32(value), param_type, 0, len(self.values))
         self.values[name] = to_float32(value)
         if name in self.fail_sets or (self.dead_after is not None and len(self.sets) > self.dead_after):
             self.fail_sets.discard(name)

@@ -146,3 +146,47 @@ def test_confirmation_needs_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
     assert cli._confirm("apply? ") is True
     monkeypatch.setattr("sys.stdin", Tty("\n"))
     assert cli._confirm("apply? ") is False
+
+
+def _execute(link: FakeLink, vehicle: VehicleInfo, tmp_path: Path, **kw: object) -> int:
+    options = PushOptions(backup_path=lambda reason: tmp_path / f"{reason}.yaml", **kw)  # type: ignore[arg-type]
+    plan = plan_push(link, vehicle, RATES, load_profile("ardupilot"), options, lambda _: None)
+    return execute(
+        link,
+        vehicle,
+        plan,
+        options,
+        reason="push",
+        profile_name="ardupilot",
+        confirm=lambda _: True,
+        out=print,
+    )
+
+
+def test_arming_between_sets_aborts_the_push_and_restores_the_first(tmp_path: Path) -> None:
+    link = FakeLink(dict(ORIGINAL))
+    armed = [False]
+    link.on_set = lambda name, value: armed.__setitem__(0, True)  # armed from the first set on
+    with pytest.raises(PushFailedError, match="armed meanwhile") as err:
+        _execute(link, _vehicle(armed), tmp_path, yes=True)
+    assert err.value.exit_code == 8
+    first = link.sets[0][0]
+    assert [name for name, _ in link.sets] == [first, first]  # the second param is never set
+    assert link.sets[1] == (first, 4.5) and link.values == ORIGINAL
+
+
+def test_after_the_prompt_only_a_heartbeat_received_since_counts(tmp_path: Path) -> None:
+    link = FakeLink(dict(ORIGINAL))
+    # The newest heartbeat read is from before the prompt (disarmed); one received since says armed.
+    vehicle = VehicleInfo(1, 1, 3, "mem:", armed=lambda: False, armed_now=lambda: True)
+    with pytest.raises(GainsRefusedError, match="armed while the confirmation was awaited"):
+        _execute(link, vehicle, tmp_path, yes=False)
+    assert link.sets == [] and not (tmp_path / "push.yaml").exists()
+
+
+def test_a_restore_is_verified_by_a_fresh_read_not_by_its_echo() -> None:
+    # A is stuck at the new value: its restore is echoed as applied, a read still gives 5.0.
+    link = FakeLink({"A": 5.0, "B": 4.5}, fail_sets={"B"}, stuck={"A"})
+    with pytest.raises(RollbackFailedError, match=r"NOT confirmed restored: A: read back 5\.0") as err:
+        apply_changes(link, _changes("A", "B"), backup_path="b.yaml")
+    assert "restored and verified: B;" in str(err.value) and ("A", 4.5) in link.sets

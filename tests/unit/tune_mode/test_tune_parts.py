@@ -157,3 +157,17 @@ def test_restore_that_cannot_be_confirmed_names_the_backup(tmp_path: Path) -> No
             link, originals, timeout_s=3.0, backup_path=tmp_path / "b.yaml",
             clock=lambda: float(next(clock)), wait=lambda _s: None,
         )  # fmt: skip
+
+
+def test_restore_is_verified_by_a_fresh_read_not_by_its_echo(tmp_path: Path) -> None:
+    # Every set is echoed as applied, yet a read still gives the tuned value: not restored.
+    link = FakeLink(dict(DEFAULTS), stuck={"ATC_RAT_RLL_P"})
+    link.values["ATC_RAT_RLL_P"] = 0.2
+    originals = [BackupParam("ATC_RAT_RLL_P", 0.135, 9)]
+    clock = iter(range(100))
+    with pytest.raises(RollbackFailedError, match=r"ATC_RAT_RLL_P read back 0\.2.*b\.yaml"):
+        restore_originals(
+            link, originals, timeout_s=3.0, backup_path=tmp_path / "b.yaml",
+            clock=lambda: float(next(clock)), wait=lambda _s: None,
+        )  # fmt: skip
+    assert ("ATC_RAT_RLL_P", 0.135) in link.sets
