@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -227,18 +226,12 @@ def _signing_option(parser: argparse.ArgumentParser, *, both: bool = False) -> N
 def _scenario_duration(text: str) -> float:
     """An argparse type: a scenario duration in seconds, finite and at least the shortest one allowed
     (each run would otherwise be tried and refused, naming the scenario's copy rather than the option)."""
-    from a2cpid_mav.experiments.scenario import MIN_DURATION_S
+    from a2cpid_mav.experiments.scenario import DURATION_EXPECTED, check_duration
 
     try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value >= MIN_DURATION_S):
-        raise argparse.ArgumentTypeError(
-            f"expected a finite number of seconds >= {MIN_DURATION_S:g} (the shortest scenario duration), "
-            f"got {text!r}"
-        )
-    return value
+        return check_duration(float(text))
+    except ValueError:  # not a number, or refused (a ConfigError is a ValueError)
+        raise argparse.ArgumentTypeError(f"{DURATION_EXPECTED}, got {text!r}") from None
 
 
 def _config_check(args: argparse.Namespace) -> int:

@@ -197,7 +197,7 @@ def save_state(path: Path, state: LearnerState) -> None:
     try:
         write_atomic(path, _encode(state))
     except OSError as err:
-        raise StateFileError(f"{path}: cannot write the state file: {_os_reason(err)}") from err
+        raise _write_error(path, err) from err
 
 
 def check_state_path(path: Path) -> None:
@@ -211,7 +211,11 @@ def check_state_path(path: Path) -> None:
     try:
         check_writable(path)
     except OSError as err:
-        raise StateFileError(f"{path}: cannot write the state file: {_os_reason(err)}") from err
+        raise _write_error(path, err) from err
+
+
+def _write_error(path: Path, err: OSError) -> StateFileError:
+    return StateFileError(f"{path}: cannot write the state file: {_os_reason(err)}")
 
 
 def _os_reason(err: OSError) -> str:

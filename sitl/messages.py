@@ -118,11 +118,7 @@ def heartbeat(mav: Any, ap: Autopilot) -> bytes:
 
 
 def attitude(mav: Any, s: Snapshot) -> bytes:
-    phi, theta = s.phi, s.theta
-    if -_PI <= phi <= _PI and -_HALF_PI <= theta <= _HALF_PI:  # the usual case, inline (high rate)
-        roll, pitch, yaw = phi, -theta, wrap_pi(-s.psi)
-    else:
-        roll, pitch, yaw = attitude_rpy(phi, theta, s.psi)
+    roll, pitch, yaw = attitude_rpy(s.phi, s.theta, s.psi)
     return pack_fields(
         mav, _ATT, (s.time_us // 1000) & 0xFFFFFFFF, roll, pitch, yaw, s.dphi, -s.dtheta, -s.dpsi
     )

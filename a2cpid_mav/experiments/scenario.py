@@ -21,6 +21,7 @@ from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
 
 __all__ = [
+    "DURATION_EXPECTED",
     "MIN_DURATION_S",
     "SCENARIO_DIR",
     "Scenario",
@@ -31,6 +32,9 @@ __all__ = [
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 MIN_DURATION_S = 0.1  # the shortest scenario duration, here and in the SITL [s]
+DURATION_EXPECTED = (
+    f"expected a finite number of seconds >= {MIN_DURATION_S:g} (the shortest scenario duration)"
+)
 _SITL_KEYS = ("airframe", "disturbances")
 _KEYS = (
     "name",
@@ -65,10 +69,7 @@ class Scenario:
 def check_duration(duration_s: float) -> float:
     """``--duration``: a finite number of seconds, at least a scenario's shortest duration."""
     if not (math.isfinite(duration_s) and duration_s >= MIN_DURATION_S):
-        raise ConfigError(
-            f"--duration {duration_s:g}: expected a finite number of seconds >= {MIN_DURATION_S:g} "
-            "(the shortest scenario duration)"
-        )
+        raise ConfigError(f"--duration {duration_s:g}: {DURATION_EXPECTED}")
     return duration_s
 
 

@@ -53,7 +53,11 @@ def _check_out(out_path: Path) -> None:
     try:
         check_writable(out_path)
     except OSError as err:
-        raise ConfigError(f"--out {out_path}: cannot write the file: {err.strerror or err}") from None
+        raise _out_error(out_path, err) from None
+
+
+def _out_error(out_path: Path, err: OSError) -> ConfigError:
+    return ConfigError(f"--out {out_path}: cannot write the file: {err.strerror or err}")
 
 
 def tune_pid(
@@ -111,7 +115,7 @@ def tune_pid(
     try:
         out_path.write_text(header + yaml.safe_dump(_overlay(best), sort_keys=True))
     except OSError as err:
-        raise ConfigError(f"--out {out_path}: cannot write the file: {err.strerror or err}") from None
+        raise _out_error(out_path, err) from None
     return {
         "cost_initial": initial_cost,
         "cost_tuned": best_cost,

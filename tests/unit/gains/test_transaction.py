@@ -35,9 +35,15 @@ def _vehicle(armed: list[bool] | None = None) -> VehicleInfo:
     return VehicleInfo(1, 1, 3, "mem:", lambda: state[0])
 
 
-def _run(link: FakeLink, tmp_path: Path, gain_set: GainSet = RATES, **kw: object) -> int:
+def _run(
+    link: FakeLink,
+    tmp_path: Path,
+    gain_set: GainSet = RATES,
+    vehicle: VehicleInfo | None = None,
+    **kw: object,
+) -> int:
     options = PushOptions(backup_path=lambda reason: tmp_path / f"{reason}.yaml", **kw)  # type: ignore[arg-type]
-    vehicle = _vehicle()
+    vehicle = vehicle if vehicle is not None else _vehicle()
     plan = plan_push(link, vehicle, gain_set, load_profile("ardupilot"), options, lambda _: None)
     return execute(
         link,
@@ -148,27 +154,12 @@ def test_confirmation_needs_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
     assert cli._confirm("apply? ") is False
 
 
-def _execute(link: FakeLink, vehicle: VehicleInfo, tmp_path: Path, **kw: object) -> int:
-    options = PushOptions(backup_path=lambda reason: tmp_path / f"{reason}.yaml", **kw)  # type: ignore[arg-type]
-    plan = plan_push(link, vehicle, RATES, load_profile("ardupilot"), options, lambda _: None)
-    return execute(
-        link,
-        vehicle,
-        plan,
-        options,
-        reason="push",
-        profile_name="ardupilot",
-        confirm=lambda _: True,
-        out=print,
-    )
-
-
 def test_arming_between_sets_aborts_the_push_and_restores_the_first(tmp_path: Path) -> None:
     link = FakeLink(dict(ORIGINAL))
     armed = [False]
     link.on_set = lambda name, value: armed.__setitem__(0, True)  # armed from the first set on
     with pytest.raises(PushFailedError, match="armed meanwhile") as err:
-        _execute(link, _vehicle(armed), tmp_path, yes=True)
+        _run(link, tmp_path, vehicle=_vehicle(armed), yes=True)
     assert err.value.exit_code == 8
     first = link.sets[0][0]
     assert [name for name, _ in link.sets] == [first, first]  # the second param is never set
@@ -180,7 +171,7 @@ def test_after_the_prompt_only_a_heartbeat_received_since_counts(tmp_path: Path)
     # The newest heartbeat read is from before the prompt (disarmed); one received since says armed.
     vehicle = VehicleInfo(1, 1, 3, "mem:", armed=lambda: False, armed_now=lambda: True)
     with pytest.raises(GainsRefusedError, match="armed while the confirmation was awaited"):
-        _execute(link, vehicle, tmp_path, yes=False)
+        _run(link, tmp_path, vehicle=vehicle, yes=False)
     assert link.sets == [] and not (tmp_path / "push.yaml").exists()
 
 
