@@ -4,6 +4,7 @@ Paper frame: x north, y west, z up; phi, theta, psi. On the wire::
 
     LOCAL_POSITION_NED  x = x,  y = -y,  z = -z   (velocities likewise)
     ATTITUDE            roll = phi, pitch = -theta, yaw = -psi   (principal ranges, see attitude_rpy)
+    GLOBAL_POSITION_INT hdg = ATTITUDE's yaw in centidegrees 0..35999
     rates               rollspeed = phi', pitchspeed = -theta', yawspeed = -psi'
 """
 
@@ -138,7 +139,7 @@ def local_position_ned(mav: Any, s: Snapshot) -> bytes:
 def global_position_int(mav: Any, s: Snapshot) -> bytes:
     lat = HOME_LAT_DEG + math.degrees(s.x / _EARTH_R_M)
     lon = HOME_LON_DEG + math.degrees(-s.y / (_EARTH_R_M * math.cos(math.radians(HOME_LAT_DEG))))
-    hdg = round(math.degrees(-s.psi) % 360.0 * 100.0) % 36000
+    _, _, yaw = attitude_rpy(s.phi, s.theta, s.psi)
     return pack_fields(
         mav,
         _GPI,
@@ -150,8 +151,13 @@ def global_position_int(mav: Any, s: Snapshot) -> bytes:
         _i16(s.vx * 100.0),
         _i16(-s.vy * 100.0),
         _i16(-s.vz * 100.0),
-        hdg,
+        _heading_cdeg(yaw),
     )
+
+
+def _heading_cdeg(yaw_rad: float) -> int:
+    """MAVLink heading [cdeg, 0..35999, north 0, east 9000] of an FRD yaw [rad]."""
+    return round(math.degrees(yaw_rad) % 360.0 * 100.0) % 36000
 
 
 def _i16(v: float) -> int:

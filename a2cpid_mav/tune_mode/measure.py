@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 
 from a2cpid_mav.argtypes import positive_float, positive_int
+from a2cpid_mav.config.schema import load_yaml_mapping
 from a2cpid_mav.mavlink.params import values_match
 from a2cpid_mav.sitl_process import free_udp_port, start_sitl
 from a2cpid_mav.tune_mode.pilot import ScriptedPilot
@@ -38,16 +39,20 @@ _FROM_S = 3.0
 
 def _tuner(url: str, tmp: Path, config: Path | None) -> subprocess.Popen[bytes]:
     command = [sys.executable, "-m", "a2cpid_mav", "run", "--mode", "tune", "--connect", url, "--quiet"]
-    command += ["--log-dir", str(tmp / "logs")]
+    command += ["--log-dir", str(tmp / "logs"), "--config", str(_tuner_overlay(tmp, config))]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _tuner_overlay(tmp: Path, config: Path | None) -> Path:
+    """``config`` (read as the product reads it) plus this run's backup dir and link timeouts, in ``tmp``."""
     overlay = tmp / "tune.yaml"
-    base: dict[str, Any] = yaml.safe_load(config.read_text()) if config is not None else {}
+    base = load_yaml_mapping(config) if config is not None else {}
     base.setdefault("tune", {})["backup_dir"] = str(tmp)
     # Lock-step heartbeats are 1 Hz of wall time with three processes on two cores: allow for late ones.
     base.setdefault("link", {}).setdefault("heartbeat_timeout_s", 3.0)
     base["link"].setdefault("telemetry_timeout_s", 1.0)
     overlay.write_text(yaml.safe_dump(base))
-    command += ["--config", str(overlay)]
-    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return overlay
 
 
 def fly_once(
@@ -56,7 +61,7 @@ def fly_once(
     """One flight; the RMSE per axis and, for a tune run, the tuner's output and the read-back check."""
     with tempfile.TemporaryDirectory(prefix="a2cpid-tune-") as name:
         tmp = Path(name)
-        scenario = yaml.safe_load(SCENARIO.read_text())
+        scenario = load_yaml_mapping(SCENARIO)
         scenario["seed"] = seed
         (tmp / "scenario.yaml").write_text(yaml.safe_dump(scenario))
         gcs_port = free_udp_port()
@@ -90,7 +95,7 @@ def fly_once(
                 out["restored"] = all(values_match(originals[n], back[n]) for n in originals)
                 tuned = sorted(tmp.glob("tuned-gains-*.yaml"))
                 if tuned:
-                    data = yaml.safe_load(tuned[-1].read_text())
+                    data = load_yaml_mapping(tuned[-1])
                     out["tuned_gains"] = {p["name"]: p["value"] for p in data["params"]}
             rec = pilot.record
             out["rmse"] = rec.rmse(_FROM_S)

@@ -335,6 +335,36 @@ def test_attitude_on_the_wire_in_principal_ranges(euler: tuple[float, float, flo
     assert (att.roll, att.pitch, att.yaw) == pytest.approx(zyx, abs=1e-5)
 
 
+angle_rad = st.floats(-4 * math.pi, 4 * math.pi)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angle_rad, angle_rad, angle_rad)
+def test_heading_is_the_attitude_yaw_in_any_attitude(phi: float, theta: float, psi: float) -> None:
+    """GLOBAL_POSITION_INT.hdg [cdeg 0..35999] is ATTITUDE.yaw, also after a flip (psi read as psi + pi)."""
+    ep, peer = make()
+    ep.v.plant.s[3:6] = (phi, theta, psi)
+    ep.poll()
+    out = peer.drain()
+    (att,) = of_type(out, "ATTITUDE")
+    (gpi,) = of_type(out, "GLOBAL_POSITION_INT")
+    assert 0 <= gpi.hdg <= 35999
+    off_cdeg = (gpi.hdg - math.degrees(att.yaw) * 100.0) % 36000.0
+    assert min(off_cdeg, 36000.0 - off_cdeg) <= 1.0
+
+
+@pytest.mark.parametrize(
+    ("euler", "hdg_cdeg"), [((0.2, 2.0, 0.5), 15135), ((math.pi - 0.1, 0.0, -1.0), 5730)]
+)
+def test_heading_after_a_flip(euler: tuple[float, float, float], hdg_cdeg: int) -> None:
+    """Pitched past 90 deg the nose points the other way: heading -(psi + pi); rolled over, -psi still."""
+    ep, peer = make()
+    ep.v.plant.s[3:6] = euler
+    ep.poll()
+    (gpi,) = of_type(peer.drain(), "GLOBAL_POSITION_INT")
+    assert gpi.hdg == hdg_cdeg
+
+
 def _count(ep: Endpoint, peer: Peer, seconds: float) -> dict[str, int]:
     seen: dict[str, int] = {}
     for _ in range(round(seconds * 100)):
