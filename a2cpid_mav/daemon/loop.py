@@ -213,6 +213,11 @@ class Daemon:
         try:
             if self._holds_vehicle():
                 self._hand_back("daemon stopping", switch_mode=True)
+            vehicle_setup.reset_streams(
+                self.conn,
+                self.options.stream_rates_hz,
+                lambda text: self._event(f"a2cpid: {text}", "warning"),
+            )
             self._save_state()
             self._report_save_failure(self._saver.close())
             self.summary.state_saves = self._saver.saved

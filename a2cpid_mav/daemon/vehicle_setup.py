@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.daemon.actuation import FullScales
-from a2cpid_mav.errors import ParamError
+from a2cpid_mav.errors import A2cpidError, ParamError
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
@@ -26,6 +26,7 @@ __all__ = [
     "read_full_scales",
     "read_param",
     "request_streams",
+    "reset_streams",
     "set_mode",
     "set_param",
 ]
@@ -34,6 +35,8 @@ ARDUCOPTER_MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LAND": 9, "GUID
 GUID_OPTIONS_RAW_THRUST = 8  # bit 3: SET_ATTITUDE_TARGET thrust is raw thrust, not a climb rate
 _STREAMED = (mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
 _QUICK = RetryPolicy(timeout_s=0.3, retries=2)
+_RESET_STREAMS_WITHIN_S = 1.0  # resetting the streams never holds up an exit for longer than this
+_DEFAULT_INTERVAL_US = 0.0  # SET_MESSAGE_INTERVAL's "the vehicle's default rate" (-1 is off)
 Observer = Callable[[MavMessage], None]
 
 
@@ -54,10 +57,55 @@ def request_streams(
 ) -> None:
     """Ask for ATTITUDE and LOCAL_POSITION_NED at the control rate ``rate_hz``, and for the ids of
     ``other_rates_hz`` at theirs, where 0 switches a stream off on this link (511, interval -1)."""
-    rates_hz = {msg_id: rate_hz for msg_id in _STREAMED} | dict(other_rates_hz or {})
-    for msg_id, hz in rates_hz.items():
+    other = dict(other_rates_hz or {})
+    for msg_id in _requested_ids(other):
+        hz = other.get(msg_id, rate_hz)
         interval_us = 1e6 / hz if hz > 0 else -1.0
         _command(conn, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, [float(msg_id), interval_us], observer)
+
+
+def reset_streams(
+    conn: Connection, other_rates_hz: Mapping[int, float] | None, warn: Callable[[str], None]
+) -> None:
+    """On the way out, best effort: every stream :func:`request_streams` asked for (with the same
+    ``other_rates_hz``) back to the vehicle's default rate (511, interval 0).
+
+    Quick tries, all within 1 s, so an unreachable vehicle does not hold up the exit; what could not be
+    reset is told to ``warn``, never raised. Nothing received meanwhile is observed: it is of no use now.
+    """
+    deadline_s = conn.clock() + _RESET_STREAMS_WITHIN_S
+    not_reset = [
+        msg_id
+        for msg_id in _requested_ids(other_rates_hz or {})
+        if not _reset_to_default_rate(conn, msg_id, deadline_s)
+    ]
+    if not_reset:
+        ids = ", ".join(str(msg_id) for msg_id in not_reset)
+        warn(
+            f"stream rates of messages {ids} not reset to the vehicle's defaults (they stay until it reboots)"
+        )
+
+
+def _requested_ids(other_rates_hz: Mapping[int, float]) -> list[int]:
+    """The message ids whose rates :func:`request_streams` sets: ours, then the others, each once."""
+    return list(dict.fromkeys([*_STREAMED, *other_rates_hz]))
+
+
+def _reset_to_default_rate(conn: Connection, msg_id: int, deadline_s: float) -> bool:
+    """SET_MESSAGE_INTERVAL ``msg_id`` to the default rate, acknowledged before ``deadline_s``."""
+    left_s = deadline_s - conn.clock()
+    if left_s <= 0.0:
+        return False
+    try:
+        conn.command(
+            mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+            [float(msg_id), _DEFAULT_INTERVAL_US],
+            policy=_QUICK,
+            timeout_s=left_s,
+        )
+    except (A2cpidError, OSError):  # refused, unanswered, or the link itself is gone
+        return False
+    return True
 
 
 def set_mode(conn: Connection, mode: str, observer: Observer) -> None:

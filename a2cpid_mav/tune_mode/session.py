@@ -8,8 +8,9 @@
    ``tune.write_rate_hz`` times per second of vehicle time, each PARAM_SET confirmed by its echo.
 3. Stop on the duration, a stop request (SIGINT / SIGTERM), link loss, the pilot (mode change, disarm,
    DO_AUTOTUNE_ENABLE 0) or an abnormality (:mod:`.safety`); then restore every original and verify
-   it (retrying while the link is down). After a clean stop the gains that flew last are written to a
-   tuned-gains file that ``a2cpid-mav gains push --tuned FILE`` applies after review.
+   it (retrying while the link is down), and set the streams asked for back to the vehicle's default
+   rates (best effort). After a clean stop the gains that flew last are written to a tuned-gains file
+   that ``a2cpid-mav gains push --tuned FILE`` applies after review.
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ class TuneSession:
         self._stepped_ms: int | None = None
         self._frame_ms: int | None = None  # vehicle time of the last complete frame (or of tuning start)
         self._originals: list[BackupParam] = []
+        self._streams_hz: dict[int, float] | None = None  # the stream rates asked for, reset at the end
 
     def request_stop(self) -> None:
         """Finish: restore the originals and return (signal handlers call this)."""
@@ -174,6 +176,7 @@ class TuneSession:
         streams_hz = {msg_id: self.tune.rate_hz for msg_id in _STREAMS}
         if self.tune.abort_rc_channel:
             streams_hz[mavlink2.MAVLINK_MSG_ID_RC_CHANNELS] = _RC_RATE_HZ
+        self._streams_hz = streams_hz  # set first: a request that fails part way has changed some
         vehicle_setup.request_streams(self.conn, self.tune.rate_hz, self._on_message, streams_hz)
         gains = np.array([[originals[n] for n in gain_params()[3 * a : 3 * a + 3]] for a in range(3)])
         self.tuner = RateLoopTuner(gains, self.tune, seed=self.config.learner.seed)
@@ -343,6 +346,10 @@ class TuneSession:
         )
         self.summary.restored = True
         self._event("a2cpid tune: original gains restored and verified")
+        if self._streams_hz is not None:
+            vehicle_setup.reset_streams(
+                self.conn, self._streams_hz, lambda text: self._event(f"a2cpid tune: {text}", "warning")
+            )
         self._write_tuned()
 
     def _write_tuned(self) -> None:

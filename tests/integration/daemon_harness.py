@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -82,6 +83,29 @@ class GroundStation:
 
     def close(self) -> None:
         self.conn.close()
+
+
+def stream_rates_hz(url: str, vehicle_s: float = 2.5, timeout_s: float = 15.0) -> dict[str, float]:
+    """What the SITL sends to the companion listening at ``url``, per message type [Hz of vehicle time],
+    counted over ``vehicle_s`` of its ATTITUDE clock (so a loaded machine does not change the rates)."""
+    conn = Connection(open_transport(url), Codec(1, 191))
+    counts: Counter[str] = Counter()
+    first_ms = last_ms = -1
+    deadline = time.monotonic() + timeout_s
+    try:
+        while first_ms < 0 or last_ms - first_ms < vehicle_s * 1000.0:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no {vehicle_s:g} s of ATTITUDE on {url} within {timeout_s:g} s")
+            for msg in conn.poll(0.1):
+                if msg.get_type() == "ATTITUDE":
+                    last_ms = int(msg.time_boot_ms)
+                    first_ms = last_ms if first_ms < 0 else first_ms
+                if first_ms >= 0:
+                    counts[msg.get_type()] += 1
+    finally:
+        conn.close()
+    span_s = (last_ms - first_ms) / 1000.0
+    return {mtype: n / span_s for mtype, n in counts.items()}
 
 
 @dataclass
