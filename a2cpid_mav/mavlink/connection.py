@@ -73,6 +73,9 @@ class Connection:
         self.target_component: int | None = None
         self.messages_in = 0
         self.messages_out = 0
+        # Messages received in the same poll as the one a wait stopped at: the next poll returns them
+        # first, so nothing that arrived with a heartbeat or an acknowledgement is lost.
+        self._unread: list[MavMessage] = []
         # A listener (udpin) replies to a sender only once a datagram of it held valid (with signing:
         # verified) MAVLink from the vehicle: junk or a forged frame cannot redirect the command stream.
         self._learn_sender: Callable[[], None] | None = getattr(transport, "learn_sender", None)
@@ -103,8 +106,14 @@ class Connection:
             self.send(msg)
 
     def poll(self, timeout_s: float) -> list[MavMessage]:
-        """Wait up to ``timeout_s`` [s] for data, then drain what else is ready; the decoded messages."""
-        out: list[MavMessage] = []
+        """Wait up to ``timeout_s`` [s] for data, then drain what else is ready; the decoded messages.
+
+        Messages a wait left unread (see :meth:`wait_heartbeat`, :meth:`run`) come first, at once.
+        """
+        if self._unread:
+            out, self._unread = self._unread, []
+            return out
+        out = []
         data = self.transport.recv(timeout_s)
         chunks = 0
         while data is not None:
@@ -141,6 +150,7 @@ class Connection:
         Heartbeats of ground stations, onboard computers (ours included) and autopilot INVALID are skipped.
         ``observer`` sees every received message. Raises :class:`LinkError` naming the URL and timeout,
         and :class:`StopRequestedError` as soon as ``stop`` (asked at least every 0.1 s) returns True.
+        What arrived after the heartbeat in the same poll is left for the next :meth:`poll`.
         """
         deadline = self.clock() + timeout_s
         while True:
@@ -153,7 +163,8 @@ class Connection:
                     f"no autopilot heartbeat on {self.url} within {timeout_s:g} s "
                     f"({s.bytes_in} bytes, {s.frames_ok} valid frames, {s.bad_frames} bad frames received)"
                 )
-            for msg in self.poll(remaining if stop is None else min(remaining, _STOP_CHECK_S)):
+            msgs = self.poll(remaining if stop is None else min(remaining, _STOP_CHECK_S))
+            for i, msg in enumerate(msgs):
                 if observer is not None:
                     observer(msg)
                 hb = from_mavlink(msg)
@@ -161,6 +172,7 @@ class Connection:
                     self.target_system, self.target_component = hb.sysid, hb.compid
                     if self.adopt_vehicle_sysid:
                         self.codec.set_source(hb.sysid, self.codec.source_component)
+                    self._unread = msgs[i + 1 :]
                     return hb
 
     def run(
@@ -174,7 +186,8 @@ class Connection:
 
         The exchange's own retries and timeouts decide success or its typed error; ``timeout_s`` [s] is
         a safety bound on the whole run, past which :class:`LinkError` is raised. ``observer`` sees every
-        message received meanwhile (telemetry is otherwise not delivered anywhere).
+        message received meanwhile (telemetry is otherwise not delivered anywhere); what arrived after
+        the exchange's last message in the same poll is left for the next :meth:`poll`.
         """
         start = self.clock()
         self.send_all(exchange.start(start))
@@ -188,11 +201,13 @@ class Connection:
             wait = start + timeout_s - now
             if deadline is not None:
                 wait = min(wait, deadline - now)
-            for msg in self.poll(max(0.0, wait)):
+            msgs = self.poll(max(0.0, wait))
+            for i, msg in enumerate(msgs):
                 if observer is not None:
                     observer(msg)
                 self.send_all(exchange.on_message(msg, self.clock()))
                 if exchange.done:
+                    self._unread = msgs[i + 1 :]
                     break
             self.send_all(exchange.on_tick(self.clock()))
         return exchange.result()

@@ -41,6 +41,13 @@ def _pymavlink_count(path: Path) -> int:
     return n
 
 
+def _wait_for_tlogs(logs: Path, count: int, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while len(list(logs.glob("*.tlog"))) < count:
+        assert time.monotonic() < deadline, f"no .tlog number {count} within {timeout_s:g} s"
+        time.sleep(0.01)
+
+
 def test_kill_minus_nine_never_loses_the_state_or_the_tlog(tmp_path: Path) -> None:
     rng = np.random.default_rng(7)
     config = tmp_path / "fast-saves.yaml"
@@ -48,9 +55,10 @@ def test_kill_minus_nine_never_loses_the_state_or_the_tlog(tmp_path: Path) -> No
     state, logs = tmp_path / "learner.a2s", tmp_path / "logs"
     saved_steps = [0]
     with sitl_flight(tmp_path, "--lockstep") as flight:
-        for _ in range(KILLS):
+        for run in range(KILLS):
             daemon = _daemon(flight.sitl.companion_url, config, state, logs)
-            time.sleep(float(rng.uniform(0.8, 2.2)))  # a random moment: start-up, flight or a save
+            _wait_for_tlogs(logs, run + 1)  # this run's .tlog is open (start-up takes longer under load)
+            time.sleep(float(rng.uniform(0.0, 1.4)))  # a random moment: start-up, flight or a save
             daemon.send_signal(signal.SIGKILL)
             daemon.wait(10)
             if state.exists():

@@ -104,6 +104,42 @@ def test_wait_heartbeat_timeout_names_url_and_timeout() -> None:
         conn.wait_heartbeat(2.0)
 
 
+def _datagram(*msgs: MavMessage) -> bytes:
+    """Several frames in one datagram, as ArduPilot and the bundled SITL send them."""
+    codec = Codec(*VEHICLE)
+    return b"".join(codec.encode(m) for m in msgs)
+
+
+def _attitude(time_boot_ms: int) -> MavMessage:
+    return mavlink2.MAVLink_attitude_message(time_boot_ms, 0, 0, 0, 0, 0, 0)
+
+
+def test_wait_heartbeat_leaves_what_came_with_it_for_the_next_poll() -> None:
+    # A lock-step vehicle sends its telemetry with its first heartbeat and then not again until it is
+    # commanded: dropping it would leave the daemon waiting for the vehicle's idle resend.
+    conn, transport, _ = _connection()
+    transport.inbox.append(_datagram(_hb(2, 3), _attitude(0), _attitude(1)))
+    seen: list[str] = []
+    conn.wait_heartbeat(1.0, observer=lambda m: seen.append(m.get_type()))
+    assert seen == ["HEARTBEAT"]
+    assert [m.time_boot_ms for m in conn.poll(0.0)] == [0, 1]
+    assert conn.poll(0.0) == []
+    assert conn.messages_in == 3  # counted once, when received
+
+
+def test_run_leaves_what_came_after_the_reply_for_the_next_poll() -> None:
+    conn, transport, _ = _connection()
+    transport.push(_hb(2, 3))
+    conn.wait_heartbeat(1.0)
+    ack = mavlink2.MAVLink_command_ack_message(400, 0, 0, 0, 1, 191)
+    transport.inbox.append(_datagram(ack, _attitude(7)))
+    seen: list[str] = []
+    conn.command(400, (1.0,), policy=FAST, observer=lambda m: seen.append(m.get_type()))
+    assert seen == ["COMMAND_ACK"]
+    # The vehicle's own acknowledgement of the command was drained in the same poll, after them.
+    assert [m.get_type() for m in conn.poll(0.0)] == ["ATTITUDE", "COMMAND_ACK"]
+
+
 def test_run_param_set_with_a_lost_echo(tmp_path: Path) -> None:
     lost = [0]
 
