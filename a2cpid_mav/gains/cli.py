@@ -34,7 +34,7 @@ def add_gains_commands(subparsers: Any) -> None:
         "push",
         help="convert with a profile, review, back up, set each param with echo, roll back on failure",
     )
-    push.add_argument("--connect", metavar="URL", required=True, help=_CONNECT_HELP)
+    _vehicle_link_args(push)
     push.add_argument(
         "--profile",
         metavar="NAME_OR_FILE",
@@ -66,10 +66,16 @@ def add_gains_commands(subparsers: Any) -> None:
     push.set_defaults(handler=_push)
 
     revert = actions.add_parser("revert", help="restore a backup written by push (review, set, verify)")
-    revert.add_argument("--connect", metavar="URL", required=True, help=_CONNECT_HELP)
+    _vehicle_link_args(revert)
     revert.add_argument("--backup", type=Path, required=True, help="backup file written by push")
     _common(revert)
     revert.set_defaults(handler=_revert)
+
+
+def _vehicle_link_args(parser: argparse.ArgumentParser) -> None:
+    """``--connect`` and ``--allow-remote``, as ``a2cpid-mav run`` has them."""
+    parser.add_argument("--connect", metavar="URL", required=True, help=_CONNECT_HELP)
+    parser.add_argument("--allow-remote", action="store_true", help="allow udpin on a non-loopback address")
 
 
 def _log_args(parser: argparse.ArgumentParser) -> None:
@@ -156,7 +162,7 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
         make_output_dir(args.backup_dir, "--backup-dir")
     codec = companion_codec(getattr(args, "signing_key", None))
     with sigterm_as_interrupt():
-        connection = Connection(open_transport(args.connect), codec)
+        connection = Connection(open_transport(args.connect, allow_remote=args.allow_remote), codec)
         try:
             hb = connection.wait_heartbeat(args.heartbeat_wait)
             link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)

@@ -3,7 +3,8 @@
 Two forms are read (YAML or JSON, JSON being YAML):
 
 * the output of ``gains dump --format yaml|json``: each axis' ``effective`` gains are pushed, the mode
-  and torque full scale are taken from the axis entries' ``mode`` and ``full_scale``;
+  and torque full scale are taken from the axis entries' ``mode`` and ``full_scale``, the ``static``
+  gains (if there) tell the review the part of each change that is learned;
 * a simple mapping::
 
       mode: torque                 # the control mode the gains are for: rates | torque
@@ -55,6 +56,28 @@ def _gains(raw: Any, key: str, errors: list[str]) -> Gains | None:
     return None if any(v is None for v in values) else Gains(*(float(v or 0.0) for v in values))
 
 
+def _dump_entry(
+    axis: str,
+    entry: dict[str, Any],
+    modes: set[str],
+    full_scales: dict[str, float],
+    static: dict[str, Gains],
+    errors: list[str],
+) -> Gains | None:
+    """The effective gains of one axis entry of ``gains dump`` output; its mode, full scale and static
+    gains are added to ``modes``, ``full_scales`` and ``static``."""
+    if "mode" in entry:
+        modes.add(str(entry["mode"]))
+    if "full_scale" in entry:
+        fs = _number(entry["full_scale"], f"{axis}.full_scale", errors, positive=True)
+        if fs is not None:
+            full_scales[axis] = fs
+    static_gains = _gains(entry["static"], f"{axis}.static", errors) if "static" in entry else None
+    if static_gains is not None:
+        static[axis] = static_gains
+    return _gains(entry["effective"], f"{axis}.effective", errors)
+
+
 def parse_gains_mapping(data: dict[str, Any], *, source: str) -> GainSet:
     """A :class:`GainSet` from already parsed file content."""
     errors: list[str] = []
@@ -64,19 +87,14 @@ def parse_gains_mapping(data: dict[str, Any], *, source: str) -> GainSet:
     if "mode" in data:
         modes.add(str(data["mode"]))
     gains: dict[str, Gains] = {}
+    static: dict[str, Gains] = {}
     full_scales: dict[str, float] = {}
     for axis in AXIS_NAMES:
         if axis not in data:
             continue
         entry = data[axis]
         if isinstance(entry, dict) and "effective" in entry:  # the dump form
-            if "mode" in entry:
-                modes.add(str(entry["mode"]))
-            if "full_scale" in entry:
-                fs = _number(entry["full_scale"], f"{axis}.full_scale", errors, positive=True)
-                if fs is not None:
-                    full_scales[axis] = fs
-            g = _gains(entry["effective"], f"{axis}.effective", errors)
+            g = _dump_entry(axis, entry, modes, full_scales, static, errors)
         else:
             g = _gains(entry, axis, errors)
         if g is not None:
@@ -104,4 +122,4 @@ def parse_gains_mapping(data: dict[str, Any], *, source: str) -> GainSet:
         errors.append(f"no axis gains: expected at least one of {', '.join(AXIS_NAMES)}")
     if errors:
         raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
-    return GainSet(next(iter(modes)), gains, full_scales, source)
+    return GainSet(next(iter(modes)), gains, full_scales, source, static)

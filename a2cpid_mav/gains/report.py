@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -63,12 +63,14 @@ class AxisReport:
 
 @dataclass(frozen=True)
 class GainSet:
-    """Gains to push: control mode flown, effective gains per axis, torque full scales known to the source."""
+    """Gains to push: control mode flown, effective gains per axis, torque full scales known to the source;
+    ``static``: the static gains per axis, when the source has them (the review tells what was learned)."""
 
     mode: str
     gains: dict[str, Gains]
     full_scales: dict[str, float]
     source: str
+    static: dict[str, Gains] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,11 @@ class GainsReport:
 
     def gain_set(self) -> GainSet:
         return GainSet(
-            self.mode, {a.axis: a.effective for a in self.axes}, dict(self.full_scales), self.source
+            self.mode,
+            {a.axis: a.effective for a in self.axes},
+            dict(self.full_scales),
+            self.source,
+            {a.axis: a.static for a in self.axes},
         )
 
 
@@ -195,28 +201,53 @@ def report_mapping(report: GainsReport) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _fmt(g: Gains | None) -> str:
-    if g is None:
-        return f"{'-':>29}"
-    return " ".join(f"{v:9.4g}" if math.isfinite(v) else f"{v!s:>9}" for v in g)
+_GROUPS = ("static", "dynamic (current)", "dynamic (mean)", "effective")
+
+
+def _cells(g: Gains | None) -> list[str]:
+    return ["-"] * len(Gains._fields) if g is None else [f"{v:.4g}" for v in g]
+
+
+def _axis_cells(a: AxisReport) -> list[list[str]]:
+    return [_cells(g) for g in (a.static, a.dynamic, a.dynamic_mean, a.effective)]
+
+
+def _value_width(groups: list[list[list[str]]]) -> int:
+    """One width for every value column: the widest value or name, and each group's title fits over its
+    three columns."""
+    widest = max(len(c) for row in groups for cells in row for c in cells)
+    fitting_titles = (math.ceil((len(title) - 2) / 3) for title in _GROUPS)
+    return max(widest, *(len(name) for name in Gains._fields), *fitting_titles)
 
 
 def report_table(report: GainsReport) -> str:
-    """A human-readable table (kp ki kd per column group)."""
+    """A human-readable table: a column group (kp ki kd) per kind of gain, every column as wide as its
+    widest value, so that any value lines up."""
     log = (
         f", dynamic mean over the last {report.window_s:g} s ({report.log_rows} rows)"
         if report.log_rows
         else ""
     )
+    units = [COMMAND_UNITS[report.mode][a.axis] for a in report.axes]
+    sigmas = [f"{a.sigma:.3g}" for a in report.axes]
+    groups = [_axis_cells(a) for a in report.axes]
+    width = _value_width(groups)
+    group_width = 3 * width + 2
+    unit_w = max(len("unit"), *(len(u) for u in units))
+    sigma_w = max(len("sigma"), *(len(s) for s in sigmas))
+
+    def line(axis: str, unit: str, row: list[str], sigma: str, health: str) -> str:
+        return f"{axis:5} {unit:{unit_w}} {' | '.join(row)} | {sigma:>{sigma_w}}  {health}".rstrip()
+
+    def group(cells: list[str]) -> str:
+        return " ".join(f"{c:>{width}}" for c in cells)
+
     lines = [
         f"{report.source}: {report.mode} mode, {report.steps} learning steps{log}",
-        f"{'axis':5} {'unit':6} {'static kp ki kd':>29} | {'dynamic (current)':>29} | "
-        f"{'dynamic (mean)':>29} | {'effective':>29} | {'sigma':>8}  health",
+        line("", "", [f"{t:^{group_width}}" for t in _GROUPS], "", ""),
+        line("axis", "unit", [group(list(Gains._fields))] * len(_GROUPS), "sigma", "health"),
     ]
-    for a in report.axes:
+    for a, unit, sigma, row in zip(report.axes, units, sigmas, groups, strict=True):
         health = " ".join(f"{k}={v}" for k, v in a.health.items())
-        lines.append(
-            f"{a.axis:5} {COMMAND_UNITS[report.mode][a.axis]:6} {_fmt(a.static)} | {_fmt(a.dynamic)} | "
-            f"{_fmt(a.dynamic_mean)} | {_fmt(a.effective)} | {a.sigma:8.3g}  {health}"
-        )
+        lines.append(line(a.axis, unit, [group(cells) for cells in row], sigma, health))
     return "\n".join(lines)

@@ -110,9 +110,13 @@ def plan_push(
     options: PushOptions,
     log: Callable[[str], None],
 ) -> Plan:
-    """Steps 1 and 2 (without the confirmation): convert, read the current values, review."""
+    """Steps 1 and 2 (without the confirmation): convert, read the current values, review (with the part
+    of each change that is learned, when the gains' source has the static gains)."""
     full_scales = resolve_full_scales(link, profile, gain_set, log) if gain_set.mode == "torque" else None
-    result = convert(gain_set.mode, gain_set.gains, profile.mode(gain_set.mode), full_scales)
+    mapping = profile.mode(gain_set.mode)
+    result = convert(gain_set.mode, gain_set.gains, mapping, full_scales)
+    static = {a: g for a, g in gain_set.static.items() if a in gain_set.gains}
+    static_values = {t.param: t.value for t in convert(gain_set.mode, static, mapping, full_scales).targets}
     current = _read_current(link, [t.param for t in result.targets])
     step = profile.max_change_pct if options.max_change_pct is None else options.max_change_pct
     return build_plan(
@@ -122,6 +126,7 @@ def plan_push(
         armed=vehicle.armed(),
         allow_armed=options.allow_armed,
         unmapped=result.unmapped,
+        static=static_values,
     )
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +16,10 @@ from a2cpid_mav.config import AXIS_NAMES, Config
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.control.pid import PidErrors
 from a2cpid_mav.daemon.steplog import step_log_columns
+from a2cpid_mav.gains.conversion import Gains
 from a2cpid_mav.gains.gainsfile import load_gains_file
-from a2cpid_mav.state_file import capture, save_state
+from a2cpid_mav.gains.report import AxisReport, GainsReport, build_report, report_table
+from a2cpid_mav.state_file import capture, load_state, save_state
 
 
 def make_state(path: Path, mode: str = "torque", steps: int = 40) -> A2CPIDController:
@@ -121,6 +125,18 @@ def test_dump_output_is_a_gains_file(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert gain_set.mode == "rates" and set(gain_set.gains) == set(AXIS_NAMES)
 
 
+def test_the_static_gains_reach_the_push_review_from_a_state_and_from_its_dump(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    controller = make_state(tmp_path / "s.a2s", mode="rates")
+    axes = zip(AXIS_NAMES, controller.config.axes.in_order(), strict=True)
+    static = {name: Gains(*axis.static.as_tuple()) for name, axis in axes}
+    assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s"), "--format", "json"]) == 0
+    (tmp_path / "g.json").write_text(capsys.readouterr().out)
+    assert load_gains_file(tmp_path / "g.json").static == static
+    assert build_report(load_state(tmp_path / "s.a2s"), source="s").gain_set().static == static
+
+
 def test_table_and_state_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     make_state(tmp_path / "s.a2s")
     assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s")]) == 0
@@ -129,3 +145,35 @@ def test_table_and_state_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     (tmp_path / "bad.a2s").write_bytes(b"junk")
     assert main(["gains", "dump", "--state", str(tmp_path / "bad.a2s")]) == 3
     assert "bad magic" in capsys.readouterr().err
+
+
+def _extreme_report() -> GainsReport:
+    health = {"skipped_updates": 0, "zeroed_gains": 12345, "rejected_inputs": 0, "adam_steps": 7}
+    extremes = [
+        AxisReport("roll", Gains(0.5, 0.0, 0.2), Gains(-0.0001123, -7.496e-07, 1.23456e12), None,
+                   Gains(0.4999, 0.0, 1.23456e12), 0.086, health),
+        AxisReport("pitch", Gains(1e-300, 2.0, 3.0), Gains(math.nan, math.inf, -math.inf),
+                   Gains(-1.2345e-100, 0.0, 5.0), Gains(math.nan, math.inf, 0.0), 1.5e-9, health),
+        AxisReport("yaw", Gains(3.0, 0.0, 0.3), Gains(0.0, 0.0, 0.0), Gains(1.0, 2.0, 3.0),
+                   Gains(3.0, 0.0, 0.3), math.nan, health),
+    ]  # fmt: skip
+    return GainsReport("rates", 40, 10.0, 11, tuple(extremes), {}, "s.a2s")  # units of one word
+
+
+def _right_edges(line: str) -> list[int]:
+    """Where each blank-separated word of ``line`` ends."""
+    return [m.end() for m in re.finditer(r"\S+", line)]
+
+
+def test_the_table_lines_up_for_any_value() -> None:
+    # Large, tiny, negative, NaN and infinite values: each column ends where its header does.
+    _title, groups, header, *rows = report_table(_extreme_report()).splitlines()
+    separators = {tuple(m.start() for m in re.finditer(r"\|", line)) for line in (groups, header, *rows)}
+    assert len(separators) == 1, "the column groups do not line up"
+    before_health = header.index("health")
+    for row in rows:  # after axis and unit: every value and sigma ends where its header does
+        assert _right_edges(row[:before_health])[2:] == _right_edges(header[:before_health])[2:], row
+    for text in ("-0.0001123", "-7.496e-07", "1.235e+12", "nan", "-inf", "-1.234e-100", "1.5e-09"):
+        assert text in "\n".join(rows)
+    for title in ("static", "dynamic (current)", "dynamic (mean)", "effective"):
+        assert title in groups

@@ -64,3 +64,53 @@ def test_change_from_zero_is_unbounded() -> None:
     assert change_pct(0.0, 0.1) == math.inf
     assert change_pct(0.0, 0.0) == 0.0
     assert change_pct(0.135, 0.135000005) == 0.0  # same float32
+
+
+def _angle_p_targets(*values: float) -> tuple[list[Target], dict[str, CurrentValue]]:
+    names = {"roll": "ATC_ANG_RLL_P", "pitch": "ATC_ANG_PIT_P", "yaw": "ATC_ANG_YAW_P"}
+    targets = [
+        Target(axis, "angle_p", name, "kp", value, 0.5, 40.0)
+        for (axis, name), value in zip(names.items(), values, strict=True)
+    ]
+    return targets, {name: CurrentValue(4.5, 9) for name in names.values()}
+
+
+def test_the_footer_does_not_count_a_refused_change_as_one_that_would_change() -> None:
+    targets, current = _angle_p_targets(4.7, 4.6, 2.5)  # yaw -44 % over a maximum step of 20 %
+    footer = review_table(build_plan(targets, current, max_change_pct=20.0, armed=False, allow_armed=False))
+    assert (
+        footer.splitlines()[-1] == "maximum step 20 %; 3 of 3 params differ, 1 refused: nothing will be sent"
+    )
+    armed = review_table(build_plan(targets, current, max_change_pct=50.0, armed=True, allow_armed=False))
+    assert armed.splitlines()[-1] == (
+        "maximum step 50 %; 3 of 3 params differ, the vehicle is armed: nothing will be sent"
+    )
+    fine = review_table(build_plan(targets, current, max_change_pct=50.0, armed=False, allow_armed=False))
+    assert fine.splitlines()[-1] == "maximum step 50 %; 3 of 3 params would change"
+
+
+def test_armed_refuses_only_when_something_would_change() -> None:
+    unchanged = _plan(4.5, armed=True)
+    assert not unchanged.refused and unchanged.to_apply == ()
+    assert "0 of 1 params would change" in review_table(unchanged)
+    assert _plan(5.0, armed=True).refused  # a real change while armed still is
+
+
+def test_the_review_tells_the_learned_part_from_the_static_gains_mismatch() -> None:
+    # Yaw: the vehicle has 4.5, the static gain alone gives 2.5, learning moved it to 2.49879; roll: the
+    # static gain matches the vehicle, all of the change is learned.
+    targets, current = _angle_p_targets(4.7, 4.5, 2.49879)
+    static = {"ATC_ANG_RLL_P": 4.5, "ATC_ANG_PIT_P": 4.5, "ATC_ANG_YAW_P": 2.5}
+    plan = build_plan(targets, current, max_change_pct=50.0, armed=False, allow_armed=False, static=static)
+    roll, _pitch, yaw = plan.changes
+    assert roll.learned_pct == pytest.approx(roll.change_pct) and not roll.mostly_static
+    assert yaw.learned_pct == pytest.approx(100 * (2.49879 - 2.5) / 4.5, abs=1e-4) and yaw.mostly_static
+    table = review_table(plan).splitlines()
+    assert table[0].split()[:5] == ["param", "old", "new", "change", "learned"]
+    assert table[3].split()[3:5] == ["-44.5%", "-0.0%"]
+    assert table[-2].startswith("note: 1 of 2 changes come mostly from the static gains (axes.*.static)")
+
+
+def test_without_static_gains_there_is_no_learned_column() -> None:
+    table = review_table(_plan(5.0))
+    assert "learned" not in table and "note:" not in table

@@ -1,9 +1,11 @@
 """``gains push`` / ``revert`` through the CLI against an in-memory vehicle (real MAVLink framing): Ctrl-C
 and SIGTERM mid-push restore what was set, arming during the prompt refuses, a tune result is not a
-backup, an unusable --backup-dir is told before anything is read."""
+backup, an unusable --backup-dir is told before anything is read, --allow-remote reaches the transport,
+nothing to change is no refusal while armed (a change, dry run included, is)."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import time
@@ -13,7 +15,7 @@ from types import FrameType
 
 import pytest
 
-from a2cpid_mav.cli import main
+from a2cpid_mav.cli import _parser, main
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.gains.backup import BackupParam, read_backup, write_backup
 from a2cpid_mav.gains.session import TUNE_RESULT
@@ -31,6 +33,24 @@ def vehicle(monkeypatch: pytest.MonkeyPatch) -> Iterator[MemoryVehicle]:
     with MemoryVehicle(ANGLE_P) as v:
         monkeypatch.setattr("a2cpid_mav.transport.open_transport", lambda url, **_kw: v.near)
         yield v
+
+
+@pytest.fixture
+def armed_vehicles(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[MemoryVehicle]]:
+    """A fresh vehicle, armed from its first heartbeat on, for each ``--connect`` (a command closes its
+    link); the list holds every one reached so far."""
+    reached: list[MemoryVehicle] = []
+
+    def open_transport(_url: str, **_kw: object) -> object:
+        v = MemoryVehicle(ANGLE_P)
+        v.armed = True
+        reached.append(v.__enter__())
+        return v.near
+
+    monkeypatch.setattr("a2cpid_mav.transport.open_transport", open_transport)
+    yield reached
+    for v in reached:
+        v.__exit__()
 
 
 def _push(tmp_path: Path, gains: str = ROLL_PITCH, *extra: str) -> int:
@@ -143,3 +163,81 @@ def test_a_backup_that_cannot_be_written_names_the_option(tmp_path: Path) -> Non
         write_backup(path, backup)
     with pytest.raises(ConfigError, match=r"tune\.backup_dir"):
         write_param_file(path, backup.params, sysid=1, compid=1, url="x", reason="tune")
+
+
+def _backup_of(tmp_path: Path, values: dict[str, float]) -> Path:
+    params = [BackupParam(name, value, 9) for name, value in values.items()]
+    return write_param_file(tmp_path / "backup.yaml", params, sysid=1, compid=1, url="x", reason="push")
+
+
+def _revert(tmp_path: Path, backup: Path, *extra: str) -> int:
+    argv = ["gains", "revert", "--connect", "udpin:127.0.0.1:14540", "--backup", str(backup)]
+    return main([*argv, "--backup-dir", str(tmp_path / "backups"), "--heartbeat-wait", "2", *extra])
+
+
+def _nothing_set(vehicles: list[MemoryVehicle]) -> bool:
+    return all(v.sets == [] and v.vehicle.params == ANGLE_P for v in vehicles)
+
+
+@pytest.mark.parametrize("command", ["push", "revert"])
+@pytest.mark.parametrize("allow_remote", [False, True])
+def test_allow_remote_reaches_the_transport(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: str, allow_remote: bool
+) -> None:
+    opened: list[dict[str, object]] = []
+    with MemoryVehicle(ANGLE_P) as v:
+
+        def open_transport(url: str, **kw: object) -> object:
+            opened.append({"url": url, **kw})
+            return v.near
+
+        monkeypatch.setattr("a2cpid_mav.transport.open_transport", open_transport)
+        flag = ["--allow-remote"] if allow_remote else []
+        if command == "push":
+            (tmp_path / "gains.yaml").write_text(ROLL_PITCH)
+            argv = ["gains", "push", "--profile", "ardupilot", "--from", str(tmp_path / "gains.yaml")]
+        else:
+            argv = ["gains", "revert", "--backup", str(_backup_of(tmp_path, ANGLE_P))]
+        argv += ["--connect", "udpin:0.0.0.0:14540", *flag, "--dry-run", "--heartbeat-wait", "2"]
+        assert main(argv) == 0
+    assert opened == [{"url": "udpin:0.0.0.0:14540", "allow_remote": allow_remote}]
+
+
+def _option(parser: argparse.ArgumentParser, *path: str) -> argparse.Action:
+    for name in path:
+        (sub,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[name]
+    (action,) = (a for a in parser._actions if "--allow-remote" in a.option_strings)
+    return action
+
+
+def test_every_gains_command_that_connects_has_run_s_allow_remote() -> None:
+    run = _option(_parser(), "run")
+    for command in ("push", "revert"):
+        option = _option(_parser(), "gains", command)
+        assert (option.help, option.default, option.const) == (run.help, run.default, run.const)
+
+
+def test_nothing_to_change_while_armed_is_no_refusal(
+    tmp_path: Path, armed_vehicles: list[MemoryVehicle], capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A backup already applied, and a push of the values the vehicle has: nothing is written, exit 0.
+    assert _revert(tmp_path, _backup_of(tmp_path, ANGLE_P), "--yes") == 0
+    out = capsys.readouterr().out
+    assert "0 of 3 params would change" in out and "nothing to change" in out
+    assert _push(tmp_path, "mode: rates\nroll: {kp: 4.5, ki: 0, kd: 0}\n", "--yes") == 0
+    assert "nothing to change" in capsys.readouterr().out
+    assert len(armed_vehicles) == 2 and _nothing_set(armed_vehicles)
+    assert list((tmp_path / "backups").iterdir()) == []
+
+
+def test_a_change_while_armed_is_refused_a_dry_run_too(
+    tmp_path: Path, armed_vehicles: list[MemoryVehicle], capsys: pytest.CaptureFixture[str]
+) -> None:
+    changed = _backup_of(tmp_path, {"ATC_ANG_RLL_P": 4.0})
+    assert _revert(tmp_path, changed, "--yes") == 7
+    assert _push(tmp_path, ROLL_PITCH, "--dry-run") == 7
+    out, err = capsys.readouterr()
+    assert "2 of 2 params differ, the vehicle is armed: nothing will be sent" in out and "armed" in err
+    assert _push(tmp_path, ROLL_PITCH, "--dry-run", "--allow-armed") == 0
+    assert len(armed_vehicles) == 3 and _nothing_set(armed_vehicles)

@@ -9,7 +9,7 @@ import pytest
 from a2cpid_mav.errors import GainsRefusedError, PushFailedError, RollbackFailedError
 from a2cpid_mav.gains.backup import read_backup
 from a2cpid_mav.gains.conversion import Gains
-from a2cpid_mav.gains.plan import ParamChange
+from a2cpid_mav.gains.plan import ParamChange, review_table
 from a2cpid_mav.gains.profile import load_profile
 from a2cpid_mav.gains.report import GainSet
 from a2cpid_mav.gains.session import PushOptions, VehicleInfo, execute, plan_push
@@ -73,6 +73,23 @@ def test_torque_push_reads_the_full_scale_from_the_vehicle(tmp_path: Path) -> No
     assert link.values["ATC_RAT_RLL_P"] == pytest.approx(0.02)  # 0.06 / 3.0, not / 99
     assert link.values["ATC_ANG_RLL_P"] == pytest.approx(4.5)
     assert link.values["ATC_RAT_RLL_I"] == pytest.approx(0.06 / (4.5 * 3.0))
+
+
+def test_the_review_of_a_push_tells_the_learned_part_from_the_static_gains(tmp_path: Path) -> None:
+    # Learned increments of +0.0003, +0.0001 on static Kp 0.5, Kd 0.2: the vehicle's 4.5, 0.135, 0.135 are
+    # far from what the static gains alone give (2.5, 0.2 / 3, 0): the changes are mostly not learned.
+    static = {"roll": Gains(0.5, 0.0, 0.2)}
+    gains = GainSet("torque", {"roll": Gains(0.5003, 0.0, 0.2001)}, {}, "test", static)
+    options = PushOptions(max_change_pct=1000.0)
+    plan = plan_push(FakeLink(dict(ORIGINAL)), _vehicle(), gains, load_profile("ardupilot"), options, print)
+    by_name = {c.param: c for c in plan.changes}
+    assert by_name["ATC_ANG_RLL_P"].static == pytest.approx(2.5)
+    assert by_name["ATC_RAT_RLL_P"].static == pytest.approx(0.2 / 3.0)
+    assert by_name["ATC_ANG_RLL_P"].learned_pct == pytest.approx(
+        100 * (0.5003 / 0.2001 - 2.5) / 4.5, abs=1e-4
+    )
+    assert all(c.mostly_static for c in plan.to_apply) and len(plan.to_apply) == 3
+    assert "note: 3 of 3 changes come mostly from the static gains" in review_table(plan)
 
 
 def test_dry_run_and_refusals_send_nothing(tmp_path: Path) -> None:
