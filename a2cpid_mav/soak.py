@@ -24,7 +24,7 @@ from a2cpid_mav.daemon import Daemon, RunOptions
 from a2cpid_mav.daemon.connect import open_connection
 from a2cpid_mav.sitl_process import running_sitl
 
-__all__ = ["WindowEdges", "bench_soak"]
+__all__ = ["WindowEdges", "bench_soak", "soak_summary_lines"]
 
 _POLL_S = 0.02  # how often the window edges are checked [s of wall time]
 
@@ -137,3 +137,22 @@ def bench_soak(
         "learner_finite": bool(np.all(np.isfinite(daemon.controller.learner.params))),
         "steps": daemon.summary.steps,
     }
+
+
+def soak_summary_lines(result: dict[str, Any]) -> list[str]:
+    """The human-readable summary of a :func:`bench_soak` result, one line per list item."""
+    wall = f"{result['wall_s']:.0f} s ({result['clock']})"
+    return [
+        f"soak: {result['minutes_simulated']} simulated minutes in {wall}",
+        f"  RSS first / last / max window: {_first_last_max(result['rss_mb'], '.1f', 'MB')}",
+        f"  latency p99 first / last / max window: {_first_last_max(result['latency_p99_us'], '.0f', 'us')}",
+        f"  learner weights finite: {result['learner_finite']}",
+    ]
+
+
+def _first_last_max(values: dict[str, float], spec: str, unit: str) -> str:
+    """``first / last / max unit`` of a per-window figure (``no window`` when none was recorded)."""
+    if not values:
+        return "no window"
+    numbers = " / ".join(format(values[key], spec) for key in ("first_window", "last_window", "max"))
+    return f"{numbers} {unit}"

@@ -291,6 +291,8 @@ def load_state(path: Path) -> LearnerState:
 
 def _header(path: Path, blob: bytes) -> tuple[dict[str, Any], int]:
     """The JSON header (a mapping) and the offset where it ends; checks magic and length."""
+    if not blob:
+        raise StateFileError(f"{path}: empty state file (0 bytes)")
     if not blob.startswith(MAGIC):
         raise StateFileError(f"{path}: not an a2cpid_mav state file (bad magic)")
     if len(blob) < _PREFIX_BYTES:

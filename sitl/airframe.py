@@ -8,7 +8,14 @@ from pathlib import Path
 
 from .yamlcheck import Section, load_mapping
 
-__all__ = ["AIRFRAME_DIR", "Airframe", "load_airframe", "resolve_airframe"]
+__all__ = [
+    "AIRFRAME_DIR",
+    "Airframe",
+    "known_airframes",
+    "load_airframe",
+    "missing_airframe",
+    "resolve_airframe",
+]
 
 AIRFRAME_DIR = Path(__file__).resolve().parent.parent / "configs" / "airframes"
 
@@ -62,6 +69,19 @@ def resolve_airframe(name_or_path: str) -> Path:
     if p.suffix in (".yaml", ".yml") or p.parent != Path("."):
         return p
     return AIRFRAME_DIR / f"{name_or_path}.yaml"
+
+
+def known_airframes() -> list[str]:
+    """The airframe names: the files in configs/airframes, without their suffix."""
+    return sorted(p.stem for p in AIRFRAME_DIR.glob("*.yaml"))
+
+
+def missing_airframe(name_or_path: str) -> str | None:
+    """Why ``name_or_path`` (a name or a path) names no airframe file, listing the names; None if it does."""
+    path = resolve_airframe(name_or_path)
+    if path.is_file():
+        return None
+    return f"no airframe file {path} (airframe names: {', '.join(known_airframes())})"
 
 
 def load_airframe(name_or_path: str = "paper") -> Airframe:

@@ -8,10 +8,11 @@ import json
 import math
 import signal
 import sys
+from importlib import metadata
 from pathlib import Path
 from types import FrameType
 
-from .airframe import load_airframe
+from .airframe import load_airframe, missing_airframe
 from .bench import best_of
 from .clock import ClockConfig, Sitl
 from .errors import SitlError
@@ -21,7 +22,9 @@ from .signing import Signer, key_from_file
 from .transport import DEFAULT_OUTPUTS, SitlTransport, UdpTransport, parse_output
 from .vehicle import Vehicle
 
-__all__ = ["build_sitl", "main", "run_parser"]
+__all__ = ["build_sitl", "check_airframe_option", "main", "package_version", "run_parser"]
+
+_DISTRIBUTION = "a2cpid_mav"  # the distribution that installs this package (pyproject.toml)
 
 _EPILOG = """\
 The vehicle is the paper's quadrotor with an ArduCopter-like flight controller (sysid 1, compid 1, MAVLink 2):
@@ -35,7 +38,7 @@ Clock: real time by default; --speedup N runs N times faster; --lockstep advance
 control period (--lockstep-period-ms) per control message received, sends the telemetry due, and resends
 the current telemetry every 100 ms of wall time while no control message arrives (deterministic).
 
-Parameters persist in --params FILE (default ./eeprom.params). See docs/sitl.md for everything else.
+Parameters persist in --params FILE. See docs/sitl.md for everything else.
 Exit codes: 0 clean stop (SIGINT/SIGTERM), 2 bad configuration or command line.
 """
 
@@ -51,6 +54,15 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def package_version() -> str:
+    """The installed distribution's version, as its metadata gives it (the SITL imports nothing from
+    a2cpid_mav, so not its ``__version__``)."""
+    try:
+        return metadata.version(_DISTRIBUTION)
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def run_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="a2cpid-sitl",
@@ -58,6 +70,7 @@ def run_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    p.add_argument("--version", action="version", version=f"a2cpid-sitl {package_version()}")
     p.add_argument(
         "--airframe", metavar="FILE", help="airframe YAML or a name in configs/airframes (default: paper)"
     )
@@ -90,7 +103,11 @@ def run_parser() -> argparse.ArgumentParser:
         "core to spare: an idle core wakes up slower than the companion replies); default 0",
     )
     p.add_argument(
-        "--params", type=Path, default=Path("eeprom.params"), metavar="FILE", help="parameter file"
+        "--params",
+        type=Path,
+        default=Path("eeprom.params"),
+        metavar="FILE",
+        help="parameter file (default ./eeprom.params)",
     )
     p.add_argument("--physics-hz", type=int, default=1000, metavar="HZ", help="physics rate (default 1000)")
     p.add_argument(
@@ -105,7 +122,10 @@ def run_parser() -> argparse.ArgumentParser:
         "'signing setup PASSPHRASE'); sign everything sent, act only on frames signed with it",
     )
     p.add_argument(
-        "--seed", type=int, metavar="N", help="seed of every random stream (overrides the scenario's)"
+        "--seed",
+        type=int,
+        metavar="N",
+        help="seed of every random stream, overrides the scenario's (default: the scenario's, 0 without one)",
     )
     return p
 
@@ -117,13 +137,20 @@ def bench_parser() -> argparse.ArgumentParser:
         "no sockets. Prints physics steps/s and the real-time factor.",
     )
     p.add_argument("--seconds", type=_positive_float, default=10.0, help="simulated seconds (default 10)")
-    p.add_argument("--airframe", default="paper", help="airframe name or file")
+    p.add_argument("--airframe", default="paper", help="airframe name or file (default paper)")
     p.add_argument(
         "--parse", action="store_true", help="also parse one MAVLink command per period (lockstep cost)"
     )
     p.add_argument("--repeat", type=int, default=3, help="report the fastest of this many runs (default 3)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     return p
+
+
+def check_airframe_option(name: str) -> None:
+    """Refuse an --airframe that names no file, naming the option and the known airframe names."""
+    why = missing_airframe(name)
+    if why is not None:
+        raise SitlError(f"--airframe {name}: {why}")
 
 
 def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None) -> Sitl:
@@ -133,6 +160,8 @@ def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None)
         if args.seed < 0:
             raise SitlError(f"--seed {args.seed}: must be a non-negative integer")
         scenario = dataclasses.replace(scenario, seed=args.seed)
+    if args.airframe:
+        check_airframe_option(args.airframe)
     airframe = load_airframe(args.airframe or scenario.airframe)
     if args.physics_hz <= 0 or 1_000_000 % args.physics_hz:
         raise SitlError(f"--physics-hz {args.physics_hz}: must divide 1000000")
@@ -160,6 +189,7 @@ def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None)
 def _bench(argv: list[str]) -> int:
     a = bench_parser().parse_args(argv)
     try:
+        check_airframe_option(a.airframe)
         r = best_of(a.repeat, seconds=a.seconds, airframe=a.airframe, parse=a.parse)
     except (SitlError, ValueError) as exc:
         print(f"a2cpid-sitl bench: error: {exc}", file=sys.stderr)

@@ -70,6 +70,9 @@ _SENSORS = (
     | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
     | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 )
+# No fence is present or enabled, but its health bit is set, as ArduPilot sets it whenever no fence is
+# breached: a ground station reads a clear bit as a breach (MAVProxy says "fence breach" on connect).
+_SENSORS_HEALTHY = _SENSORS | mavlink.MAV_SYS_STATUS_GEOFENCE
 
 
 def wrap_pi(a: float) -> float:
@@ -172,7 +175,8 @@ def home_position(mav: Any, time_us: int) -> bytes:
 
 
 def sys_status(mav: Any) -> bytes:
-    return pack(mav, mav.sys_status_encode(_SENSORS, _SENSORS, _SENSORS, 0, 12600, -1, 100, 0, 0, 0, 0, 0, 0))
+    sensors = (_SENSORS, _SENSORS, _SENSORS_HEALTHY)  # present, enabled, healthy
+    return pack(mav, mav.sys_status_encode(*sensors, 0, 12600, -1, 100, 0, 0, 0, 0, 0, 0))
 
 
 def extended_sys_state(mav: Any, v: Vehicle) -> bytes:

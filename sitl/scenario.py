@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .airframe import missing_airframe
 from .errors import ConfigError
 from .wind import GUST_PRESETS, GustConfig
 from .yamlcheck import Section, load_mapping
@@ -67,6 +68,9 @@ def load_scenario(path: Path) -> Scenario:
     top = Section(load_mapping(path), path)
     top.ignore(*_COMPANION_SECTIONS)
     airframe = top.string("airframe", "paper")
+    why = missing_airframe(airframe)
+    if why is not None:
+        raise top.error("airframe", why)
     seed = top.integer("seed", 0, 0, 2**63 - 1)
     duration = top.number("duration_s", 100.0, 0.1, 1e6, "s")
     dist = top.section("disturbances")

@@ -56,6 +56,11 @@ def load_mapping(path: Path) -> dict[str, Any]:
     return data
 
 
+def _number_in(lo: float, hi: float, unit: str) -> str:
+    """``a number in [lo, hi]``, then the unit if there is one."""
+    return f"a number in [{lo:g}, {hi:g}] {unit}".rstrip()
+
+
 class Section:
     """A mapping being consumed key by key; `done()` rejects whatever was not consumed or ignored."""
 
@@ -85,15 +90,12 @@ class Section:
         self._seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, f"required, a number in [{lo:g}, {hi:g}] {unit}".rstrip())
+                raise self.error(key, f"required, {_number_in(lo, hi, unit)}")
             return default
         v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise self.error(key, f"expected a number in [{lo:g}, {hi:g}] {unit}, got {v!r}".rstrip())
-        fv = float(v)
-        if not math.isfinite(fv) or not lo <= fv <= hi:
-            raise self.error(key, f"expected a number in [{lo:g}, {hi:g}] {unit}, got {v!r}".rstrip())
-        return fv
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and lo <= v <= hi):
+            raise self.error(key, f"expected {_number_in(lo, hi, unit)}, got {v!r}")
+        return float(v)
 
     def integer(self, key: str, default: int, lo: int, hi: int) -> int:
         self._seen.add(key)

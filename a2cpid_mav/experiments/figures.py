@@ -69,17 +69,7 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             # Roll and pitch tracking with the identifier's estimate and its ±3 sigma band, over the gains.
             fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
             for row, axis in enumerate(("roll", "pitch")):
-                ax = axes[2 * row]
-                deg = math.degrees(1.0)
-                ax.plot(t, log[f"{axis}_ref"] * deg, "k--", lw=1, label="reference")
-                ax.plot(t, log[axis] * deg, lw=1.2, label=axis)
-                sm, sig = log[f"{axis}_sm"] * deg, log[f"{axis}_sigma"] * deg
-                ax.fill_between(
-                    t, sm - 3 * sig, sm + 3 * sig, color="tab:orange", alpha=0.25, label="s_m ± 3σ"
-                )
-                ax.plot(t, sm, color="tab:orange", lw=0.6, label="s_m")
-                ax.set_ylabel(f"{axis} [deg]")
-                ax.legend(loc="upper right", fontsize=7)
+                _plot_tracking(axes[2 * row], t, log, axis)
                 gx = axes[2 * row + 1]
                 for gain in ("kp", "ki", "kd"):
                     gx.plot(t, log[f"{axis}_{gain}_d"], lw=1, label=f"{gain} dynamic")
@@ -147,6 +137,25 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             save(fig, f"{scenario}_gusts")
             save(_against(plt, scenario, (a2c, "A2CPID"), (pid, "PID")), f"{scenario}_a2cpid_vs_pid")
     return written
+
+
+# Drawing order of the tracking plot, bottom to top: the measurement must never be hidden.
+_Z_BAND, _Z_ESTIMATE, _Z_REFERENCE, _Z_MEASURED = 1, 2, 3, 4
+
+
+def _plot_tracking(ax: Any, t: np.ndarray, log: dict[str, np.ndarray], axis: str) -> None:
+    """One axis's reference and measurement over the identifier's estimate s_m and its ±3 sigma band:
+    the band translucent at the bottom, s_m dashed above it, the measurement solid on top."""
+    deg = math.degrees(1.0)
+    sm, sig = log[f"{axis}_sm"] * deg, log[f"{axis}_sigma"] * deg
+    ax.fill_between(
+        t, sm - 3 * sig, sm + 3 * sig, color="tab:orange", alpha=0.2, lw=0, zorder=_Z_BAND, label="s_m ± 3σ"
+    )
+    ax.plot(t, sm, color="tab:orange", ls="--", lw=0.7, zorder=_Z_ESTIMATE, label="s_m")
+    ax.plot(t, log[f"{axis}_ref"] * deg, "k--", lw=1, zorder=_Z_REFERENCE, label="reference")
+    ax.plot(t, log[axis] * deg, color="tab:blue", lw=1.4, zorder=_Z_MEASURED, label=f"{axis} (measured)")
+    ax.set_ylabel(f"{axis} [deg]")
+    ax.legend(loc="upper right", fontsize=7)
 
 
 def _against(

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PAPER_GUSTS_RMSE_DEG", "summarise", "write_results"]
+__all__ = ["PAPER_GUSTS_RMSE_DEG", "mean_and_spread", "spread_note", "summarise", "write_results"]
 
 # The paper's table (RMSE in degrees under gusts), roll / pitch / yaw.
 PAPER_GUSTS_RMSE_DEG = {"pid": (4.49, 3.85, 2.50), "a2cpid": (1.20, 1.83, 0.35)}
@@ -44,8 +44,20 @@ def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def _pm(s: dict[str, float], digits: int) -> str:
+def mean_and_spread(s: dict[str, float], digits: int, seeds: int) -> str:
+    """``mean ± std`` over the seeds of a row; one seed has no spread, so its value alone."""
+    if seeds == 1:
+        return f"{s['mean']:.{digits}f}"
     return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
+
+
+def spread_note(rows: list[dict[str, Any]]) -> str:
+    """What the numbers of the summary ``rows`` are: with one seed a row's value stands alone."""
+    seeds = {r["seeds"] for r in rows}
+    if seeds == {1}:
+        return "one seed per row, so no spread"
+    spread = "mean ± sample standard deviation over seeds"
+    return f"{spread}; a row of one seed: its value alone" if 1 in seeds else spread
 
 
 def write_results(out_dir: Path, results: list[dict[str, Any]], figures: list[Path]) -> tuple[Path, Path]:
@@ -57,7 +69,7 @@ def write_results(out_dir: Path, results: list[dict[str, Any]], figures: list[Pa
     lines = [
         "# Results",
         "",
-        "RMSE over seeds (mean ± sample standard deviation); attitude in degrees, z and x-y in metres;",
+        f"RMSE ({spread_note(rows)}); attitude in degrees, z and x-y in metres;",
         "wall is the wall-clock time of one run (SITL in lock-step and the daemon over MAVLink/UDP).",
         "",
         "| scenario | controller | seeds | roll | pitch | yaw | z | x-y | sim s | wall s | hand-backs |",
@@ -66,7 +78,9 @@ def write_results(out_dir: Path, results: list[dict[str, Any]], figures: list[Pa
     for r in rows:
         d = r["rmse_deg"]
         cells = [r["scenario"], r["controller"], str(r["seeds"])]
-        cells += [_pm(d[axis], 2) for axis in _AXES] + [_pm(r["rmse_z_m"], 3), _pm(r["rmse_xy_m"], 3)]
+        n = r["seeds"]
+        cells += [mean_and_spread(d[axis], 2, n) for axis in _AXES]
+        cells += [mean_and_spread(r["rmse_z_m"], 3, n), mean_and_spread(r["rmse_xy_m"], 3, n)]
         cells += [f"{r['sim_s']['mean']:.0f}", f"{r['wall_s']['mean']:.1f}", str(r["handed_back"])]
         lines.append("| " + " | ".join(cells) + " |")
     lines += [

@@ -10,7 +10,7 @@ from typing import Any, TextIO, cast
 from a2cpid_mav.config.schema import load_yaml_mapping
 from a2cpid_mav.errors import ConfigError, RunsFailedError
 from a2cpid_mav.experiments.figures import make_figures
-from a2cpid_mav.experiments.report import summarise, write_results
+from a2cpid_mav.experiments.report import mean_and_spread, spread_note, summarise, write_results
 from a2cpid_mav.experiments.runner import (
     CONTROLLERS,
     ControllerKind,
@@ -153,15 +153,15 @@ def _table(results: list[dict[str, Any]]) -> str:
         + " ".join(f"{h:>12s}" for h in heads)
         + "  z [m]"
     ]
-    for r in summarise(results):
-        d = r["rmse_deg"]
-        cells = [f"{d[a]['mean']:5.2f} ± {d[a]['std']:4.2f}" for a in ("roll", "pitch", "yaw")]
-        z = r["rmse_z_m"]
-        row = f"{r['scenario']:9s} {r['controller']:{_CONTROLLER_WIDTH}s} {r['seeds']:5d} " + " ".join(
+    rows = summarise(results)
+    for r in rows:
+        d, n = r["rmse_deg"], r["seeds"]
+        cells = [mean_and_spread(d[a], 2, n) for a in heads]
+        row = f"{r['scenario']:9s} {r['controller']:{_CONTROLLER_WIDTH}s} {n:5d} " + " ".join(
             f"{c:>12s}" for c in cells
         )
-        lines.append(f"{row}  {z['mean']:6.3f} ± {z['std']:5.3f}")
-    lines.append("(RMSE, attitude in degrees; mean ± standard deviation over seeds)")
+        lines.append(f"{row}  {mean_and_spread(r['rmse_z_m'], 3, n):>6s}")
+    lines.append(f"(RMSE, attitude in degrees; {spread_note(rows)})")
     return "\n".join(lines)
 
 

@@ -7,16 +7,18 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 
 class MavProxy:
-    """``mavproxy.py --master=udpin:127.0.0.1:PORT`` with the given modules, run in ``cwd``."""
+    """``mavproxy.py --master=udpin:127.0.0.1:PORT`` with the given modules and ``extra_args``, run in
+    ``cwd``."""
 
-    def __init__(self, exe: str, port: int, cwd: Path, modules: str) -> None:
+    def __init__(self, exe: str, port: int, cwd: Path, modules: str, extra_args: Sequence[str] = ()) -> None:
         command = [sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--no-state"]
         self.proc = subprocess.Popen(
-            [*command, f"--default-modules={modules}"],
+            [*command, f"--default-modules={modules}", *extra_args],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd,
         )  # fmt: skip
         self._lines: queue.Queue[str] = queue.Queue()
