@@ -75,7 +75,10 @@ def _parser() -> argparse.ArgumentParser:
         ),
     )
     run.add_argument(
-        "--connect", metavar="URL", help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/X,BAUD"
+        "--connect",
+        metavar="URL",
+        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/X,BAUD "
+        "(default: the config's link.connect, udpin:127.0.0.1:14540)",
     )
     run.add_argument(
         "--config", type=Path, help="config file (default: built-in defaults, configs/default.yaml)"
@@ -83,7 +86,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--mode",
         choices=("rates", "torque", "tune"),
-        help="command type (overrides control.mode); tune: tune the rate PIDs (docs/tune_mode.md)",
+        help=(
+            "command type (overrides control.mode); tune: tune the rate PIDs (docs/tune_mode.md), where "
+            "--state, --no-learn, --take-control and --arm are refused"
+        ),
     )
     run.add_argument("--state", type=Path, help="learner state file: resumed from if it exists, saved to")
     run.add_argument(
@@ -123,9 +129,11 @@ def _parser() -> argparse.ArgumentParser:
         ),
     )
     exp_run.add_argument(
-        "--seeds", type=positive_int, default=1, help="seeds per scenario (scenario seed + 0..N-1)"
+        "--seeds", type=positive_int, default=1, help="seeds per scenario (scenario seed + 0..N-1; default 1)"
     )
-    exp_run.add_argument("--jobs", type=positive_int, default=1, help="runs at once, each its own process")
+    exp_run.add_argument(
+        "--jobs", type=positive_int, default=1, help="runs at once, each its own process (default 1)"
+    )
     exp_run.add_argument(
         "--out", type=Path, default=Path("results"), help="output directory (default results/)"
     )
@@ -161,7 +169,9 @@ def _parser() -> argparse.ArgumentParser:
         "demo",
         help="the main job: the bundled SITL flies the gusts scenario with A2CPID and PID; table and figures",
     )
-    demo.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
+    demo.add_argument(
+        "--out", type=Path, default=Path("results/demo"), help="output directory (default results/demo)"
+    )
     demo.add_argument("--seeds", type=positive_int, default=3, help="seeds per controller (default 3)")
     demo.set_defaults(handler=_demo)
 
@@ -256,6 +266,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from a2cpid_mav.daemon import Daemon, RunOptions
     from a2cpid_mav.daemon.connect import open_connection
+    from a2cpid_mav.daemon.persistence import read_state_file
 
     config = load_config(args.config)
     control = dataclasses.replace(config.control, mode=args.mode or config.control.mode)
@@ -276,6 +287,8 @@ def _run(args: argparse.Namespace) -> int:
         from a2cpid_mav.tune_mode.cli import run_tune
 
         return run_tune(config, args)
+    if args.state is not None:
+        read_state_file(args.state)  # a bad one is refused before any socket or log is opened
     connection = open_connection(config, args.log_dir)
     try:
         daemon = Daemon(
@@ -394,7 +407,7 @@ def _with_rate(config: Config, rate_hz: float) -> Config:
 
 
 def _bench_soak(args: argparse.Namespace) -> int:
-    from a2cpid_mav.soak import bench_soak
+    from a2cpid_mav.soak import bench_soak, soak_summary_lines
 
     def show(w: dict[str, object]) -> None:
         lat = w["latency_us"]
@@ -416,11 +429,8 @@ def _bench_soak(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        wall = f"{result['wall_s']:.0f} s ({result['clock']})"
-        print(f"soak: {result['minutes_simulated']} simulated minutes in {wall}")
-        print(f"  RSS MB first / last / max window: {result['rss_mb']}")
-        print(f"  latency p99 us first / last / max window: {result['latency_p99_us']}")
-        print(f"  learner weights finite: {result['learner_finite']}")
+        for line in soak_summary_lines(result):
+            print(line)
     return 0
 
 

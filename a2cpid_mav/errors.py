@@ -43,7 +43,7 @@ class StateFileError(A2cpidError, ValueError):
 
 
 class TransportError(A2cpidError, OSError):
-    """A connection URL is malformed or its socket / serial port cannot be opened."""
+    """A socket or serial port cannot be opened or fails (a malformed connection URL is a ConfigError)."""
 
     exit_code = 4
 

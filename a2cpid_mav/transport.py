@@ -12,6 +12,7 @@
 MAVSDK-style ``udpin://HOST:PORT`` is accepted too; IPv6 hosts go in brackets (``udpin:[::1]:14540``).
 A ``udpin`` listener binds to a loopback address unless the caller passes ``allow_remote=True``: a
 listener reachable from other machines accepts commands from them, so it must be asked for explicitly.
+A malformed string is a configuration error (exit 2); one that cannot be opened a transport error (4).
 
 :func:`memory_pair` gives two connected in-memory ends for tests.
 """
@@ -26,9 +27,9 @@ import socket
 import threading
 import time
 from types import TracebackType
-from typing import Any, Protocol, Self, TypeVar, runtime_checkable
+from typing import Any, NamedTuple, Protocol, Self, TypeVar, runtime_checkable
 
-from a2cpid_mav.errors import TransportError
+from a2cpid_mav.errors import ConfigError, TransportError
 
 __all__ = [
     "DEFAULT_BAUD",
@@ -331,21 +332,66 @@ def memory_pair() -> tuple[MemoryTransport, MemoryTransport]:
     return a, b
 
 
-def _host_port(url: str, rest: str) -> tuple[str, int]:
+class _Endpoint(NamedTuple):
+    """What a connection string names: ``scheme`` udpin, udpout, tcp or serial; ``host`` the host (for
+    serial the device); ``port`` the port (for serial the baud rate)."""
+
+    scheme: str
+    host: str
+    port: int
+
+
+def _parse_url(text: str) -> _Endpoint:
+    """The endpoint of connection string ``text`` (see the module docstring); ValueError saying what
+    is wrong with it."""
+    if text.startswith("/dev/") or text.upper().startswith("COM"):
+        device, _, baud_text = text.partition(",")
+        return _Endpoint("serial", device, _baud(baud_text))
+    scheme, sep, rest = text.partition(":")
+    if not sep:
+        raise ValueError(
+            "unknown connection string; use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT "
+            "or /dev/DEVICE,BAUD"
+        )
+    scheme = scheme.lower()
+    if scheme == "serial":
+        device, _, baud_text = rest.removeprefix("//").rpartition(":")
+        if not device.startswith("/") and not device.upper().startswith("COM"):
+            device, baud_text = rest.removeprefix("//"), ""
+        return _Endpoint("serial", device, _baud(baud_text))
+    if scheme not in ("udpin", "udp", "udpout", "tcp"):
+        raise ValueError(f"unknown scheme {scheme!r}; use udpin, udp, udpout, tcp or serial")
+    host, port = _host_port(rest)
+    if scheme in ("udpin", "udp"):
+        return _Endpoint("udpin", host or "127.0.0.1", port)
+    if not host or port == 0:
+        raise ValueError(f"{scheme} needs a host and a port 1..65535")
+    return _Endpoint(scheme, host, port)
+
+
+def _host_port(rest: str) -> tuple[str, int]:
     if rest.startswith("//"):
         rest = rest[2:]
     if rest.startswith("["):
         host, sep, tail = rest[1:].partition("]")
         if not sep or not tail.startswith(":"):
-            raise TransportError(f"{url}: expected [IPV6]:PORT")
+            raise ValueError("expected [IPV6]:PORT")
         port_text = tail[1:]
     else:
         host, sep, port_text = rest.rpartition(":")
         if not sep:
-            raise TransportError(f"{url}: expected HOST:PORT after the scheme")
+            raise ValueError("expected HOST:PORT after the scheme")
     if not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
-        raise TransportError(f"{url}: port must be a number 0..65535, got {port_text!r}")
+        raise ValueError(f"port must be a number 0..65535, got {port_text!r}")
     return host, int(port_text)
+
+
+def _baud(text: str) -> int:
+    if not text:
+        return DEFAULT_BAUD
+    if not text.isdigit() or int(text) <= 0:
+        raise ValueError(f"baud rate must be a positive integer, got {text!r}")
+    return int(text)
 
 
 def _is_loopback(host: str) -> bool:
@@ -360,45 +406,35 @@ def _is_loopback(host: str) -> bool:
     return bool(infos) and all(ipaddress.ip_address(str(i[4][0]).split("%")[0]).is_loopback for i in infos)
 
 
-def open_transport(url: str, *, allow_remote: bool = False, spin_s: float = 0.0) -> Transport:
+def open_transport(
+    url: str, *, allow_remote: bool = False, spin_s: float = 0.0, source: str = "--connect"
+) -> Transport:
     """Open the transport a connection string names (see the module docstring); a socket transport
     busy-polls for up to ``spin_s`` [s] before it sleeps (serial ports ignore it).
 
     Raises
     ------
+    ConfigError
+        The URL is malformed: the message names ``source`` (the option or config key it came from) and
+        the URL, and says what is wrong.
     TransportError
-        The URL is malformed (the message names it and says what is wrong), a udpin listener would bind a
-        non-loopback address without ``allow_remote``, or the socket / port cannot be opened.
+        A udpin listener would bind a non-loopback address without ``allow_remote``, or the socket /
+        port cannot be opened.
     """
-    text = url.strip()
-    if text.startswith("/dev/") or text.upper().startswith("COM"):
-        device, _, baud_text = text.partition(",")
-        return SerialTransport(device, _baud(url, baud_text), url=url)
-    scheme, sep, rest = text.partition(":")
-    if not sep:
-        raise TransportError(
-            f"{url!r}: unknown connection string; use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT "
-            "or /dev/DEVICE,BAUD"
-        )
-    scheme = scheme.lower()
+    try:
+        endpoint = _parse_url(url.strip())
+    except ValueError as err:
+        raise ConfigError(f"{source} {url!r}: {err}") from None
+    scheme, host, port = endpoint
     if scheme == "serial":
-        device, _, baud_text = rest.removeprefix("//").rpartition(":")
-        if not device.startswith("/") and not device.upper().startswith("COM"):
-            device, baud_text = rest.removeprefix("//"), ""
-        return SerialTransport(device, _baud(url, baud_text), url=url)
-    if scheme not in ("udpin", "udp", "udpout", "tcp"):
-        raise TransportError(f"{url}: unknown scheme {scheme!r}; use udpin, udp, udpout, tcp or serial")
-    host, port = _host_port(url, rest)
-    if scheme in ("udpin", "udp"):
-        host = host or "127.0.0.1"
+        return SerialTransport(host, port, url=url)
+    if scheme == "udpin":
         if not allow_remote and not _is_loopback(host):
             raise TransportError(
-                f"{url}: refusing to listen on non-loopback address {host!r}; pass allow_remote=True "
-                "(the --allow-remote option) to accept vehicles on other interfaces, or use 127.0.0.1"
+                f"{url}: refusing to listen on non-loopback address {host!r}; pass --allow-remote "
+                "(link.allow_remote) to accept vehicles on other interfaces, or listen on 127.0.0.1"
             )
         return _spinning(UdpInTransport(host, port, url=url), spin_s)
-    if not host or port == 0:
-        raise TransportError(f"{url}: {scheme} needs a host and a port 1..65535")
     if scheme == "udpout":
         return _spinning(UdpOutTransport(host, port, url=url), spin_s)
     return _spinning(TcpTransport(host, port, url=url), spin_s)
@@ -410,11 +446,3 @@ _S = TypeVar("_S", bound=_SocketTransport)
 def _spinning(transport: _S, spin_s: float) -> _S:
     transport.spin_s = spin_s
     return transport
-
-
-def _baud(url: str, text: str) -> int:
-    if not text:
-        return DEFAULT_BAUD
-    if not text.isdigit() or int(text) <= 0:
-        raise TransportError(f"{url}: baud rate must be a positive integer, got {text!r}")
-    return int(text)

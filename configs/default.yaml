@@ -229,7 +229,7 @@ flight:  # taking and giving back control
   vehicle_mode: "GUIDED_NOGPS"  # [1] one of 'GUIDED_NOGPS', 'GUIDED' the autopilot mode in which the daemon commands
   take_control: false  # [1] switch the vehicle to vehicle_mode at start-up (else wait for the pilot to)
   arm: false  # [1] arm the vehicle at start-up (else wait for the pilot to arm it)
-  raw_thrust: true  # [1] set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate
+  raw_thrust: true  # [1] set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate (rates mode; the old value is restored on exit)
   handback_mode: "ALT_HOLD"  # [1] one of 'none', 'ALT_HOLD', 'LAND' mode to switch to when the daemon gives control back on an abnormality or exit
 safety:  # safety limits
   max_attitude_error_rad: 0.6  # [rad] (0.0, inf] roll or pitch error above this hands control back

@@ -417,7 +417,8 @@ class FlightConfig:
     raw_thrust: bool = setting(
         True,
         unit="1",
-        doc="set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate",
+        doc="set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate "
+        "(rates mode; the old value is restored on exit)",
     )
     handback_mode: Literal["none", "ALT_HOLD", "LAND"] = setting(
         "ALT_HOLD",

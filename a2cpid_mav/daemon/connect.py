@@ -62,7 +62,8 @@ def companion_codec(signing_key_file: Path | None) -> Codec:
 
 def open_connection(config: Config, log_dir: Path | None, transport: Transport | None = None) -> Connection:
     """A Connection to ``config.link.connect`` (or over ``transport`` if given, e.g. an in-memory link);
-    records a .tlog in ``log_dir`` when logging.tlog is on."""
+    records a .tlog in ``log_dir`` when logging.tlog is on (removed at close if nothing was recorded).
+    A malformed URL is a ConfigError naming ``--connect (link.connect)``."""
     key_file = config.link.signing_key_file
     codec = companion_codec(Path(key_file) if key_file else None)  # before any socket is opened
     tlog_dir = log_dir if config.logging.tlog else None
@@ -70,7 +71,10 @@ def open_connection(config: Config, log_dir: Path | None, transport: Transport |
         make_output_dir(tlog_dir, "log directory")
     if transport is None:
         transport = open_transport(
-            config.link.connect, allow_remote=config.link.allow_remote, spin_s=config.link.spin_wait_s
+            config.link.connect,
+            allow_remote=config.link.allow_remote,
+            spin_s=config.link.spin_wait_s,
+            source="--connect (link.connect)",
         )
     tlog = None
     if tlog_dir is not None:

@@ -29,7 +29,7 @@ from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import YawUnwrapper, vehicle_state
 from a2cpid_mav.daemon.period import ControlPeriod
-from a2cpid_mav.daemon.persistence import StateSaver
+from a2cpid_mav.daemon.persistence import StateSaver, read_state_file
 from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions, RunSummary
 from a2cpid_mav.daemon.status import StatusFigures, status_line
 from a2cpid_mav.daemon.steplog import StepLog
@@ -40,10 +40,10 @@ from a2cpid_mav.fileio import make_output_dir
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.intake import TelemetryIntake
-from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality
+from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality, LinkState
 from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate
-from a2cpid_mav.state_file import check_state_path, load_state, restore
+from a2cpid_mav.state_file import restore
 
 __all__ = ["Daemon"]
 
@@ -72,10 +72,9 @@ class Daemon:
         self.controller = A2CPIDController(self.config)
         self.controller.learning = self.controller.learning and options.learn
         if options.state_path is not None:
-            # Refused now rather than lost at every save: a state that could never be written.
-            check_state_path(options.state_path)
-            if options.state_path.exists():
-                restore(self.controller, load_state(options.state_path), source=str(options.state_path))
+            state = read_state_file(options.state_path)
+            if state is not None:
+                restore(self.controller, state, source=str(options.state_path))
         cfg = self.config
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.period = ControlPeriod(cfg, self.controller, self.actuation)
@@ -93,6 +92,7 @@ class Daemon:
         self._position: LocalPositionNed | None = None
         self.mode_state = VehicleMode(vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode])
         self._mode_retry_at_s: float | None = None  # a hand-back mode switch still to be made
+        self._guid_options_before: float | None = None  # set back on the way out if this run changed it
         self._first_telemetry_ms: int | None = None
         self._stop: DaemonExit | None = None
         self._saver = StateSaver(options.state_path)
@@ -122,8 +122,19 @@ class Daemon:
         self._event(
             f"a2cpid: vehicle {hb.sysid}/{hb.compid}; {cfg.control.mode} mode, {cfg.control.rate_hz:g} Hz"
         )
-        self._set_up_vehicle()
-        next_heartbeat = next_status = self.clock()
+        try:  # a set-up that fails part way is undone too (e.g. arming refused after GUID_OPTIONS was set)
+            self._set_up_vehicle()
+            self._loop(start_s)
+        finally:
+            self._finish()
+        self.summary.reason = self._stop
+        return self.summary
+
+    def _loop(self, start_s: float) -> None:
+        cfg = self.config
+        next_heartbeat = self.clock()
+        # The first status line comes one interval in: its rate is then measured over a whole interval.
+        next_status = next_heartbeat + cfg.logging.status_interval_s
         next_save = self.clock() + cfg.persistence.save_interval_s
         # Collections run between control steps, never inside one: everything made before the loop is
         # frozen out of the collector (not collected first: a full collection of a process that has
@@ -138,14 +149,15 @@ class Daemon:
                 if now >= next_heartbeat:
                     self.conn.send(companion_heartbeat())
                     next_heartbeat = now + 1.0
+                # Before the status line, which shows the link state as of this update.
+                for event in self.monitor.update(now):
+                    self._on_link_event(event.kind, event.detail)
                 if cfg.logging.status_interval_s > 0 and now >= next_status:
                     self._print_status()
                     next_status = now + cfg.logging.status_interval_s
                 if now >= next_save:
                     self._save_state()
                     next_save = now + cfg.persistence.save_interval_s
-                for event in self.monitor.update(now):
-                    self._on_link_event(event.kind, event.detail)
                 self._check_quality()
                 self._retry_mode_switch(now)
                 wait = max(
@@ -167,9 +179,6 @@ class Daemon:
             gc.unfreeze()
             if gc_was_enabled:
                 gc.enable()
-            self._finish()
-        self.summary.reason = self._stop
-        return self.summary
 
     # -- start-up and shut-down ------------------------------------------------------------------
 
@@ -197,7 +206,7 @@ class Daemon:
                 f"a2cpid: actuator full scales {'from the vehicle' if from_vehicle else 'from config'}"
             )
         if cfg.control.mode == "rates" and cfg.flight.raw_thrust:
-            vehicle_setup.ensure_raw_thrust(self.conn, observer)
+            self._guid_options_before = vehicle_setup.ensure_raw_thrust(self.conn, observer)
         # An accepted COMMAND_ACK means the change is made: waiting for the next 1 Hz heartbeat to show
         # it would cost up to a second (a lock-step vehicle stands still all that time).
         modes = self.mode_state
@@ -210,13 +219,17 @@ class Daemon:
         self._update_phase()
 
     def _finish(self) -> None:
+        """Hand back, undo the set-up (at once when the link is known to be lost: a dead link must not
+        delay the exit) and save the learner state; also after a set-up that failed part way."""
         try:
             if self._holds_vehicle():
                 self._hand_back("daemon stopping", switch_mode=True)
-            vehicle_setup.reset_streams(
+            vehicle_setup.undo_set_up(
                 self.conn,
                 self.options.stream_rates_hz,
+                self._guid_options_before,
                 lambda text: self._event(f"a2cpid: {text}", "warning"),
+                link_lost=self.monitor.state is LinkState.LOST,
             )
             self._save_state()
             self._report_save_failure(self._saver.close())

@@ -8,9 +8,17 @@ from pathlib import Path
 
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.errors import StateFileError
-from a2cpid_mav.state_file import capture, save_state
+from a2cpid_mav.state_file import LearnerState, capture, check_state_path, load_state, save_state
 
-__all__ = ["SaveReport", "StateSaver"]
+__all__ = ["SaveReport", "StateSaver", "read_state_file"]
+
+
+def read_state_file(path: Path) -> LearnerState | None:
+    """The learner state saved at ``path``, None if there is none yet. A StateFileError for a file that
+    is corrupt, truncated or incompatible, and for a path that cannot be written: a state that could
+    never be saved is refused at start-up rather than lost at every save."""
+    check_state_path(path)
+    return load_state(path) if path.exists() else None
 
 
 @dataclass(frozen=True)

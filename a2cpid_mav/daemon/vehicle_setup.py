@@ -27,25 +27,32 @@ __all__ = [
     "read_param",
     "request_streams",
     "reset_streams",
+    "restore_param",
     "set_mode",
     "set_param",
+    "undo_set_up",
 ]
 
 ARDUCOPTER_MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LAND": 9, "GUIDED_NOGPS": 20}
+_GUID_OPTIONS = "GUID_OPTIONS"
 GUID_OPTIONS_RAW_THRUST = 8  # bit 3: SET_ATTITUDE_TARGET thrust is raw thrust, not a climb rate
 _STREAMED = (mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
 _QUICK = RetryPolicy(timeout_s=0.3, retries=2)
 _RESET_STREAMS_WITHIN_S = 1.0  # resetting the streams never holds up an exit for longer than this
+_RESTORE_PARAM_WITHIN_S = 1.0  # nor does restoring a parameter
+_NOT_RESET = "not reset to the vehicle's defaults (they stay until it reboots)"
+_STREAMS_LEFT = f"stream rates {_NOT_RESET}"
 _DEFAULT_INTERVAL_US = 0.0  # SET_MESSAGE_INTERVAL's "the vehicle's default rate" (-1 is off)
 Observer = Callable[[MavMessage], None]
 
 
 def mode_name(custom_mode: int) -> str:
-    """The ArduCopter name of a custom mode number (the number itself if it has none here)."""
-    for name, number in ARDUCOPTER_MODES.items():
-        if number == custom_mode:
-            return name
-    return str(custom_mode)
+    """The ArduCopter name of a custom mode number (the dialect's COPTER_MODE, e.g. 2 -> ALT_HOLD), or
+    the number itself for one it does not know."""
+    entry = mavlink2.enums["COPTER_MODE"].get(custom_mode)
+    if entry is None or entry.name == "COPTER_MODE_ENUM_END":
+        return str(custom_mode)
+    return str(entry.name).removeprefix("COPTER_MODE_")
 
 
 def _command(conn: Connection, command: int, params: list[float], observer: Observer) -> None:
@@ -81,9 +88,7 @@ def reset_streams(
     ]
     if not_reset:
         ids = ", ".join(str(msg_id) for msg_id in not_reset)
-        warn(
-            f"stream rates of messages {ids} not reset to the vehicle's defaults (they stay until it reboots)"
-        )
+        warn(f"stream rates of messages {ids} {_NOT_RESET}")
 
 
 def _requested_ids(other_rates_hz: Mapping[int, float]) -> list[int]:
@@ -129,24 +134,80 @@ def read_param(conn: Connection, name: str, observer: Observer, policy: RetryPol
     return conn.run(reader, timeout_s=10.0, observer=observer).value
 
 
-def set_param(conn: Connection, name: str, value: float, param_type: int, observer: Observer) -> None:
+def set_param(
+    conn: Connection,
+    name: str,
+    value: float,
+    param_type: int,
+    observer: Observer | None,
+    *,
+    policy: RetryPolicy | None = None,
+    timeout_s: float = 10.0,
+) -> None:
     """PARAM_SET confirmed by its echo."""
     assert conn.target_system is not None and conn.target_component is not None
-    txn = ParamSetTransaction(conn.target_system, conn.target_component, name, value, param_type=param_type)
-    conn.run(txn, timeout_s=10.0, observer=observer)
+    txn = ParamSetTransaction(
+        conn.target_system, conn.target_component, name, value, param_type=param_type, policy=policy
+    )
+    conn.run(txn, timeout_s=timeout_s, observer=observer)
 
 
-def ensure_raw_thrust(conn: Connection, observer: Observer) -> None:
-    """Set GUID_OPTIONS bit 3, keeping the other bits."""
-    current = int(read_param(conn, "GUID_OPTIONS", observer))
-    if not current & GUID_OPTIONS_RAW_THRUST:
-        set_param(
-            conn,
-            "GUID_OPTIONS",
-            float(current | GUID_OPTIONS_RAW_THRUST),
-            mavlink2.MAV_PARAM_TYPE_INT32,
-            observer,
-        )
+def ensure_raw_thrust(conn: Connection, observer: Observer) -> float | None:
+    """Set GUID_OPTIONS bit 3, keeping the other bits. Returns the value it had if this changed it (for
+    :func:`undo_set_up` on the way out), None if the bit was set already."""
+    current = read_param(conn, _GUID_OPTIONS, observer)
+    if int(current) & GUID_OPTIONS_RAW_THRUST:
+        return None
+    set_param(
+        conn,
+        _GUID_OPTIONS,
+        float(int(current) | GUID_OPTIONS_RAW_THRUST),
+        mavlink2.MAV_PARAM_TYPE_INT32,
+        observer,
+    )
+    return current
+
+
+def undo_set_up(
+    conn: Connection,
+    other_rates_hz: Mapping[int, float] | None,
+    guid_options_before: float | None,
+    warn: Callable[[str], None],
+    *,
+    link_lost: bool,
+) -> None:
+    """On the way out, best effort: GUID_OPTIONS back to ``guid_options_before`` (None: this run did
+    not change it, see :func:`ensure_raw_thrust`), then the streams back to the defaults
+    (:func:`reset_streams`), each within 1 s; what could not be undone is told to ``warn``, never raised.
+    With ``link_lost`` (known already) nothing is tried, so a dead link does not hold up the exit: one
+    warning says what stays changed."""
+    if link_lost:
+        left = [_STREAMS_LEFT]
+        if guid_options_before is not None:
+            left.insert(0, _not_restored(_GUID_OPTIONS, guid_options_before))
+        warn(f"the link is lost: {'; '.join(left)}")
+        return
+    if guid_options_before is not None:
+        restore_param(conn, _GUID_OPTIONS, guid_options_before, mavlink2.MAV_PARAM_TYPE_INT32, warn)
+    reset_streams(conn, other_rates_hz, warn)
+
+
+def restore_param(
+    conn: Connection, name: str, value: float, param_type: int, warn: Callable[[str], None]
+) -> None:
+    """On the way out, best effort: set ``name`` back to ``value``, confirmed by its echo.
+
+    Quick tries, all within 1 s, so an unreachable vehicle does not hold up the exit; a set that is not
+    confirmed is told to ``warn``, never raised. Nothing received meanwhile is observed.
+    """
+    try:
+        set_param(conn, name, value, param_type, None, policy=_QUICK, timeout_s=_RESTORE_PARAM_WITHIN_S)
+    except (A2cpidError, OSError):  # refused, unanswered, or the link itself is gone
+        warn(_not_restored(name, value))
+
+
+def _not_restored(name: str, value: float) -> str:
+    return f"{name} not restored to {value:g} (the vehicle keeps the changed value; set it back by hand)"
 
 
 def read_full_scales(conn: Connection, fallback: FullScales, observer: Observer) -> tuple[FullScales, bool]:

@@ -45,7 +45,8 @@ class LinkEventKind(enum.Enum):
 
 @dataclass(frozen=True)
 class LinkEvent:
-    """One transition at ``now_s`` [s], with a human-readable ``detail`` for logs and STATUSTEXT."""
+    """One transition at ``now_s`` [s], with a human-readable ``detail`` for logs and STATUSTEXT that
+    does not repeat the kind (a LOST event's says what went stale: "no usable telemetry for 0.53 s")."""
 
     kind: LinkEventKind
     now_s: float
@@ -161,7 +162,7 @@ class LinkMonitor:
                 stale.append(f"no heartbeat for {self.heartbeat_age_s(now_s):.2f} s")
             if not tel_fresh:
                 stale.append(f"no usable telemetry for {self.telemetry_age_s(now_s):.2f} s")
-            events.append(LinkEvent(LinkEventKind.LOST, now_s, "link lost: " + ", ".join(stale)))
+            events.append(LinkEvent(LinkEventKind.LOST, now_s, ", ".join(stale)))
         return events
 
 

@@ -1,8 +1,8 @@
 """Telemetry log (.tlog) files: per message a big-endian uint64 Unix time [us] and the raw MAVLink frame.
 
 This is the format MAVProxy writes and ``pymavlink.mavutil.mavlink_connection(path)`` / mavlogdump read.
-The writer flushes after every record, so a crash loses at most the record being written; the reader
-stops cleanly at a truncated last record.
+The writer flushes at least every ``flush_interval_us`` of record time, so a crash loses at most that
+much; the reader stops cleanly at a truncated last record. A file closed with nothing in it is removed.
 """
 
 from __future__ import annotations
@@ -73,9 +73,14 @@ class TlogWriter:
         self.write_frame(bytes(msg.get_msgbuf()), time_us)
 
     def close(self) -> None:
-        """Flush and close the file (idempotent)."""
-        if not self._file.closed:
-            self._file.close()
+        """Flush and close the file (idempotent). A file in which nothing was ever written is removed:
+        a run that never heard its vehicle leaves no empty log behind."""
+        if self._file.closed:
+            return
+        empty = self._file.tell() == 0  # in append mode: nothing before and nothing since
+        self._file.close()
+        if empty:
+            self.path.unlink(missing_ok=True)
 
     def __enter__(self) -> TlogWriter:
         return self

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config.model import TuneConfig
+from a2cpid_mav.daemon.vehicle_setup import mode_name
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.telemetry import Heartbeat
 
@@ -73,7 +74,7 @@ def pilot_abort(started: Heartbeat, now: Heartbeat) -> str | None:
     if not now.armed:
         return "pilot disarmed"
     if now.custom_mode != started.custom_mode:
-        return f"pilot changed mode ({started.custom_mode} -> {now.custom_mode})"
+        return f"pilot changed mode ({mode_name(started.custom_mode)} -> {mode_name(now.custom_mode)})"
     return None
 
 

@@ -240,7 +240,8 @@ class TuneSession:
         if self._started is None:
             if hb.armed and self.tuner is not None:
                 self._started = hb
-                self._event(f"a2cpid tune: vehicle armed in mode {hb.custom_mode}; tuning")
+                mode = vehicle_setup.mode_name(hb.custom_mode)
+                self._event(f"a2cpid tune: vehicle armed in mode {mode}; tuning")
             return
         reason = pilot_abort(self._started, hb)
         if reason is not None:

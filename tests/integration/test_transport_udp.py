@@ -15,7 +15,7 @@ from typing import ClassVar
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from a2cpid_mav.errors import TransportError
+from a2cpid_mav.errors import ConfigError, TransportError
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
@@ -110,7 +110,7 @@ def test_udp_alias_and_localhost_are_loopback() -> None:
 
 
 def test_non_loopback_listener_needs_allow_remote() -> None:
-    with pytest.raises(TransportError, match=r"udpin:0\.0\.0\.0:0: .*non-loopback.*allow_remote=True"):
+    with pytest.raises(TransportError, match=r"udpin:0\.0\.0\.0:0: .*non-loopback.*--allow-remote"):
         open_transport("udpin:0.0.0.0:0")
     with open_transport("udpin:0.0.0.0:0", allow_remote=True) as t:
         assert isinstance(t, UdpInTransport)
@@ -132,9 +132,9 @@ def test_non_loopback_listener_needs_allow_remote() -> None:
     ],
 )
 def test_url_errors_name_the_url(url: str, what: str) -> None:
-    with pytest.raises(TransportError, match=what) as info:
+    with pytest.raises(ConfigError, match=what) as info:  # the configuration's error (exit 2)
         open_transport(url)
-    assert url in str(info.value)
+    assert url in str(info.value) and str(info.value).startswith("--connect ")
 
 
 def test_bind_failures_are_transport_errors() -> None:

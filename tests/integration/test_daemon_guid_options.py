@@ -1,0 +1,51 @@
+"""GUID_OPTIONS, whose bit 3 (raw thrust) the daemon sets in rates mode, is back to the vehicle's own
+value once the daemon has stopped: read by a ground station on the SITL over real UDP, and in the
+parameter file the SITL keeps (its eeprom)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.daemon import RunOptions
+
+from .daemon_harness import GroundStation, flight_config, read_param, sitl_flight
+
+pytestmark = pytest.mark.slow
+
+ORIGINAL = 1.0  # another bit already set: the exact value comes back, not merely bit 3 cleared
+
+
+def _saved_value(params_file: Path, name: str) -> float:
+    for line in params_file.read_text(encoding="utf-8").splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0] == name:
+            return float(parts[1])
+    raise AssertionError(f"{name} not in {params_file}")
+
+
+def test_guid_options_is_restored_after_the_daemon_stops(tmp_path: Path) -> None:
+    params_file = tmp_path / "eeprom.params"
+    params_file.write_text(f"GUID_OPTIONS {ORIGINAL}\n", encoding="utf-8")
+    with sitl_flight(tmp_path) as flight:
+        gcs = GroundStation(flight.gcs_port)
+        try:
+            gcs.hello()
+            assert read_param(gcs, "GUID_OPTIONS") == ORIGINAL
+            flight.start(flight_config("rates"), RunOptions())
+            daemon = flight.daemon
+            assert daemon is not None
+            deadline = time.monotonic() + 15.0
+            while daemon.summary.steps < 100:
+                assert time.monotonic() < deadline, "the daemon did not fly"
+                time.sleep(0.01)
+            assert read_param(gcs, "GUID_OPTIONS") == ORIGINAL + 8, "raw thrust while it flies"
+            summary = flight.stop()
+            texts = [e.text for e in summary.events]
+            assert not any("not restored" in text or "not reset" in text for text in texts), texts
+            assert read_param(gcs, "GUID_OPTIONS") == ORIGINAL
+        finally:
+            gcs.close()
+    assert _saved_value(params_file, "GUID_OPTIONS") == ORIGINAL

@@ -1,0 +1,131 @@
+"""``a2cpid-mav run`` on the command line: options that would do nothing are refused, a malformed
+``--connect`` is a bad command line (exit 2) while one that cannot be opened is a transport error
+(exit 4), and a run that fails before anything was recorded leaves no log behind."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+
+from a2cpid_mav.cli import main
+
+QUICK_CONFIG = "link:\n  heartbeat_wait_s: 0.2\n"  # a run without a vehicle gives up at once
+
+
+@pytest.fixture
+def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The current directory of the run (its default logs/ and tune.backup_dir '.'), with a config
+    file that waits only briefly for a vehicle."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "quick.yaml").write_text(QUICK_CONFIG)
+    return tmp_path
+
+
+def _run(*argv: str) -> int:
+    return main(["run", "--config", "quick.yaml", *argv])
+
+
+@pytest.mark.parametrize(
+    ("options", "named"),
+    [
+        (
+            ["--state", "learner.a2s"],
+            "--state has no effect with --mode tune (tune mode learns no state file",
+        ),
+        (["--no-learn"], "--no-learn has no effect with --mode tune (tune mode always learns"),
+        (["--take-control"], "--take-control has no effect with --mode tune (tune mode never takes control"),
+        (["--arm"], "--arm has no effect with --mode tune (tune mode never arms"),
+        (
+            ["--arm", "--state", "learner.a2s", "--no-learn", "--take-control"],
+            "--state, --no-learn, --take-control and --arm have no effect with --mode tune (--state: ",
+        ),
+    ],
+)
+def test_tune_mode_refuses_the_options_it_would_ignore(
+    workdir: Path, options: list[str], named: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = _run("--mode", "tune", "--connect", "udpin:127.0.0.1:0", *options)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith("a2cpid-mav: error: ") and named in err
+    assert not (workdir / "logs").exists(), "refused before any link or log is opened"
+
+
+def test_tune_mode_takes_the_options_it_uses(workdir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    key = workdir / "key.txt"
+    key.write_text("passphrase\n")
+    argv = ["--mode", "tune", "--connect", "udpin:127.0.0.1:0", "--duration", "5", "--log-dir", "tlogs"]
+    code = _run(*argv, "--allow-remote", "--signing-key", str(key), "--quiet")
+    assert code == 5, "no vehicle: the heartbeat wait ran out, nothing was refused"
+    assert "no autopilot heartbeat" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("url", "what"),
+    [
+        ("bogus:foo", "unknown scheme 'bogus'; use udpin, udp, udpout, tcp or serial"),
+        ("udpin:127.0.0.1:99999", "port must be a number 0..65535, got '99999'"),
+        ("udpin:127.0.0.1", "expected HOST:PORT"),
+        ("udpout::14550", "needs a host"),
+        ("tcp:127.0.0.1:0", "needs a host and a port"),
+        ("/dev/ttyS0,fast", "baud rate must be a positive integer"),
+        ("nonsense", "unknown connection string"),
+    ],
+)
+def test_a_malformed_connect_url_is_a_bad_command_line(
+    workdir: Path, url: str, what: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = _run("--connect", url)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith(f"a2cpid-mav: error: --connect (link.connect) {url!r}: ") and what in err
+
+
+def test_a_malformed_url_from_the_config_file_names_the_key(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (workdir / "bad-url.yaml").write_text(QUICK_CONFIG + "  connect: 'udpin:127.0.0.1:99999'\n")
+    assert main(["run", "--config", "bad-url.yaml"]) == 2
+    assert "link.connect" in capsys.readouterr().err
+
+
+def test_a_well_formed_url_that_cannot_be_opened_stays_a_transport_error(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        assert _run("--connect", f"udpin:127.0.0.1:{port}") == 4
+    assert "cannot bind" in capsys.readouterr().err
+
+
+def test_the_non_loopback_refusal_speaks_of_options_not_of_code(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _run("--connect", "udpin:0.0.0.0:0") == 4
+    err = capsys.readouterr().err
+    assert (
+        "refusing to listen on non-loopback address '0.0.0.0'; pass --allow-remote (link.allow_remote) "
+        "to accept vehicles on other interfaces, or listen on 127.0.0.1"
+    ) in err
+    assert "allow_remote=True" not in err
+
+
+def test_a_run_that_never_heard_its_vehicle_leaves_no_empty_tlog(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for _ in range(2):  # repeated attempts do not pile up empty files either
+        assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1") == 5
+    assert "no autopilot heartbeat" in capsys.readouterr().err
+    assert list((workdir / "logs").iterdir()) == []
+
+
+def test_a_bad_state_file_is_refused_before_any_log_is_created(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (workdir / "truncated.a2s").write_bytes(b"A2CPID")
+    assert _run("--connect", "udpin:127.0.0.1:0", "--state", "truncated.a2s") == 3
+    assert "truncated.a2s" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
