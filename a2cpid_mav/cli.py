@@ -245,7 +245,10 @@ def _scenario_duration(text: str) -> float:
 
 
 def _config_check(args: argparse.Namespace) -> int:
-    load_config(args.file)
+    from a2cpid_mav.transport import check_connection_string
+
+    config = load_config(args.file)
+    check_connection_string(config.link.connect, f"{args.file}: key 'link.connect' =")
     print("ok")
     return 0
 

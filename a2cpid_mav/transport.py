@@ -39,6 +39,7 @@ __all__ = [
     "Transport",
     "UdpInTransport",
     "UdpOutTransport",
+    "check_connection_string",
     "memory_pair",
     "open_transport",
 ]
@@ -406,6 +407,15 @@ def _is_loopback(host: str) -> bool:
     return bool(infos) and all(ipaddress.ip_address(str(i[4][0]).split("%")[0]).is_loopback for i in infos)
 
 
+def check_connection_string(url: str, source: str = "--connect") -> _Endpoint:
+    """What connection string ``url`` names, without opening anything; a malformed one is a
+    :class:`ConfigError` naming ``source`` (the option or config key it came from) and the URL."""
+    try:
+        return _parse_url(url.strip())
+    except ValueError as err:
+        raise ConfigError(f"{source} {url!r}: {err}") from None
+
+
 def open_transport(
     url: str, *, allow_remote: bool = False, spin_s: float = 0.0, source: str = "--connect"
 ) -> Transport:
@@ -421,11 +431,7 @@ def open_transport(
         A udpin listener would bind a non-loopback address without ``allow_remote``, or the socket /
         port cannot be opened.
     """
-    try:
-        endpoint = _parse_url(url.strip())
-    except ValueError as err:
-        raise ConfigError(f"{source} {url!r}: {err}") from None
-    scheme, host, port = endpoint
+    scheme, host, port = check_connection_string(url, source)
     if scheme == "serial":
         return SerialTransport(host, port, url=url)
     if scheme == "udpin":

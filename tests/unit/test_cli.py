@@ -25,6 +25,16 @@ def test_config_check_error_exit_code_and_message(tmp_path: Path, capsys: pytest
     assert err.startswith("a2cpid-mav: error: ") and "learner.seed" in err and str(bad) in err
 
 
+def test_config_check_refuses_a_malformed_connection_string(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad-url.yaml"
+    bad.write_text('link:\n  connect: "udpin:127.0.0.1:99999"\n')
+    assert main(["config", "check", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: key 'link.connect' = 'udpin:127.0.0.1:99999': port must be a number 0..65535" in err
+
+
 def test_config_doc_yaml_round_trips(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["config", "doc", "--yaml"]) == 0
     out = tmp_path / "d.yaml"
