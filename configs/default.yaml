@@ -17,6 +17,8 @@ learner:  # A2CPID networks and optimiser
   adam_beta2: 0.999  # [1] [0.0, 0.999999] Adam second-moment decay
   adam_epsilon: 1.0e-08  # [1] (0.0, inf] Adam denominator guard
   adam_amsgrad: false  # [1] AMSGrad (Reddi et al. 2018): the denominator keeps the largest second moment seen, so steps shrink with the gradients instead of growing back to the full learning rate; false is the paper's Adam
+  actor_loss: "paper"  # [1] one of 'paper', 'reference_code' paper: L_a = w1 (s_m - s)^2 (eta + |delta|) + w2 sqrt(2 pi e sigma^2), on the sample s_m; reference_code: the authors' code's L_a = w1 (mu - s)^2 (eta + |delta|) + (c (sigma - |mu - s|))^2 + w2 sqrt(2 pi e sigma^2), on the mean mu, with c = sigma_match_weight (reward, TD error and critic loss are the same in both)
+  sigma_match_weight: 0.1  # [1] [0.0, inf] c of the reference_code actor loss's sigma-matching term (c (sigma - |mu - s|))^2; unused with actor_loss: paper
 axes:  # per-axis PID and learner settings (torque mode; z in both modes)
   roll:  # roll phi (axis unit rad, command unit N)
     static:  # static gains K_s, fixed for the whole flight

@@ -266,6 +266,21 @@ class LearnerConfig:
         "shrink with the gradients instead of growing back to the full learning rate; false is the "
         "paper's Adam",
     )
+    actor_loss: Literal["paper", "reference_code"] = setting(
+        "paper",
+        unit="1",
+        doc="paper: L_a = w1 (s_m - s)^2 (eta + |delta|) + w2 sqrt(2 pi e sigma^2), on the sample "
+        "s_m; reference_code: the authors' code's L_a = w1 (mu - s)^2 (eta + |delta|) "
+        "+ (c (sigma - |mu - s|))^2 + w2 sqrt(2 pi e sigma^2), on the mean mu, with c = "
+        "sigma_match_weight (reward, TD error and critic loss are the same in both)",
+    )
+    sigma_match_weight: float = setting(
+        0.1,
+        unit="1",
+        doc="c of the reference_code actor loss's sigma-matching term (c (sigma - |mu - s|))^2; "
+        "unused with actor_loss: paper",
+        min=0.0,
+    )
 
 
 @dataclass(frozen=True)

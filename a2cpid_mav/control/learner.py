@@ -27,6 +27,21 @@ Effective gains K_s + K_d are cut at zero, with the slope passed straight throug
 change of (s_m - s) over one control period. One standard Adam (with bias correction) per axis, or
 AMSGrad with ``learner.adam_amsgrad``.
 
+``learner.actor_loss: reference_code`` swaps L_a for the one in the authors' code (REFERENCE §1):
+
+    L_a     = w1 (mu - s)^2 (eta + |delta|) + (c (sigma - |mu - s|))^2 + w2 sqrt(2 pi e sigma^2)
+
+with c = ``learner.sigma_match_weight`` (0.1 in their code, as is eta). The estimate term is on the
+mean mu, not on the sample s_m, and the extra term pulls sigma towards the actor's own error |mu - s|.
+R (still on s_m), delta and L_c are unchanged, and so are the constants: delta is held in L_a, s is
+measured, and the matching term is differentiated through both sigma and mu (the |.| by its sign, 0
+at mu = s). The sample then enters the actor's gradient only through delta's value:
+
+    dL_a/dmu    = 2 w1 (eta + |delta|) (mu - s) - 2 c^2 (sigma - |mu - s|) sign(mu - s)
+    dL_a/dsigma = 2 c^2 (sigma - |mu - s|) + w2 sqrt(2 pi e)
+
+The default, ``paper``, is the first L_a above, computed exactly as before the option existed.
+
 The actor and the critic are two separate networks of the same shape; they are stored side by side
 in one block-diagonal "identifier" network (columns mu, sigma, v) so that both run in one pass.
 
@@ -81,6 +96,8 @@ class LearnerSettings:
     adam_beta2: float
     adam_epsilon: float
     adam_amsgrad: bool
+    actor_loss: str = "paper"  # "paper" or "reference_code" (LearnerConfig.actor_loss)
+    sigma_match_weight: float = 0.1  # c of the reference_code actor loss
 
     @classmethod
     def from_config(cls, config: Config) -> LearnerSettings:
@@ -112,6 +129,8 @@ class LearnerSettings:
             adam_beta2=lc.adam_beta2,
             adam_epsilon=lc.adam_epsilon,
             adam_amsgrad=lc.adam_amsgrad,
+            actor_loss=lc.actor_loss,
+            sigma_match_weight=lc.sigma_match_weight,
         )
 
     @property
@@ -195,10 +214,14 @@ class A2CPIDLearner:
             [np.repeat(command_scale, 2, axis=1), np.repeat(state_scale, TUNER_INPUTS - 2, axis=1)]
         )
         self._identifier_input_scale = np.hstack([command_scale, state_scale, state_scale])
+        if settings.actor_loss not in ("paper", "reference_code"):
+            raise ValueError(f"unknown actor_loss {settings.actor_loss!r}")
+        self._reference_actor_loss = settings.actor_loss == "reference_code"
         self._constants = _LossConstants(
             two_w_estimate=2.0 * settings.w_estimate,
             minus_two_w_critic=-2.0 * settings.w_critic,
             spread_weight=settings.w_spread * _SQRT_2_PI_E,
+            two_match_sq=2.0 * settings.sigma_match_weight**2,
         )
         self._all_axes = np.ones(n, dtype=bool)
         # Buffers of :meth:`gradients`, overwritten every call: z(k) and z(k+1), dL/d(identifier out).
@@ -311,15 +334,28 @@ class A2CPIDLearner:
         )
         td_error = reward + st.gamma * acts[-1][1, :, 0, 2] - value
         weight = st.eta + np.abs(td_error)
-        loss = st.w_estimate * est_error_sq * weight + c.spread_weight * sigma + st.w_critic * td_error**2
 
-        # dL/d(identifier outputs) of sample 0 only; v(k+1) is a constant target.
+        # dL/d(identifier outputs) of sample 0 only; v(k+1) is a constant target. Per actor loss:
+        # dL/dmu into column 0 and dL/dsigma, then through sigma's tanh into column 1.
         d_out = self._identifier_output_grad
-        d_estimate = c.two_w_estimate * weight * est_error
-        d_out[:, 0, 0] = d_estimate
-        d_out[:, 0, 1] = (
-            (d_estimate * noise + c.spread_weight) * self._sigma_domain_scaled * (1.0 - spread_tanh**2)
-        )
+        if self._reference_actor_loss:
+            mean_error = mean - tr.measured / scale
+            mismatch = sigma - np.abs(mean_error)
+            loss = (
+                st.w_estimate * mean_error**2 * weight
+                + (st.sigma_match_weight * mismatch) ** 2
+                + c.spread_weight * sigma
+                + st.w_critic * td_error**2
+            )
+            d_mismatch = c.two_match_sq * mismatch
+            d_out[:, 0, 0] = c.two_w_estimate * weight * mean_error - d_mismatch * np.sign(mean_error)
+            d_sigma = d_mismatch + c.spread_weight
+        else:
+            loss = st.w_estimate * est_error_sq * weight + c.spread_weight * sigma + st.w_critic * td_error**2
+            d_estimate = c.two_w_estimate * weight * est_error
+            d_out[:, 0, 0] = d_estimate
+            d_sigma = d_estimate * noise + c.spread_weight
+        d_out[:, 0, 1] = d_sigma * self._sigma_domain_scaled * (1.0 - spread_tanh**2)
         d_out[:, 0, 2] = c.minus_two_w_critic * td_error
         d_z = self._identifier.backward([a[0] for a in acts], d_out)
         assert d_z is not None
@@ -396,6 +432,7 @@ class _LossConstants:
     two_w_estimate: FloatArray
     minus_two_w_critic: FloatArray
     spread_weight: FloatArray
+    two_match_sq: float  # 2 c^2 of the reference_code actor loss
 
 
 def _identifier_masks(hidden: int) -> list[FloatArray | None]:

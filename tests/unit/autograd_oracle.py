@@ -1,7 +1,9 @@
 """The A2CPID loss written plainly in torch, so torch.autograd can check the hand-derived gradients.
 
 This is the definition the numpy backward pass must match: the same forward math, with the paper's
-constants (errors, delta inside L_a, R and v(k+1) inside L_c) marked by ``detach``.
+constants (errors, delta inside L_a, R and v(k+1) inside L_c) marked by ``detach``. The actor loss is
+the one ``learner.settings.actor_loss`` names: the paper's, or the authors' code's (on the mean, with
+the sigma-matching term differentiated through both sigma and mu).
 """
 
 from __future__ import annotations
@@ -84,9 +86,16 @@ def oracle_loss_and_grad(
         + t(st.r_tracking) * (estimate - t(transition.reference) / scale) ** 2
     )
     td_error = reward.detach() + t(st.gamma) * next_value - value
-    loss_actor = t(st.w_estimate) * est_error**2 * (t(st.eta) + td_error.detach().abs()) + t(
-        st.w_spread
-    ) * torch.sqrt(2.0 * math.pi * math.e * sigma**2)
+    feedback = t(st.eta) + td_error.detach().abs()
+    entropy = t(st.w_spread) * torch.sqrt(2.0 * math.pi * math.e * sigma**2)
+    if st.actor_loss == "paper":
+        loss_actor = t(st.w_estimate) * est_error**2 * feedback + entropy
+    elif st.actor_loss == "reference_code":
+        mean_error = mean - t(transition.measured) / scale
+        sigma_match = (st.sigma_match_weight * (sigma - mean_error.abs())) ** 2
+        loss_actor = t(st.w_estimate) * mean_error**2 * feedback + sigma_match + entropy
+    else:
+        raise ValueError(st.actor_loss)
     loss_critic = t(st.w_critic) * td_error**2
     loss = loss_actor + loss_critic
     loss.sum().backward()

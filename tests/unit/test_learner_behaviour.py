@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -230,3 +231,61 @@ def test_adam_skips_an_axis_whose_new_weights_would_not_be_finite() -> None:
     np.testing.assert_array_equal(learner.adam_m[1], m[1])
     assert not np.array_equal(learner.params[0], params[0])
     assert learner.adam_steps.tolist() == [1, 0, 1, 1] and learner.skipped_updates.tolist() == [0, 1, 0, 0]
+
+
+def _with_actor_loss(config: Config, actor_loss: str) -> Config:
+    return dataclasses.replace(config, learner=dataclasses.replace(config.learner, actor_loss=actor_loss))
+
+
+def test_reference_code_actor_loss_learns_too(static_run) -> None:  # type: ignore[no-untyped-def]
+    learned = fly_roll(_with_actor_loss(roll_config(), "reference_code"), STEPS)
+    assert learned.rmse(-2000) < 0.85 * static_run.rmse(-2000)
+    assert learned.mean_estimate_error(-1000) < 0.2 * learned.mean_estimate_error(0, 200)
+    assert learned.steps[-1].dynamic_gains[0][1] > 0.05
+    paper = fly_roll(roll_config(), 200)
+    trace = np.array([s.dynamic_gains for s in learned.steps[:200]])
+    assert trace.tobytes() != np.array([s.dynamic_gains for s in paper.steps]).tobytes()
+
+
+def test_paper_actor_loss_is_the_default_and_keeps_its_arithmetic() -> None:
+    # The paper's loss and dL/d(mu, sigma, v) written out as they were before the reference_code option,
+    # operation for operation: the default path must give the same bits, not merely close values.
+    config = Config()
+    assert config.learner.actor_loss == "paper"
+    assert _with_actor_loss(config, "paper") == config
+    controller = A2CPIDController(config)
+    captured = _record_transitions(controller)
+    ref = np.array([0.1, -0.05, 0.1, 1.0])
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        controller.step(ref, rng.normal(0.0, 0.05, 4), 0.01, rng.normal(0.0, 0.5, 4))
+        controller.learn_pending()
+    learner, tr, st = controller.learner, captured[-1], controller.learner.settings
+    noise = rng.standard_normal(4)
+    stats, _ = learner.gradients(tr, noise)
+    d_out = learner._identifier_output_grad[:, 0, :].copy()
+
+    z = np.stack([tr.identifier_input, tr.next_identifier_input])[:, :, None, :]
+    out = learner._identifier.forward(z)[-1][:, :, 0, :]
+    scale, sigma_domain = st.state_scale, st.sigma_domain / st.state_scale
+    spread_tanh = np.tanh(out[0, :, 1])
+    sigma = sigma_domain * (1.0 + spread_tanh)
+    estimate = out[0, :, 0] + sigma * noise
+    est_error = estimate - tr.measured / scale
+    reward = -(
+        st.r_estimate * est_error**2
+        + st.r_estimate_rate * (est_error - tr.previous_estimate_error) ** 2
+        + st.r_effort * tr.identifier_input[:, 0] ** 2
+        + st.r_tracking * (estimate - tr.reference / scale) ** 2
+    )
+    td_error = reward + st.gamma * out[1, :, 2] - out[0, :, 2]
+    weight = st.eta + np.abs(td_error)
+    spread_weight = st.w_spread * math.sqrt(2.0 * math.pi * math.e)
+    loss = st.w_estimate * est_error**2 * weight + spread_weight * sigma + st.w_critic * td_error**2
+    d_estimate = 2.0 * st.w_estimate * weight * est_error
+    d_sigma = (d_estimate * noise + spread_weight) * sigma_domain * (1.0 - spread_tanh**2)
+
+    np.testing.assert_array_equal(stats.loss, loss)
+    np.testing.assert_array_equal(d_out[:, 0], d_estimate)
+    np.testing.assert_array_equal(d_out[:, 1], d_sigma)
+    np.testing.assert_array_equal(d_out[:, 2], -2.0 * st.w_critic * td_error)
