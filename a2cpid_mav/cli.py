@@ -291,7 +291,8 @@ def _run(args: argparse.Namespace) -> int:
 
         return run_tune(config, args)
     if args.state is not None:
-        read_state_file(args.state)  # a bad one is refused before any socket or log is opened
+        # A bad one is refused before any socket or log is opened (checked as the daemon will load it).
+        read_state_file(args.state, config.for_mode())
     connection = open_connection(config, args.log_dir)
     try:
         daemon = Daemon(

@@ -41,6 +41,7 @@ __all__ = [
     "FORMAT_VERSION",
     "LearnerState",
     "capture",
+    "check_fingerprint",
     "check_state_path",
     "config_fingerprint",
     "load_state",
@@ -157,16 +158,22 @@ def restore(controller: A2CPIDController, state: LearnerState, *, source: str = 
     controller.steps = state.steps
 
 
-def _check_restorable(controller: A2CPIDController, state: LearnerState, source: str) -> dict[str, Any]:
-    """Refuse (StateFileError) a state that does not fit ``controller``; return its generator state
-    as checked on a scratch bit generator of the controller's kind."""
-    expected = config_fingerprint(controller.config)
+def check_fingerprint(config: Config, state: LearnerState, source: str = "state") -> None:
+    """Refuse (StateFileError) a state made with a config whose axes, network sizes or signal scalings
+    differ from ``config``'s."""
+    expected = config_fingerprint(config)
     if state.fingerprint != expected:
         raise StateFileError(
             f"{source}: made with an incompatible config (fingerprint {state.fingerprint}, this config "
             f"{expected}): axes, network sizes or signal scalings differ; use the config it was made with "
             "or start without --state"
         )
+
+
+def _check_restorable(controller: A2CPIDController, state: LearnerState, source: str) -> dict[str, Any]:
+    """Refuse (StateFileError) a state that does not fit ``controller``; return its generator state
+    as checked on a scratch bit generator of the controller's kind."""
+    check_fingerprint(controller.config, state, source)
     for name, target in _targets(controller).items():
         array = state.arrays.get(name)
         if not isinstance(array, np.ndarray):

@@ -93,7 +93,7 @@ class Section:
                 raise self.error(key, f"required, {_number_in(lo, hi, unit)}")
             return default
         v = self.data[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and lo <= v <= hi):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (lo <= v <= hi and math.isfinite(v)):
             raise self.error(key, f"expected {_number_in(lo, hi, unit)}, got {v!r}")
         return float(v)
 

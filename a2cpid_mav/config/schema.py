@@ -233,7 +233,10 @@ def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, err
         advice = _float_advice(raw) if isinstance(raw, str) else ""
         errors.append(f"{key}: expected a number{unit_text}, got {_describe(raw)}{advice}")
         return _INVALID
-    value = hint(raw)
+    try:
+        value = hint(raw)
+    except OverflowError:  # an integer too large for a float (YAML integers have no bound)
+        value = math.inf
     if not math.isfinite(value):
         errors.append(f"{key}: expected a finite number{unit_text}, got {raw!r}")
         return _INVALID

@@ -12,7 +12,7 @@ from a2cpid_mav.mavlink.codec import Codec, SigningConfig, signing_key_from_pass
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.messages import COMPANION_COMPONENT_ID
 from a2cpid_mav.mavlink.tlog import TlogWriter
-from a2cpid_mav.transport import Transport, open_transport
+from a2cpid_mav.transport import Transport, check_connection_string, open_transport
 
 __all__ = ["companion_codec", "new_log_path", "open_connection", "read_signing_key"]
 
@@ -64,6 +64,9 @@ def open_connection(config: Config, log_dir: Path | None, transport: Transport |
     """A Connection to ``config.link.connect`` (or over ``transport`` if given, e.g. an in-memory link);
     records a .tlog in ``log_dir`` when logging.tlog is on (removed at close if nothing was recorded).
     A malformed URL is a ConfigError naming ``--connect (link.connect)``."""
+    source = "--connect (link.connect)"
+    if transport is None:
+        check_connection_string(config.link.connect, source)  # before anything is made
     key_file = config.link.signing_key_file
     codec = companion_codec(Path(key_file) if key_file else None)  # before any socket is opened
     tlog_dir = log_dir if config.logging.tlog else None
@@ -74,7 +77,7 @@ def open_connection(config: Config, log_dir: Path | None, transport: Transport |
             config.link.connect,
             allow_remote=config.link.allow_remote,
             spin_s=config.link.spin_wait_s,
-            source="--connect (link.connect)",
+            source=source,
         )
     tlog = None
     if tlog_dir is not None:

@@ -206,7 +206,10 @@ class Daemon:
                 f"a2cpid: actuator full scales {'from the vehicle' if from_vehicle else 'from config'}"
             )
         if cfg.control.mode == "rates" and cfg.flight.raw_thrust:
-            self._guid_options_before = vehicle_setup.ensure_raw_thrust(self.conn, observer)
+            before = vehicle_setup.guid_options_to_change(self.conn, observer)
+            if before is not None:
+                self._guid_options_before = before  # first: a set whose echo is lost may still be made
+                vehicle_setup.set_raw_thrust(self.conn, before, observer)
         # An accepted COMMAND_ACK means the change is made: waiting for the next 1 Hz heartbeat to show
         # it would cost up to a second (a lock-step vehicle stands still all that time).
         modes = self.mode_state

@@ -6,19 +6,33 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.errors import StateFileError
-from a2cpid_mav.state_file import LearnerState, capture, check_state_path, load_state, save_state
+from a2cpid_mav.state_file import (
+    LearnerState,
+    capture,
+    check_fingerprint,
+    check_state_path,
+    load_state,
+    save_state,
+)
 
 __all__ = ["SaveReport", "StateSaver", "read_state_file"]
 
 
-def read_state_file(path: Path) -> LearnerState | None:
+def read_state_file(path: Path, config: Config | None = None) -> LearnerState | None:
     """The learner state saved at ``path``, None if there is none yet. A StateFileError for a file that
-    is corrupt, truncated or incompatible, and for a path that cannot be written: a state that could
-    never be saved is refused at start-up rather than lost at every save."""
+    is corrupt or truncated, made with a config incompatible with ``config`` (when given), and for a
+    path that cannot be written: a state that could never be saved is refused at start-up rather than
+    lost at every save."""
     check_state_path(path)
-    return load_state(path) if path.exists() else None
+    if not path.exists():
+        return None
+    state = load_state(path)
+    if config is not None:
+        check_fingerprint(config, state, str(path))
+    return state
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ __all__ = [
     "ARDUCOPTER_MODES",
     "GUID_OPTIONS_RAW_THRUST",
     "arm",
-    "ensure_raw_thrust",
+    "guid_options_to_change",
     "mode_name",
     "read_full_scales",
     "read_param",
@@ -30,6 +30,7 @@ __all__ = [
     "restore_param",
     "set_mode",
     "set_param",
+    "set_raw_thrust",
     "undo_set_up",
 ]
 
@@ -152,20 +153,18 @@ def set_param(
     conn.run(txn, timeout_s=timeout_s, observer=observer)
 
 
-def ensure_raw_thrust(conn: Connection, observer: Observer) -> float | None:
-    """Set GUID_OPTIONS bit 3, keeping the other bits. Returns the value it had if this changed it (for
-    :func:`undo_set_up` on the way out), None if the bit was set already."""
+def guid_options_to_change(conn: Connection, observer: Observer) -> float | None:
+    """GUID_OPTIONS as the vehicle has it, when its raw-thrust bit 3 is clear; None when it is set."""
     current = read_param(conn, _GUID_OPTIONS, observer)
-    if int(current) & GUID_OPTIONS_RAW_THRUST:
-        return None
-    set_param(
-        conn,
-        _GUID_OPTIONS,
-        float(int(current) | GUID_OPTIONS_RAW_THRUST),
-        mavlink2.MAV_PARAM_TYPE_INT32,
-        observer,
-    )
-    return current
+    return None if int(current) & GUID_OPTIONS_RAW_THRUST else current
+
+
+def set_raw_thrust(conn: Connection, guid_options: float, observer: Observer) -> None:
+    """Set bit 3 of ``guid_options`` (the value :func:`guid_options_to_change` read), keeping the others.
+    The caller records ``guid_options`` first, for :func:`undo_set_up`: a set whose echo is lost may
+    still have been made."""
+    new = float(int(guid_options) | GUID_OPTIONS_RAW_THRUST)
+    set_param(conn, _GUID_OPTIONS, new, mavlink2.MAV_PARAM_TYPE_INT32, observer)
 
 
 def undo_set_up(
@@ -177,7 +176,7 @@ def undo_set_up(
     link_lost: bool,
 ) -> None:
     """On the way out, best effort: GUID_OPTIONS back to ``guid_options_before`` (None: this run did
-    not change it, see :func:`ensure_raw_thrust`), then the streams back to the defaults
+    not change it, see :func:`set_raw_thrust`), then the streams back to the defaults
     (:func:`reset_streams`), each within 1 s; what could not be undone is told to ``warn``, never raised.
     With ``link_lost`` (known already) nothing is tried, so a dead link does not hold up the exit: one
     warning says what stays changed."""

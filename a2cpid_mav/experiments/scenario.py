@@ -95,9 +95,10 @@ def load_scenario(path: Path) -> Scenario:
         """A finite number >= ``minimum`` (NaN compares False with everything, so it is named here)."""
         value = data.get(key, default)
         ok = isinstance(value, int | float) and not isinstance(value, bool)
-        if not ok or not math.isfinite(value) or value < minimum:
+        number = _as_float(value) if ok else math.nan
+        if not math.isfinite(number) or number < minimum:
             raise ConfigError(f"{path}: {key}: expected a finite number >= {minimum:g}, got {value!r}")
-        return float(value)
+        return number
 
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -118,3 +119,11 @@ def load_scenario(path: Path) -> Scenario:
     )
     scenario.config(Config())  # validate the overrides now, not in the middle of a run
     return scenario
+
+
+def _as_float(value: float) -> float:
+    """``value`` as a float; an integer too large for one is infinite (YAML integers have no bound)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf

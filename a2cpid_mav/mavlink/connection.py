@@ -74,7 +74,8 @@ class Connection:
         self.messages_in = 0
         self.messages_out = 0
         # Messages received in the same poll as the one a wait stopped at: the next poll returns them
-        # first, so nothing that arrived with a heartbeat or an acknowledgement is lost.
+        # first, so nothing that arrived with a heartbeat or an acknowledgement is lost (an exchange
+        # started meanwhile shows them to its observer, never takes one as its reply).
         self._unread: list[MavMessage] = []
         # A listener (udpin) replies to a sender only once a datagram of it held valid (with signing:
         # verified) MAVLink from the vehicle: junk or a forged frame cannot redirect the command stream.
@@ -187,9 +188,15 @@ class Connection:
         The exchange's own retries and timeouts decide success or its typed error; ``timeout_s`` [s] is
         a safety bound on the whole run, past which :class:`LinkError` is raised. ``observer`` sees every
         message received meanwhile (telemetry is otherwise not delivered anywhere); what arrived after
-        the exchange's last message in the same poll is left for the next :meth:`poll`.
+        the exchange's last message in the same poll is left for the next :meth:`poll`. Messages left
+        unread when the exchange starts go to ``observer`` only: they came before its request.
         """
         start = self.clock()
+        if self._unread:  # they arrived before this exchange began, so none is a reply to it
+            early, self._unread = self._unread, []
+            if observer is not None:
+                for msg in early:
+                    observer(msg)
         self.send_all(exchange.start(start))
         while not exchange.done:
             now = self.clock()

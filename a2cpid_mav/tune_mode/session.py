@@ -338,20 +338,25 @@ class TuneSession:
         if self.writer is not None:
             self.summary.final_gains = dict(self.writer.current)
         assert self.summary.backup_path is not None
-        restore_originals(
-            self.link,
-            self._originals,
-            timeout_s=self.tune.restore_timeout_s,
-            backup_path=self.summary.backup_path,
-            log=lambda line: self._event(f"a2cpid tune: {line}"),
-        )
-        self.summary.restored = True
-        self._event("a2cpid tune: original gains restored and verified")
+        try:
+            restore_originals(
+                self.link,
+                self._originals,
+                timeout_s=self.tune.restore_timeout_s,
+                backup_path=self.summary.backup_path,
+                log=lambda line: self._event(f"a2cpid tune: {line}"),
+            )
+            self.summary.restored = True
+            self._event("a2cpid tune: original gains restored and verified")
+        finally:  # also when the restore could not be confirmed: the streams go back all the same
+            self._reset_streams()
+        self._write_tuned()
+
+    def _reset_streams(self) -> None:
         if self._streams_hz is not None:
             vehicle_setup.reset_streams(
                 self.conn, self._streams_hz, lambda text: self._event(f"a2cpid tune: {text}", "warning")
             )
-        self._write_tuned()
 
     def _write_tuned(self) -> None:
         clean = self._stop in (TuneExit.DURATION, TuneExit.STOPPED)

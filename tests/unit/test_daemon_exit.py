@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import Daemon, RunOptions, RunSummary, vehicle_setup
-from a2cpid_mav.errors import CommandError
+from a2cpid_mav.errors import CommandError, ParamError
 from a2cpid_mav.mavlink.codec import Codec, MavMessage
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.link import LinkState
@@ -105,6 +105,22 @@ def test_a_set_up_that_fails_after_guid_options_was_set_restores_it(monkeypatch:
             _rates_config(arm=True), Connection(vehicle.near, Codec(1, 191)), RunOptions(), out=None
         )
         with pytest.raises(CommandError, match="refused"):
+            daemon.run()
+        assert vehicle.vehicle.params["GUID_OPTIONS"] == ORIGINAL
+
+
+def test_a_raw_thrust_set_whose_echo_is_lost_is_still_undone() -> None:
+    # The vehicle applies the set but every echo is lost: the start-up fails, and the value the
+    # vehicle may now hold (it does) is set back all the same.
+    def lose_the_echo(vehicle: MemoryVehicle, name: str, value: float) -> bool:
+        if name == "GUID_OPTIONS" and value == RAW_THRUST:
+            vehicle.vehicle.params[name] = value
+            return False
+        return True
+
+    with MemoryVehicle({"GUID_OPTIONS": ORIGINAL}, on_set=lose_the_echo, stream=_attitude) as vehicle:
+        daemon = Daemon(_rates_config(), Connection(vehicle.near, Codec(1, 191)), RunOptions(), out=None)
+        with pytest.raises(ParamError, match="not confirmed"):
             daemon.run()
         assert vehicle.vehicle.params["GUID_OPTIONS"] == ORIGINAL
 

@@ -66,7 +66,7 @@ def test_a_stop_during_the_mode_switch_never_arms(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(vehicle_setup, "set_mode", set_mode)
     monkeypatch.setattr(vehicle_setup, "arm", lambda conn, observer: changes.append("arm"))
     monkeypatch.setattr(vehicle_setup, "read_full_scales", lambda conn, scales, observer: (scales, False))
-    monkeypatch.setattr(vehicle_setup, "ensure_raw_thrust", lambda conn, observer: None)
+    monkeypatch.setattr(vehicle_setup, "guid_options_to_change", lambda conn, observer: None)
     vehicle.send(
         mavlink2.MAVLink_heartbeat_message(
             mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 3, 3

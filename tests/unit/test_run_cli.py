@@ -4,12 +4,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import socket
 from pathlib import Path
 
 import pytest
 
 from a2cpid_mav.cli import main
+from a2cpid_mav.config import Config
+from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.state_file import capture, save_state
 
 QUICK_CONFIG = "link:\n  heartbeat_wait_s: 0.2\n"  # a run without a vehicle gives up at once
 
@@ -128,4 +132,19 @@ def test_a_bad_state_file_is_refused_before_any_log_is_created(
     (workdir / "truncated.a2s").write_bytes(b"A2CPID")
     assert _run("--connect", "udpin:127.0.0.1:0", "--state", "truncated.a2s") == 3
     assert "truncated.a2s" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
+
+
+def test_a_state_file_of_an_incompatible_config_is_refused_before_any_log_is_created(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    other = dataclasses.replace(Config(), learner=dataclasses.replace(Config().learner, tuner_hidden=6))
+    save_state(workdir / "other.a2s", capture(A2CPIDController(other)))
+    assert _run("--connect", "udpin:127.0.0.1:0", "--state", "other.a2s") == 3
+    assert "other.a2s: made with an incompatible config" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
+
+
+def test_a_malformed_url_is_refused_before_any_log_is_created(workdir: Path) -> None:
+    assert _run("--connect", "udpin:127.0.0.1:99999") == 2
     assert not (workdir / "logs").exists()

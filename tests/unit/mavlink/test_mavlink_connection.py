@@ -140,6 +140,19 @@ def test_run_leaves_what_came_after_the_reply_for_the_next_poll() -> None:
     assert [m.get_type() for m in conn.poll(0.0)] == ["ATTITUDE", "COMMAND_ACK"]
 
 
+def test_an_exchange_never_takes_a_message_left_from_before_it_as_its_reply() -> None:
+    # A refusal of an earlier, resent command came with the heartbeat: the next command is acknowledged
+    # by the vehicle itself, and only the observer sees the old one.
+    conn, transport, _ = _connection()
+    stale = mavlink2.MAVLink_command_ack_message(400, mavlink2.MAV_RESULT_DENIED, 0, 0, 1, 191)
+    transport.inbox.append(_datagram(_hb(2, 3), stale))
+    conn.wait_heartbeat(1.0)
+    seen: list[int] = []
+    ack = conn.command(400, (1.0,), policy=FAST, observer=lambda m: seen.append(int(m.result)))
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    assert seen == [mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_ACCEPTED]
+
+
 def test_run_param_set_with_a_lost_echo(tmp_path: Path) -> None:
     lost = [0]
 

@@ -13,9 +13,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon.connect import open_connection
-from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.errors import ConfigError, RollbackFailedError
 from a2cpid_mav.transport import memory_pair
 from a2cpid_mav.tune_mode import TuneExit, TuneSession
+from a2cpid_mav.tune_mode import session as session_module
 
 from ..gains.fakes import MemoryVehicle
 from .test_tune_parts import DEFAULTS
@@ -117,3 +118,26 @@ def test_pid_tuning_that_stops_or_turns_nan_ends_tuning_and_restores(tmp_path: P
     assert summary.restored and summary.tuned_path is None
     assert (summary.rejected_pid_tuning > 0) == (failure == "nan")
     assert all(vehicle.vehicle.params[name] == value for name, value in PARAMS.items())
+
+
+def test_the_streams_go_back_to_the_defaults_also_when_the_restore_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def restore_fails(*args: object, **kwargs: object) -> None:
+        raise RollbackFailedError("ATC_RAT_RLL_P not confirmed (the test's vehicle)")
+
+    monkeypatch.setattr(session_module, "restore_originals", restore_fails)
+    with MemoryVehicle(PARAMS) as vehicle:
+        session = _session(vehicle, tmp_path)
+        threading.Timer(0.5, session.request_stop).start()
+        with pytest.raises(RollbackFailedError):
+            session.run()
+        session.conn.close()
+    intervals = [
+        (int(m.param1), float(m.param2))
+        for m in vehicle.vehicle.received
+        if m.get_type() == "COMMAND_LONG" and m.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
+    ]
+    asked = {msg_id for msg_id, interval_us in intervals if interval_us > 0}
+    assert asked, "the session asked for its streams"
+    assert {msg_id for msg_id, interval_us in intervals if interval_us == 0} == asked

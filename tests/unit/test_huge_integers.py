@@ -1,0 +1,35 @@
+"""A YAML integer too large for a float (YAML integers have no bound) is a configuration error naming
+the file and key, in the companion's config, in a scenario file and in the SITL's: never an
+OverflowError."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import sitl.errors
+from a2cpid_mav.config import load_config
+from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.experiments.scenario import load_scenario
+from sitl.scenario import load_scenario as load_sitl_scenario
+
+HUGE = "1" + "0" * 400
+
+
+def test_in_the_companion_config(tmp_path: Path) -> None:
+    path = tmp_path / "huge.yaml"
+    path.write_text(f"learner:\n  init_range: {HUGE}\n")
+    with pytest.raises(ConfigError, match=r"huge\.yaml: learner\.init_range: expected a finite number"):
+        load_config(path)
+
+
+def test_in_a_scenario_file(tmp_path: Path) -> None:
+    path = tmp_path / "huge.yaml"
+    path.write_text(f"name: huge\nduration_s: {HUGE}\n")
+    with pytest.raises(ConfigError, match=r"huge\.yaml: duration_s: expected a finite number >= 0\.1"):
+        load_scenario(path)
+    with pytest.raises(
+        sitl.errors.ConfigError, match=r"key 'duration_s': expected a number in \[0\.1, 1e\+06\]"
+    ):
+        load_sitl_scenario(path)
