@@ -8,7 +8,6 @@ import json
 import math
 import signal
 import sys
-from importlib import metadata
 from pathlib import Path
 from types import FrameType
 
@@ -57,10 +56,30 @@ def _positive_float(text: str) -> float:
 def package_version() -> str:
     """The installed distribution's version, as its metadata gives it (the SITL imports nothing from
     a2cpid_mav, so not its ``__version__``)."""
+    from importlib import metadata  # here, not at the top: importing it costs every start ~20 ms
+
     try:
         return metadata.version(_DISTRIBUTION)
     except metadata.PackageNotFoundError:
         return "unknown (not installed)"
+
+
+class _PrintVersion(argparse.Action):
+    """``--version``: the version is looked up only when asked for."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs: object) -> None:
+        super().__init__(option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, nargs=0)
+        self.help = "show the installed version and exit"
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option: object = None,
+    ) -> None:
+        print(f"a2cpid-sitl {package_version()}")
+        parser.exit()
 
 
 def run_parser() -> argparse.ArgumentParser:
@@ -70,7 +89,7 @@ def run_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--version", action="version", version=f"a2cpid-sitl {package_version()}")
+    p.add_argument("--version", action=_PrintVersion)
     p.add_argument(
         "--airframe", metavar="FILE", help="airframe YAML or a name in configs/airframes (default: paper)"
     )
