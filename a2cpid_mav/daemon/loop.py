@@ -207,7 +207,7 @@ class Daemon:
             )
         if cfg.control.mode == "rates" and cfg.flight.raw_thrust:
             before = vehicle_setup.guid_options_to_change(self.conn, observer)
-            if before is not None:
+            if before is not None and self._stop is None:  # a stop asked during the read changes nothing
                 self._guid_options_before = before  # first: a set whose echo is lost may still be made
                 vehicle_setup.set_raw_thrust(self.conn, before, observer)
         # An accepted COMMAND_ACK means the change is made: waiting for the next 1 Hz heartbeat to show
@@ -402,8 +402,15 @@ class Daemon:
     def _control_step(self) -> None:
         att, pos = self._attitude, self._position
         assert att is not None and self.gate is not None
+        max_age_s = self.config.safety.max_telemetry_age_s
+        if not self.options.lockstep and self.clock() - self._attitude_arrival_s > max_age_s:
+            # Held that long before control could use it (a slow set-up, a gap in telemetry): too old
+            # to act on; the next sample is (the same one resent, too). A lock-step vehicle stands still
+            # until it is commanded, so there its last sample is its state.
+            self._attitude = None
+            return
         self._stepped_ms = att.time_boot_ms
-        max_age_ms = self.config.safety.max_telemetry_age_s * 1000.0
+        max_age_ms = max_age_s * 1000.0
         if pos is None or abs(att.time_boot_ms - pos.time_boot_ms) > max_age_ms:
             self.summary.stale_position += 1
             self._hold_last_command()

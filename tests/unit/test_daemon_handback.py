@@ -158,6 +158,7 @@ def test_an_attitude_error_over_the_limit_hands_back_and_switches_mode(flying: F
     limit = daemon.config.safety.max_attitude_error_rad
     daemon.intake.gate = TelemetryGate(1, 1)
     daemon._attitude, daemon._position = _attitude_and_position(limit + 0.2)  # level reference
+    daemon._attitude_arrival_s = daemon.clock()  # just arrived
     daemon._control_step()
     assert daemon.phase is Phase.HANDED_BACK and calls == ["ALT_HOLD"]
     assert daemon.summary.steps == 0 and daemon.conn.messages_out == 0, "no command for that period"

@@ -51,11 +51,11 @@ class FakeLink:
 class MemoryVehicle:
     """A vehicle thread at the far end of an in-memory link, real MAVLink 2 framing both ways.
 
-    Heartbeats every 0.1 s (armed while :attr:`armed`), answers PARAM_REQUEST_READ / PARAM_SET /
-    COMMAND_LONG like :class:`~tests.unit.mavlink.mav_peers.FakeVehicle` (whose ``received`` records
-    every message). ``on_set(self, name, value)`` runs before each PARAM_SET is applied; False loses the
-    set and its echo. ``stream(self, time_boot_ms)`` gives the messages to stream, 50 times a second.
-    :meth:`send_from_gcs` injects a ground station's message (system 255).
+    Heartbeats every 0.1 s (armed while :attr:`armed`, in mode :attr:`custom_mode`), answers
+    PARAM_REQUEST_READ / PARAM_SET / COMMAND_LONG like :class:`~tests.unit.mavlink.mav_peers.FakeVehicle`
+    (whose ``received`` records every message). ``on_set(self, name, value)`` runs before each PARAM_SET
+    is applied; False loses the set and its echo. ``stream(self, time_boot_ms)`` gives the messages to
+    stream, 50 times a second. :meth:`send_from_gcs` injects a ground station's message (system 255).
     """
 
     def __init__(
@@ -72,6 +72,7 @@ class MemoryVehicle:
         self.near, self._far = memory_pair()  # near: give it to the code under test
         self.vehicle = FakeVehicle(params=dict(params))
         self.armed = False
+        self.custom_mode = 0  # the flight mode its heartbeats report (ArduCopter numbering)
         self.on_set = on_set
         self.stream = stream
         self._codec, self._gcs, self._decoder = Codec(1, 1), Codec(255, 190), Codec(1, 1)
@@ -104,7 +105,7 @@ class MemoryVehicle:
             now = time.monotonic()
             if now >= next_heartbeat:
                 base_mode = 1 | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-                self._send(mavlink2.MAVLink_heartbeat_message(2, 3, base_mode, 0, 4, 3))
+                self._send(mavlink2.MAVLink_heartbeat_message(2, 3, base_mode, self.custom_mode, 4, 3))
                 next_heartbeat = now + 0.1
             if self.stream is not None and now >= next_stream:
                 for msg in self.stream(self, int((now - booted) * 1000)):
