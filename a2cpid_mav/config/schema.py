@@ -23,6 +23,7 @@ from a2cpid_mav.errors import ConfigError
 
 __all__ = [
     "FieldDoc",
+    "as_float",
     "commented_yaml",
     "from_mapping",
     "iter_field_docs",
@@ -222,6 +223,15 @@ def _check_leaf(f: dataclasses.Field[Any], hint: Any, raw: Any, key: str, errors
     raise TypeError(f"config field {key} has unsupported type {hint!r}")
 
 
+def as_float(value: float) -> float:
+    """``value`` as a float; an integer too large for one is an infinity of its sign (YAML integers have
+    no bound, and ``float()`` raises OverflowError on them)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
 def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, errors: list[str]) -> Any:
     unit = f.metadata.get("unit", "")
     unit_text = "" if unit in ("", "1") else f" ({unit})"
@@ -233,11 +243,8 @@ def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, err
         advice = _float_advice(raw) if isinstance(raw, str) else ""
         errors.append(f"{key}: expected a number{unit_text}, got {_describe(raw)}{advice}")
         return _INVALID
-    try:
-        value = hint(raw)
-    except OverflowError:  # an integer too large for a float (YAML integers have no bound)
-        value = math.inf
-    if not math.isfinite(value):
+    value = raw if hint is int else as_float(raw)
+    if hint is float and not math.isfinite(value):
         errors.append(f"{key}: expected a finite number{unit_text}, got {raw!r}")
         return _INVALID
     lo, hi = f.metadata.get("min"), f.metadata.get("max")

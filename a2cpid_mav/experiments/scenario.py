@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from a2cpid_mav.config import Config, ReferenceConfig, to_mapping
-from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
+from a2cpid_mav.config.schema import as_float, deep_merge, from_mapping, load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
 
 __all__ = [
@@ -95,7 +95,7 @@ def load_scenario(path: Path) -> Scenario:
         """A finite number >= ``minimum`` (NaN compares False with everything, so it is named here)."""
         value = data.get(key, default)
         ok = isinstance(value, int | float) and not isinstance(value, bool)
-        number = _as_float(value) if ok else math.nan
+        number = as_float(value) if ok else math.nan
         if not math.isfinite(number) or number < minimum:
             raise ConfigError(f"{path}: {key}: expected a finite number >= {minimum:g}, got {value!r}")
         return number
@@ -119,11 +119,3 @@ def load_scenario(path: Path) -> Scenario:
     )
     scenario.config(Config())  # validate the overrides now, not in the middle of a run
     return scenario
-
-
-def _as_float(value: float) -> float:
-    """``value`` as a float; an integer too large for one is infinite (YAML integers have no bound)."""
-    try:
-        return float(value)
-    except OverflowError:
-        return math.inf

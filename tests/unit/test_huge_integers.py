@@ -1,6 +1,6 @@
-"""A YAML integer too large for a float (YAML integers have no bound) is a configuration error naming
-the file and key, in the companion's config, in a scenario file and in the SITL's: never an
-OverflowError."""
+"""A YAML integer too large for a float (YAML integers have no bound) given for a number is a
+configuration error naming the file and key, in the companion's config, in a scenario file and in the
+SITL's: never an OverflowError. An integer field takes it as the integer it is."""
 
 from __future__ import annotations
 
@@ -22,6 +22,12 @@ def test_in_the_companion_config(tmp_path: Path) -> None:
     path.write_text(f"learner:\n  init_range: {HUGE}\n")
     with pytest.raises(ConfigError, match=r"huge\.yaml: learner\.init_range: expected a finite number"):
         load_config(path)
+
+
+def test_an_integer_field_takes_it_as_the_integer_it_is(tmp_path: Path) -> None:
+    path = tmp_path / "huge-seed.yaml"
+    path.write_text(f"learner:\n  seed: {HUGE}\n")
+    assert load_config(path).learner.seed == int(HUGE)
 
 
 def test_in_a_scenario_file(tmp_path: Path) -> None:
