@@ -245,10 +245,7 @@ def _scenario_duration(text: str) -> float:
 
 
 def _config_check(args: argparse.Namespace) -> int:
-    from a2cpid_mav.transport import check_connection_string
-
-    config = load_config(args.file)
-    check_connection_string(config.link.connect, f"{args.file}: key 'link.connect' =")
+    load_config(args.file)
     print("ok")
     return 0
 
@@ -265,11 +262,8 @@ def _config_doc(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     import dataclasses
-    import signal
 
-    from a2cpid_mav.daemon import Daemon, RunOptions
-    from a2cpid_mav.daemon.connect import open_connection
-    from a2cpid_mav.daemon.persistence import read_state_file
+    from a2cpid_mav.fileio import removed_if_left_empty
 
     config = load_config(args.config)
     control = dataclasses.replace(config.control, mode=args.mode or config.control.mode)
@@ -286,10 +280,21 @@ def _run(args: argparse.Namespace) -> int:
     )
     logging_ = dataclasses.replace(config.logging, status_interval_s=0.0) if args.quiet else config.logging
     config = dataclasses.replace(config, control=control, link=link, flight=flight, logging=logging_)
-    if args.mode == "tune":
-        from a2cpid_mav.tune_mode.cli import run_tune
+    with removed_if_left_empty(args.log_dir):
+        if args.mode == "tune":
+            from a2cpid_mav.tune_mode.cli import run_tune
 
-        return run_tune(config, args)
+            return run_tune(config, args)
+        return _fly(config, args)
+
+
+def _fly(config: Config, args: argparse.Namespace) -> int:
+    import signal
+
+    from a2cpid_mav.daemon import Daemon, RunOptions
+    from a2cpid_mav.daemon.connect import open_connection
+    from a2cpid_mav.daemon.persistence import read_state_file
+
     if args.state is not None:
         # A bad one is refused before any socket or log is opened (checked as the daemon will load it).
         read_state_file(args.state, config.for_mode())

@@ -3,15 +3,17 @@ file or the new one, never a torn one)."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import glob
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 from a2cpid_mav.errors import ConfigError
 
-__all__ = ["check_writable", "make_output_dir", "write_atomic"]
+__all__ = ["check_writable", "make_output_dir", "removed_if_left_empty", "write_atomic"]
 
 
 def make_output_dir(path: Path, what: str) -> Path:
@@ -22,6 +24,24 @@ def make_output_dir(path: Path, what: str) -> Path:
     except OSError as err:
         raise ConfigError(f"{what} {path}: cannot create the directory: {err.strerror or err}") from None
     return path
+
+
+@contextlib.contextmanager
+def removed_if_left_empty(path: Path) -> Iterator[None]:
+    """On leaving, remove the directories of ``path`` that did not exist on entering and are empty
+    (deepest first): a run that failed before it recorded anything leaves no empty log directory."""
+    absolute = path.absolute()
+    missing = [d for d in (absolute, *absolute.parents) if not d.exists()]
+    try:
+        yield
+    finally:
+        for directory in missing:
+            try:
+                directory.rmdir()
+            except FileNotFoundError:
+                continue
+            except OSError:  # not empty (something was recorded), or not ours to remove
+                break
 
 
 def write_atomic(path: Path, data: bytes) -> None:

@@ -27,8 +27,9 @@ import socket
 import threading
 import time
 from types import TracebackType
-from typing import Any, NamedTuple, Protocol, Self, TypeVar, runtime_checkable
+from typing import Any, Protocol, Self, TypeVar, runtime_checkable
 
+from a2cpid_mav.connection_string import DEFAULT_BAUD, Endpoint, parse_connection_string
 from a2cpid_mav.errors import ConfigError, TransportError
 
 __all__ = [
@@ -44,7 +45,6 @@ __all__ = [
     "open_transport",
 ]
 
-DEFAULT_BAUD = 115200
 _MAX_DATAGRAM = 65535
 _TCP_CHUNK = 4096
 
@@ -333,68 +333,6 @@ def memory_pair() -> tuple[MemoryTransport, MemoryTransport]:
     return a, b
 
 
-class _Endpoint(NamedTuple):
-    """What a connection string names: ``scheme`` udpin, udpout, tcp or serial; ``host`` the host (for
-    serial the device); ``port`` the port (for serial the baud rate)."""
-
-    scheme: str
-    host: str
-    port: int
-
-
-def _parse_url(text: str) -> _Endpoint:
-    """The endpoint of connection string ``text`` (see the module docstring); ValueError saying what
-    is wrong with it."""
-    if text.startswith("/dev/") or text.upper().startswith("COM"):
-        device, _, baud_text = text.partition(",")
-        return _Endpoint("serial", device, _baud(baud_text))
-    scheme, sep, rest = text.partition(":")
-    if not sep:
-        raise ValueError(
-            "unknown connection string; use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT "
-            "or /dev/DEVICE,BAUD"
-        )
-    scheme = scheme.lower()
-    if scheme == "serial":
-        device, _, baud_text = rest.removeprefix("//").rpartition(":")
-        if not device.startswith("/") and not device.upper().startswith("COM"):
-            device, baud_text = rest.removeprefix("//"), ""
-        return _Endpoint("serial", device, _baud(baud_text))
-    if scheme not in ("udpin", "udp", "udpout", "tcp"):
-        raise ValueError(f"unknown scheme {scheme!r}; use udpin, udp, udpout, tcp or serial")
-    host, port = _host_port(rest)
-    if scheme in ("udpin", "udp"):
-        return _Endpoint("udpin", host or "127.0.0.1", port)
-    if not host or port == 0:
-        raise ValueError(f"{scheme} needs a host and a port 1..65535")
-    return _Endpoint(scheme, host, port)
-
-
-def _host_port(rest: str) -> tuple[str, int]:
-    if rest.startswith("//"):
-        rest = rest[2:]
-    if rest.startswith("["):
-        host, sep, tail = rest[1:].partition("]")
-        if not sep or not tail.startswith(":"):
-            raise ValueError("expected [IPV6]:PORT")
-        port_text = tail[1:]
-    else:
-        host, sep, port_text = rest.rpartition(":")
-        if not sep:
-            raise ValueError("expected HOST:PORT after the scheme")
-    if not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
-        raise ValueError(f"port must be a number 0..65535, got {port_text!r}")
-    return host, int(port_text)
-
-
-def _baud(text: str) -> int:
-    if not text:
-        return DEFAULT_BAUD
-    if not text.isdigit() or int(text) <= 0:
-        raise ValueError(f"baud rate must be a positive integer, got {text!r}")
-    return int(text)
-
-
 def _is_loopback(host: str) -> bool:
     try:
         return ipaddress.ip_address(host).is_loopback
@@ -407,11 +345,11 @@ def _is_loopback(host: str) -> bool:
     return bool(infos) and all(ipaddress.ip_address(str(i[4][0]).split("%")[0]).is_loopback for i in infos)
 
 
-def check_connection_string(url: str, source: str = "--connect") -> _Endpoint:
+def check_connection_string(url: str, source: str = "--connect") -> Endpoint:
     """What connection string ``url`` names, without opening anything; a malformed one is a
     :class:`ConfigError` naming ``source`` (the option or config key it came from) and the URL."""
     try:
-        return _parse_url(url.strip())
+        return parse_connection_string(url)
     except ValueError as err:
         raise ConfigError(f"{source} {url!r}: {err}") from None
 

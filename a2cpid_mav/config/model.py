@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from a2cpid_mav.config.schema import section, setting
+from a2cpid_mav.connection_string import connection_string_problem
 
 __all__ = [
     "AXIS_NAMES",
@@ -384,6 +385,7 @@ class LinkConfig:
         "udpin:127.0.0.1:14540",
         unit="1",
         doc="pymavlink/MAVProxy style URL (udpin:, udpout:, tcp:, /dev/tty...,BAUD); --connect overrides",
+        check=connection_string_problem,
     )
     allow_remote: bool = setting(False, unit="1", doc="allow udpin on a non-loopback address")
     heartbeat_wait_s: float = setting(

@@ -13,7 +13,7 @@ import json
 import math
 import types
 import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
@@ -43,9 +43,11 @@ def setting(
     min: float | None = None,
     max: float | None = None,
     min_exclusive: bool = False,
+    check: Callable[[Any], str | None] | None = None,
 ) -> Any:
-    """Declare a leaf config field with its unit ("1" for dimensionless), documentation and bounds."""
-    meta = {"unit": unit, "doc": doc, "min": min, "max": max, "min_exclusive": min_exclusive}
+    """Declare a leaf config field with its unit ("1" for dimensionless), documentation and bounds;
+    ``check``, if given, says what is wrong with a value of the right type (None when nothing is)."""
+    meta = {"unit": unit, "doc": doc, "min": min, "max": max, "min_exclusive": min_exclusive, "check": check}
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -187,6 +189,10 @@ def _build(cls: type[Any], data: Any, path: str, errors: list[str]) -> Any:
             values[name] = _build(hint, data[name], key + ".", errors)
         else:
             checked = _check_leaf(f, hint, data[name], key, errors)
+            problem = f.metadata.get("check")
+            if checked is not _INVALID and problem is not None and (what := problem(checked)) is not None:
+                errors.append(f"{key}: {checked!r}: {what}")
+                checked = _INVALID
             if checked is not _INVALID:
                 values[name] = checked
     return cls(**values)

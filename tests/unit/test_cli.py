@@ -29,10 +29,11 @@ def test_config_check_refuses_a_malformed_connection_string(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bad = tmp_path / "bad-url.yaml"
-    bad.write_text('link:\n  connect: "udpin:127.0.0.1:99999"\n')
+    bad.write_text('link:\n  connect: "udpin:127.0.0.1:99999"\nlearner:\n  seed: -1\n')
     assert main(["config", "check", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert f"{bad}: key 'link.connect' = 'udpin:127.0.0.1:99999': port must be a number 0..65535" in err
+    assert f"{bad}: link.connect: 'udpin:127.0.0.1:99999': port must be a number 0..65535" in err
+    assert f"{bad}: learner.seed: -1 is out of range" in err  # reported with the others, not alone
 
 
 def test_config_doc_yaml_round_trips(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

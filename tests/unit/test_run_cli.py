@@ -92,7 +92,8 @@ def test_a_malformed_url_from_the_config_file_names_the_key(
 ) -> None:
     (workdir / "bad-url.yaml").write_text(QUICK_CONFIG + "  connect: 'udpin:127.0.0.1:99999'\n")
     assert main(["run", "--config", "bad-url.yaml"]) == 2
-    assert "link.connect" in capsys.readouterr().err
+    assert "bad-url.yaml: link.connect: 'udpin:127.0.0.1:99999': port must be" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
 
 
 def test_a_well_formed_url_that_cannot_be_opened_stays_a_transport_error(
@@ -117,13 +118,27 @@ def test_the_non_loopback_refusal_speaks_of_options_not_of_code(
     assert "allow_remote=True" not in err
 
 
-def test_a_run_that_never_heard_its_vehicle_leaves_no_empty_tlog(
+def test_a_run_that_never_heard_its_vehicle_leaves_no_empty_tlog_nor_the_log_directory_it_made(
     workdir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     for _ in range(2):  # repeated attempts do not pile up empty files either
-        assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1") == 5
+        assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1", "--log-dir", "runs/today") == 5
     assert "no autopilot heartbeat" in capsys.readouterr().err
+    assert list(workdir.iterdir()) == [workdir / "quick.yaml"]
+
+
+def test_a_failed_run_keeps_a_log_directory_that_was_there_and_what_it_held(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (workdir / "logs").mkdir()
+    assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1") == 5
     assert list((workdir / "logs").iterdir()) == []
+    (workdir / "logs" / "old.tlog").write_bytes(b"kept")
+    (workdir / "logs" / "new").mkdir()
+    assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1", "--log-dir", "logs/new/deeper") == 5
+    assert sorted(p.name for p in (workdir / "logs").iterdir()) == ["new", "old.tlog"]
+    assert list((workdir / "logs" / "new").iterdir()) == []
+    assert "no autopilot heartbeat" in capsys.readouterr().err
 
 
 def test_a_bad_state_file_is_refused_before_any_log_is_created(
