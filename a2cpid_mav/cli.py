@@ -175,6 +175,25 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--seeds", type=positive_int, default=3, help="seeds per controller (default 3)")
     demo.set_defaults(handler=_demo)
 
+    plot = commands.add_parser(
+        "plot",
+        help="one flight at a glance: a PNG and an RMSE table from the step log of a run",
+        description="Draw a step log (LOG_DIR/steps-*.csv, written by 'run') into one PNG: per axis the "
+        "reference and the measurement over the identifier's estimate s_m and its ±3 sigma band, and the "
+        "dynamic gain increments. Prints RMSE, maximum error and the last dynamic gains per axis.",
+    )
+    plot.add_argument("step_log", type=Path, metavar="STEP_LOG", help="a steps-*.csv of 'run'")
+    plot.add_argument("--out", type=Path, help="PNG to write (default: STEP_LOG with .png)")
+    plot.add_argument(
+        "--from",
+        dest="from_s",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="measure from S seconds after the first step, e.g. after the take-off (default 0)",
+    )
+    plot.set_defaults(handler=_plot)
+
     bench = commands.add_parser("bench", help="benchmarks that print figures")
     bench.set_defaults(help_parser=bench)
     bench_commands = bench.add_subparsers(title="benchmarks", metavar="BENCH")
@@ -370,6 +389,17 @@ def _demo(args: argparse.Namespace) -> int:
     run_experiment(
         ["gusts"], ["a2cpid", "pid"], seeds=args.seeds, jobs=jobs, out_dir=args.out, log=sys.stdout
     )
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from a2cpid_mav.flight_plot import plot_flight
+
+    drawn = plot_flight(args.step_log, args.out, args.from_s)
+    print(f"{args.step_log}:")
+    for line in drawn.summary_lines():
+        print(f"  {line}")
+    print(f"wrote {drawn.figure}")
     return 0
 
 

@@ -86,13 +86,29 @@ class StepLog:
 
 
 def read_step_log(path: Path) -> dict[str, np.ndarray]:
-    """A step log as one float array per column (empty cells are NaN)."""
+    """A step log as one float array per column (empty cells are NaN).
+
+    Every row the writer finished ends in a newline; a last line without one (the writer killed, or the
+    power lost, between two flushes) is left out, even if its cut happens to leave a number. Any other
+    row that does not fit the header is a ValueError naming its line.
+    """
     with path.open(encoding="utf-8") as f:
-        lines = [line for line in f if not line.startswith("#")]
-    if not lines:
+        lines = f.read().split("\n")
+    lines.pop()  # what follows the last newline: "" for a log that ends cleanly, else a torn row
+    numbered = [(n, line) for n, line in enumerate(lines, start=1) if line and not line.startswith("#")]
+    if not numbered:
         raise ValueError(f"{path}: empty step log")
-    header = lines[0].strip().split(",")
-    rows = [line.rstrip("\n").split(",") for line in lines[1:] if line.strip()]
-    values = [[float(v) if v else np.nan for v in row] for row in rows]
-    table = np.array(values, dtype=np.float64).reshape(len(rows), len(header))
+    header = numbered[0][1].split(",")
+    if header[0] != "t_s":
+        raise ValueError(f"{path}: line {numbered[0][0]}: not a step log header (it starts with t_s)")
+    values: list[list[float]] = []
+    for n, line in numbered[1:]:
+        cells = line.split(",")
+        try:
+            if len(cells) != len(header):
+                raise ValueError(f"{len(cells)} fields where the header has {len(header)}")
+            values.append([float(v) if v else np.nan for v in cells])
+        except ValueError as err:
+            raise ValueError(f"{path}: line {n}: {err}") from None
+    table = np.array(values, dtype=np.float64).reshape(len(values), len(header))
     return {name: table[:, i] for i, name in enumerate(header)}

@@ -11,7 +11,7 @@ import numpy as np
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.mavlink.tlog import TlogReader
 
-__all__ = ["make_figures"]
+__all__ = ["make_figures", "plot_dynamic_gains", "plot_tracking"]
 
 
 def _truth(tlog: Path) -> dict[str, np.ndarray]:
@@ -69,12 +69,8 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             # Roll and pitch tracking with the identifier's estimate and its ±3 sigma band, over the gains.
             fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
             for row, axis in enumerate(("roll", "pitch")):
-                _plot_tracking(axes[2 * row], t, log, axis)
-                gx = axes[2 * row + 1]
-                for gain in ("kp", "ki", "kd"):
-                    gx.plot(t, log[f"{axis}_{gain}_d"], lw=1, label=f"{gain} dynamic")
-                gx.set_ylabel(f"{axis} K_d")
-                gx.legend(loc="upper right", fontsize=7)
+                plot_tracking(axes[2 * row], t, log, axis)
+                plot_dynamic_gains(axes[2 * row + 1], t, log, axis)
             axes[-1].set_xlabel("t [s]")
             fig.suptitle(f"{scenario}: A2CPID roll and pitch tracking")
             save(fig, f"{scenario}_attitude")
@@ -143,18 +139,34 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
 _Z_BAND, _Z_ESTIMATE, _Z_REFERENCE, _Z_MEASURED = 1, 2, 3, 4
 
 
-def _plot_tracking(ax: Any, t: np.ndarray, log: dict[str, np.ndarray], axis: str) -> None:
+def plot_tracking(ax: Any, t: np.ndarray, log: dict[str, np.ndarray], axis: str) -> None:
     """One axis's reference and measurement over the identifier's estimate s_m and its ±3 sigma band:
-    the band translucent at the bottom, s_m dashed above it, the measurement solid on top."""
-    deg = math.degrees(1.0)
-    sm, sig = log[f"{axis}_sm"] * deg, log[f"{axis}_sigma"] * deg
+    the band translucent at the bottom, s_m dashed above it, the measurement solid on top. Attitude
+    axes in degrees, z in metres."""
+    scale, unit = (1.0, "m") if axis == "z" else (math.degrees(1.0), "deg")
+    sm, sig = log[f"{axis}_sm"] * scale, log[f"{axis}_sigma"] * scale
     ax.fill_between(
         t, sm - 3 * sig, sm + 3 * sig, color="tab:orange", alpha=0.2, lw=0, zorder=_Z_BAND, label="s_m ± 3σ"
     )
     ax.plot(t, sm, color="tab:orange", ls="--", lw=0.7, zorder=_Z_ESTIMATE, label="s_m")
-    ax.plot(t, log[f"{axis}_ref"] * deg, "k--", lw=1, zorder=_Z_REFERENCE, label="reference")
-    ax.plot(t, log[axis] * deg, color="tab:blue", lw=1.4, zorder=_Z_MEASURED, label=f"{axis} (measured)")
-    ax.set_ylabel(f"{axis} [deg]")
+    ax.plot(t, log[f"{axis}_ref"] * scale, "k--", lw=1, zorder=_Z_REFERENCE, label="reference")
+    ax.plot(t, log[axis] * scale, color="tab:blue", lw=1.4, zorder=_Z_MEASURED, label=f"{axis} (measured)")
+    # The band of the first, untrained steps is wide: scale the axis to the flight, not to the band.
+    flown = np.concatenate([log[f"{axis}_ref"], log[axis]]) * scale
+    flown = flown[np.isfinite(flown)]
+    if flown.size:
+        low, high = float(flown.min()), float(flown.max())
+        margin = 0.25 * (high - low) if high > low else 1.0
+        ax.set_ylim(low - margin, high + margin)
+    ax.set_ylabel(f"{axis} [{unit}]")
+    ax.legend(loc="upper right", fontsize=7)
+
+
+def plot_dynamic_gains(ax: Any, t: np.ndarray, log: dict[str, np.ndarray], axis: str) -> None:
+    """One axis's dynamic gain increments K_d (kp, ki, kd) over time."""
+    for gain in ("kp", "ki", "kd"):
+        ax.plot(t, log[f"{axis}_{gain}_d"], lw=1, label=f"{gain} dynamic")
+    ax.set_ylabel(f"{axis} K_d")
     ax.legend(loc="upper right", fontsize=7)
 
 

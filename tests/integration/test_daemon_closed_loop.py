@@ -80,3 +80,15 @@ def test_tlog_is_readable_by_mavutil(tmp_path: Path) -> None:
         types.add(msg.get_type())
     assert {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "SET_ATTITUDE_TARGET", "COMMAND_ACK"} <= types
     assert sum(1 for _ in TlogReader(tlog)) > 500
+
+
+def test_the_step_log_of_a_real_flight_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from a2cpid_mav.cli import main
+
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        summary = flight.fly(flight_config("torque"), RunOptions(duration_s=3.0, log_dir=tmp_path / "logs"))
+    assert summary.step_log_path is not None
+    assert main(["plot", str(summary.step_log_path), "--out", str(tmp_path / "flight.png")]) == 0
+    out = capsys.readouterr().out
+    assert f"{summary.steps} control steps" in out
+    assert (tmp_path / "flight.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,7 +1,8 @@
 """``kill -9`` the daemon CLI at random moments, 20 times, against one lock-step SITL.
 
 After every kill: the state file loads (the previous one or a newer one, never a torn one), every .tlog
-reads back up to the crash (TlogReader and pymavlink's own reader), and the next run resumes.
+reads back up to the crash (TlogReader and pymavlink's own reader), so does every step log (its torn
+last row left out), and the next run resumes.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from a2cpid_mav.daemon.steplog import read_step_log, step_log_columns
 from a2cpid_mav.mavlink.tlog import TlogReader
 from a2cpid_mav.state_file import load_state
 
@@ -70,6 +72,10 @@ def test_kill_minus_nine_never_loses_the_state_or_the_tlog(tmp_path: Path) -> No
                 ours = sum(1 for _ in reader)
                 assert reader.codec.stats.bad_frames == 0, f"{tlog.name}: only the last record may be torn"
                 assert _pymavlink_count(tlog) == ours
+            for step_log in logs.glob("steps-*.csv"):
+                columns = read_step_log(step_log)  # raises on a row torn anywhere but at the end
+                assert list(columns) == step_log_columns()
+                assert all(np.isfinite(columns["t_s"]))
             # A kill during a write may leave that write's temporary file; the next save removes it.
             assert len(list(tmp_path.glob("*.tmp"))) <= 1  # pathlib's * matches dot files too
         assert len(list(logs.glob("*.tlog"))) == KILLS, "no run overwrote another's .tlog"
