@@ -198,12 +198,13 @@ rate_axes:  # roll, pitch and yaw settings in rates mode
     r_tracking: 1.0  # [1] [0.0, inf] reward weight of (s_m - s_ref)^2, the tracking term of the authors' code (0 = the paper's text)
 reference:  # the reference trajectory
   kind: "hover"  # [1] one of 'hover', 'waypoint', 'square', 'helix', 'figure_eight' shape of the reference (hover and waypoint hold center and altitude)
-  center_x_m: 0.0  # [m] centre of the shape, north
-  center_y_m: 0.0  # [m] centre of the shape, west
-  altitude_m: 1.0  # [m] [0.0, 500.0] height above the take-off point
+  origin: "takeover"  # [1] one of 'takeover', 'home' takeover: the shape is flown from where the vehicle is, and the way it heads, when the daemon takes control (on the ground: the take-off point; in the air: where the pilot handed over); home: from the origin of the vehicle's LOCAL_POSITION_NED, heading north
+  center_x_m: 0.0  # [m] centre of the shape, north of the origin
+  center_y_m: 0.0  # [m] centre of the shape, west of the origin
+  altitude_m: 1.0  # [m] [0.0, 500.0] height above the origin
   amplitude_m: 1.0  # [m] [0.0, inf] half-size of the square, radius of the helix, half-width of the figure-eight
   period_s: 20.0  # [s] [0.1, inf] one lap of the shape
-  yaw_amplitude_rad: 0.0  # [rad] yaw of hover/waypoint, or amplitude of the square path's yaw square wave
+  yaw_amplitude_rad: 0.0  # [rad] yaw of hover/waypoint, or amplitude of the square path's yaw square wave (from the origin's heading)
   climb_rate_m_s: 0.0  # [m/s] climb rate of the helix
   start_delay_s: 5.0  # [s] [0.0, inf] hover at the shape's start point before it begins
 outer_loop:  # position outer loop

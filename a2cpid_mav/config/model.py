@@ -300,14 +300,21 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    """What to fly, in the paper's frame: x north, y west, z up from the take-off point."""
+    """What to fly, in the paper's frame: x north, y west, z up, from the origin ``origin`` names."""
 
     kind: Literal["hover", "waypoint", "square", "helix", "figure_eight"] = setting(
         "hover", unit="1", doc="shape of the reference (hover and waypoint hold center and altitude)"
     )
-    center_x_m: float = setting(0.0, unit="m", doc="centre of the shape, north")
-    center_y_m: float = setting(0.0, unit="m", doc="centre of the shape, west")
-    altitude_m: float = setting(1.0, unit="m", doc="height above the take-off point", min=0.0, max=500.0)
+    origin: Literal["takeover", "home"] = setting(
+        "takeover",
+        unit="1",
+        doc="takeover: the shape is flown from where the vehicle is, and the way it heads, when the daemon "
+        "takes control (on the ground: the take-off point; in the air: where the pilot handed over); "
+        "home: from the origin of the vehicle's LOCAL_POSITION_NED, heading north",
+    )
+    center_x_m: float = setting(0.0, unit="m", doc="centre of the shape, north of the origin")
+    center_y_m: float = setting(0.0, unit="m", doc="centre of the shape, west of the origin")
+    altitude_m: float = setting(1.0, unit="m", doc="height above the origin", min=0.0, max=500.0)
     amplitude_m: float = setting(
         1.0,
         unit="m",
@@ -316,7 +323,10 @@ class ReferenceConfig:
     )
     period_s: float = setting(20.0, unit="s", doc="one lap of the shape", min=0.1)
     yaw_amplitude_rad: float = setting(
-        0.0, unit="rad", doc="yaw of hover/waypoint, or amplitude of the square path's yaw square wave"
+        0.0,
+        unit="rad",
+        doc="yaw of hover/waypoint, or amplitude of the square path's yaw square wave (from the origin's "
+        "heading)",
     )
     climb_rate_m_s: float = setting(0.0, unit="m/s", doc="climb rate of the helix")
     start_delay_s: float = setting(

@@ -67,6 +67,7 @@ class ControlPeriod:
         if self._t0_ms is None:
             self._t0_ms = now_ms
             self._last_ms = now_ms - self._period_s * 1000.0
+            self.guidance.anchor(state)
         dt_s = (now_ms - self._last_ms) / 1000.0
         self._last_ms = now_ms
         if dt_s > _MAX_GAP_PERIODS * self._period_s:

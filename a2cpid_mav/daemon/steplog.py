@@ -43,6 +43,7 @@ class StepLog:
         )
         self._file.write(f"# a2cpid_mav step log; static gains: {gains}\n")
         self._file.write(",".join(step_log_columns()) + "\n")
+        self._file.flush()  # a run killed before its first rows still leaves a log that says what it is
         self._rows = 0
         self._flush_every = flush_every
         self._per_axis = np.empty((len(AXIS_NAMES), len(_PER_AXIS)))

@@ -92,3 +92,24 @@ def test_the_step_log_of_a_real_flight_plots(tmp_path: Path, capsys: pytest.Capt
     out = capsys.readouterr().out
     assert f"{summary.steps} control steps" in out
     assert (tmp_path / "flight.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_vehicle_handed_over_in_the_air_flies_its_shape_from_there(tmp_path: Path) -> None:
+    """Left hovering at 5 m, 3 m north, 2 m east, heading 1 rad (the first run), the vehicle is taken
+    over by a daemon with the default reference: it climbs 1 m from where it is and keeps its place and
+    heading, where a reference in the local frame would drop it to 1 m over the origin, heading north."""
+    away = ReferenceConfig(
+        kind="waypoint", origin="home", center_x_m=3.0, center_y_m=-2.0, altitude_m=5.0, yaw_amplitude_rad=1.0
+    )
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        first = RunOptions(duration_s=14.0, log_dir=tmp_path / "a")
+        flight.fly(flight_config("rates", reference=away), first)
+        summary = flight.fly(flight_config("rates"), RunOptions(duration_s=8.0, log_dir=tmp_path / "b"))
+    assert summary.step_log_path is not None
+    log = read_step_log(summary.step_log_path)
+    assert abs(log["z"][0] - 5.0) < 0.1 and abs(log["yaw"][0] - 1.0) < 0.05, "handed over where it was left"
+    assert np.all(log["z"] > log["z"][0] - 0.1), "no fall"
+    assert np.all(np.abs(log["z_ref"] - (log["z"][0] + 1.0)) < 1e-9)
+    assert abs(log["z"][-1] - (log["z"][0] + 1.0)) < 0.05
+    assert np.all(np.hypot(log["x_m"] - log["x_m"][0], log["y_m"] - log["y_m"][0]) < 0.2)
+    assert np.all(np.abs(log["yaw"] - log["yaw"][0]) < math.radians(3))

@@ -73,6 +73,8 @@ def test_kill_minus_nine_never_loses_the_state_or_the_tlog(tmp_path: Path) -> No
                 assert reader.codec.stats.bad_frames == 0, f"{tlog.name}: only the last record may be torn"
                 assert _pymavlink_count(tlog) == ours
             for step_log in logs.glob("steps-*.csv"):
+                if step_log.stat().st_size == 0:
+                    continue  # killed between creating the file and writing its header
                 columns = read_step_log(step_log)  # raises on a row torn anywhere but at the end
                 assert list(columns) == step_log_columns()
                 assert all(np.isfinite(columns["t_s"]))
