@@ -41,8 +41,8 @@ class Counters:
     rx_msgs: int = 0
     rx_bad: int = 0  # CRC failures, malformed frames, parser exceptions
     rx_unknown: int = 0  # well-framed messages of ids this dialect does not know
-    rx_other_target: int = 0  # addressed to another system/component
-    tx_routed: int = 0  # of those, forwarded to the output their target was heard on
+    rx_other_target: int = 0  # addressed to another system or component only: not acted on here
+    tx_routed: int = 0  # messages forwarded to another output (MAVLink routing), counted per output
     rx_control: int = 0
     rx_control_refused: int = 0  # control messages the current mode does not accept
     rx_unsigned: int = 0  # signing on: frames without a signature (none is acted on)
@@ -195,11 +195,8 @@ class Endpoint:
             return False
         self.count.rx_msgs += 1
         self._routes[(msg.get_srcSystem(), msg.get_srcComponent())] = link
-        ts = getattr(msg, "target_system", 0)
-        tc = getattr(msg, "target_component", 0)
-        if ts not in (0, SYSID) or tc not in (0, COMPID):
+        if not self._route(link, msg):
             self.count.rx_other_target += 1
-            self._route(link, msg, (ts, tc))
             return True
         if mtype == "SETUP_SIGNING":
             self.count.rx_setup_signing += 1
@@ -209,15 +206,39 @@ class Endpoint:
             handler(self, link, msg)
         return True
 
-    def _route(self, came_from: Link, msg: Any, target: tuple[int, int]) -> None:
-        """Forward a message addressed to one other component, as it arrived (signature included), to
-        the output that component was last heard on, as ArduPilot's MAVLink routing does: a ground
-        station's command reaches the companion computer and its answer comes back. Messages for a
-        whole other system (component 0) and for components never heard are not forwarded."""
-        to = self._routes.get(target)
-        if to is not None and to is not came_from:
-            to.out.append(bytes(msg.get_msgbuf()))
-            self.count.tx_routed += 1
+    def _route(self, came_from: Link, msg: Any) -> bool:
+        """Forward ``msg`` as it arrived (signature included) to the other outputs ArduPilot's MAVLink
+        routing would send it to; True if it is for this vehicle too.
+
+        A HEARTBEAT goes to every other output, so that each side sees the others' components. Any
+        other message goes to each other output on which its target was heard: every output where
+        anyone was heard for a broadcast (no target, or target system 0), every output where a
+        component of the target system was heard for target component 0 or for another system, the
+        output of the target component otherwise. It is for this vehicle if addressed to it (or to
+        broadcast ids), or to its system and forwarded nowhere. So a ground station's command reaches
+        the companion computer and its COMMAND_ACK comes back, and the companion's STATUSTEXT reaches
+        the ground station.
+        """
+        if msg.get_type() == "HEARTBEAT":
+            for link in self.links:
+                if link is not came_from:
+                    link.out.append(bytes(msg.get_msgbuf()))
+                    self.count.tx_routed += 1
+            return True
+        ts, tc = getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)
+        match_system = ts in (0, SYSID)
+        for_us = match_system and tc in (0, COMPID)
+        if for_us and ts != 0 and tc != 0:
+            return True  # addressed to this autopilot only
+        sent: list[Link] = [came_from]
+        for (sysid, compid), link in self._routes.items():
+            if link in sent:
+                continue
+            if ts == 0 or (ts == sysid and (tc in (0, compid) or not match_system)):
+                link.out.append(bytes(msg.get_msgbuf()))
+                self.count.tx_routed += 1
+                sent.append(link)
+        return for_us or (match_system and len(sent) == 1)
 
     def _on_control(self, accepted: bool) -> None:
         self.count.rx_control += 1

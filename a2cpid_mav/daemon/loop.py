@@ -41,7 +41,7 @@ from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality, LinkState
-from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
+from a2cpid_mav.mavlink.messages import companion_heartbeat
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate
 from a2cpid_mav.state_file import restore
 
@@ -449,7 +449,7 @@ class Daemon:
             print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
         if self.conn.target_system is not None:
             with contextlib.suppress(OSError):  # the link may be the very thing that is down
-                self.conn.send_all(statustext(_SEVERITY[severity], text))
+                self.conn.send_text(_SEVERITY[severity], text)
 
     def _print_status(self) -> None:
         if self.out is not None:

@@ -16,6 +16,7 @@ from a2cpid_mav.errors import LinkError
 from a2cpid_mav.mavlink.codec import Codec, DecodeStats, MavMessage
 from a2cpid_mav.mavlink.commands import CommandAck, CommandTransaction
 from a2cpid_mav.mavlink.exchange import Exchange, RetryPolicy
+from a2cpid_mav.mavlink.messages import statustext
 from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink, is_autopilot_heartbeat
 from a2cpid_mav.mavlink.tlog import TlogWriter
 from a2cpid_mav.transport import Transport
@@ -77,6 +78,7 @@ class Connection:
         # first, so nothing that arrived with a heartbeat or an acknowledgement is lost (an exchange
         # started meanwhile shows them to its observer, never takes one as its reply).
         self._unread: list[MavMessage] = []
+        self._next_text_id = 1  # STATUSTEXT chunk id of the next text too long for one message
         # A listener (udpin) replies to a sender only once a datagram of it held valid (with signing:
         # verified) MAVLink from the vehicle: junk or a forged frame cannot redirect the command stream.
         self._learn_sender: Callable[[], None] | None = getattr(transport, "learn_sender", None)
@@ -105,6 +107,14 @@ class Connection:
         """Send each message in order."""
         for msg in msgs:
             self.send(msg)
+
+    def send_text(self, severity: int, text: str) -> None:
+        """Send ``text`` as STATUSTEXT at MAV_SEVERITY ``severity``: one message, or chunks whose id no
+        other long text of this connection had in its last 65535 (receivers reassemble by that id)."""
+        messages = statustext(severity, text, chunk_id=self._next_text_id)
+        if len(messages) > 1:
+            self._next_text_id = self._next_text_id % 65535 + 1
+        self.send_all(messages)
 
     def poll(self, timeout_s: float) -> list[MavMessage]:
         """Wait up to ``timeout_s`` [s] for data, then drain what else is ready; the decoded messages.

@@ -40,7 +40,7 @@ from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
-from a2cpid_mav.mavlink.messages import companion_heartbeat, statustext
+from a2cpid_mav.mavlink.messages import companion_heartbeat
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate
 from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
@@ -401,7 +401,7 @@ class TuneSession:
             print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
         if self.conn.target_system is not None:
             with contextlib.suppress(OSError):  # the link may be the very thing that is down
-                self.conn.send_all(statustext(_SEVERITY[severity], text))
+                self.conn.send_text(_SEVERITY[severity], text)
 
 
 def _quaternion_roll_pitch(q: tuple[float, ...]) -> tuple[float, float]:

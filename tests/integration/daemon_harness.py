@@ -51,6 +51,7 @@ class GroundStation:
         transport = open_transport(f"udpout:127.0.0.1:{port}")
         self.conn = Connection(transport, Codec(255, 190), adopt_vehicle_sysid=False)
         self.last_heartbeat: Heartbeat | None = None
+        self.texts: list[tuple[int, str]] = []  # (source component, text) of every STATUSTEXT seen
 
     def hello(self, timeout_s: float = 10.0) -> None:
         """Announce ourselves until the vehicle answers (its udpin output learns our address)."""
@@ -73,13 +74,32 @@ class GroundStation:
     def wait_for(self, predicate: Any, timeout_s: float = 10.0) -> Heartbeat:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            for msg in self.conn.poll(0.1):
-                hb = from_mavlink(msg)
-                if isinstance(hb, Heartbeat) and hb.compid == 1:
-                    self.last_heartbeat = hb
-                    if predicate(hb):
-                        return hb
+            for hb in self._poll_heartbeats():
+                if predicate(hb):
+                    return hb
         raise TimeoutError("heartbeat condition not met")
+
+    def wait_for_text(self, fragment: str, timeout_s: float = 5.0) -> tuple[int, str]:
+        """The first STATUSTEXT seen (before or now) that contains ``fragment``: (component, text)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            found = [t for t in self.texts if fragment in t[1]]
+            if found:
+                return found[0]
+            self._poll_heartbeats()
+        raise TimeoutError(f"no STATUSTEXT with {fragment!r} within {timeout_s:g} s")
+
+    def _poll_heartbeats(self) -> list[Heartbeat]:
+        """The vehicle's heartbeats of one 0.1 s poll; every STATUSTEXT goes to :attr:`texts`."""
+        beats = []
+        for msg in self.conn.poll(0.1):
+            if msg.get_type() == "STATUSTEXT":
+                self.texts.append((msg.get_srcComponent(), str(msg.text)))
+            hb = from_mavlink(msg)
+            if isinstance(hb, Heartbeat) and hb.compid == 1:
+                self.last_heartbeat = hb
+                beats.append(hb)
+        return beats
 
     def close(self) -> None:
         self.conn.close()

@@ -102,6 +102,9 @@ def test_mode_change_from_ground_station_hands_back_at_once(tmp_path: Path) -> N
             time.sleep(0.5)
             still = gcs.wait_for(lambda hb: True).custom_mode
             assert still == 2, "the daemon does not fight the pilot's mode"
+            # The vehicle routes the companion's STATUSTEXT to the ground station, as ArduPilot does.
+            component, _ = gcs.wait_for_text("a2cpid: handing back: pilot took control")  # first chunk
+            assert component == 191
         finally:
             gcs.close()
         summary = flight.stop()

@@ -57,6 +57,11 @@ def of_type(messages: list[Any], mtype: str) -> list[Any]:
     return [m for m in messages if m.get_type() == mtype]
 
 
+def _decode(frames: list[bytes]) -> list[Any]:
+    rx = mavlink.MAVLink(None)
+    return [m for frame in frames for m in rx.parse_buffer(frame) or []]
+
+
 def test_param_list_complete_and_consistent() -> None:
     ep, peer = make()
     values = of_type(peer.send(peer.mav.param_request_list_encode(1, 1)), "PARAM_VALUE")
@@ -292,22 +297,47 @@ def test_messages_for_another_component_go_to_the_output_it_was_heard_on() -> No
     companion = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
     autotune_off = gcs.command_long_encode(1, 191, mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, 0, 0, 0, 0, 0, 0, 0)
     frame = bytes(autotune_off.pack(gcs))
-    ep.receive(0, frame)  # the companion has not been heard yet: nowhere to send it
-    assert ep.count.rx_other_target == 1 and ep.count.tx_routed == 0 and ep.links[1].out == []
-    ep.receive(1, bytes(companion.heartbeat_encode(18, 8, 0, 0, 4).pack(companion)))
+    ep.receive(0, frame)  # the companion has not been heard yet: as ArduPilot, the vehicle takes it
+    assert ep.count.rx_other_target == 0 and ep.count.tx_routed == 0 and ep.links[1].out == []
+    assert [m.get_type() for m in _decode(ep.links[0].out)] == ["COMMAND_ACK"]
+    companion_heartbeat = bytes(companion.heartbeat_encode(18, 8, 0, 0, 4).pack(companion))
+    ep.receive(1, companion_heartbeat)
+    assert ep.links[0].out[-1] == companion_heartbeat, "a heartbeat goes to every other output"
     ep.links[0].out.clear()
     ep.receive(0, frame)
     assert ep.links[1].out == [frame], "forwarded unchanged to the companion's output only"
-    assert ep.links[0].out == [] and ep.count.tx_routed == 1
+    assert ep.links[0].out == [] and ep.count.rx_other_target == 1 and ep.count.tx_routed == 2
     ack = companion.command_ack_encode(mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, 0, 0, 255, 190)
     ack_frame = bytes(ack.pack(companion))
     ep.receive(1, ack_frame)
     assert ep.links[0].out == [ack_frame], "the answer goes back to the ground station"
-    assert ep.count.tx_routed == 2
-    broadcast_to_other_system = gcs.command_long_encode(7, 0, mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, *[0] * 7)
+    assert ep.count.tx_routed == 3
+    to_a_system_never_heard = gcs.command_long_encode(7, 0, mavlink.MAV_CMD_DO_AUTOTUNE_ENABLE, 0, *[0] * 7)
     ep.links[1].out.clear()
-    ep.receive(0, bytes(broadcast_to_other_system.pack(gcs)))
-    assert ep.links[1].out == [] and ep.count.tx_routed == 2
+    ep.receive(0, bytes(to_a_system_never_heard.pack(gcs)))
+    assert ep.links[1].out == [] and ep.count.tx_routed == 3 and ep.count.rx_other_target == 3
+
+
+def test_broadcasts_reach_every_output_where_someone_was_heard_and_the_vehicle_too() -> None:
+    ep = Endpoint(Vehicle(load_airframe("paper"), ParamStore(None)), ["gcs", "companion", "silent"])
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    companion = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    ep.receive(0, bytes(gcs.heartbeat_encode(6, 8, 0, 0, 4).pack(gcs)))
+    for link in ep.links:
+        link.out.clear()
+    text = b"a2cpid: handing back: mode changed"
+    status = bytes(companion.statustext_encode(4, text, 0, 0).pack(companion))
+    ep.receive(1, status)
+    assert ep.links[0].out == [status], "the companion's STATUSTEXT reaches the ground station"
+    assert ep.links[2].out == [], "not where nobody was heard"
+    ep.receive(1, bytes(companion.heartbeat_encode(18, 8, 0, 0, 4).pack(companion)))
+    for link in ep.links:
+        link.out.clear()
+    # A request to all components of this system: the vehicle answers, and the companion gets it too.
+    request = bytes(gcs.param_request_read_encode(1, 0, b"ATC_RAT_RLL_P", -1).pack(gcs))
+    ep.receive(0, request)
+    assert ep.links[1].out[0] == request
+    assert "PARAM_VALUE" in [m.get_type() for m in _decode(ep.links[0].out)]
 
 
 @pytest.mark.parametrize(

@@ -19,7 +19,7 @@ from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.params import ParamSetTransaction
 from a2cpid_mav.mavlink.tlog import TlogWriter
-from a2cpid_mav.transport import Transport
+from a2cpid_mav.transport import Transport, memory_pair
 
 FAST = RetryPolicy(timeout_s=0.5, retries=2)
 
@@ -219,3 +219,15 @@ def test_command_uses_the_adopted_ids_and_reports_refusal() -> None:
     with pytest.raises(CommandError, match="MAV_RESULT_DENIED"):
         conn.command(176, (1.0, 4.0), policy=FAST)
     assert [m.command for m in vehicle.received if m.get_type() == "COMMAND_LONG"] == [400, 176]
+
+
+def test_each_long_text_gets_its_own_chunk_id_and_a_short_one_none() -> None:
+    ours, theirs = memory_pair()
+    sender = Connection(ours, Codec(1, 191))
+    receiver = Connection(theirs, Codec(255, 190))
+    for text in ("x" * 60, "short", "y" * 60):
+        sender.send_text(4, text)
+    texts = [m for m in receiver.poll(0.1) if m.get_type() == "STATUSTEXT"]
+    assert [(m.id, m.chunk_seq) for m in texts] == [(1, 0), (1, 1), (0, 0), (2, 0), (2, 1)]
+    sender.close()
+    receiver.close()
