@@ -308,11 +308,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _fly(config: Config, args: argparse.Namespace) -> int:
-    import signal
-
     from a2cpid_mav.daemon import Daemon, RunOptions
     from a2cpid_mav.daemon.connect import open_connection
     from a2cpid_mav.daemon.persistence import read_state_file
+    from a2cpid_mav.signals import on_stop_signals
 
     if args.state is not None:
         # A bad one is refused before any socket or log is opened (checked as the daemon will load it).
@@ -326,8 +325,7 @@ def _fly(config: Config, args: argparse.Namespace) -> int:
                 state_path=args.state, duration_s=args.duration, learn=not args.no_learn, log_dir=args.log_dir
             ),
         )
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: daemon.request_stop())
+        on_stop_signals(daemon.request_stop)
         summary = daemon.run()
     finally:
         connection.close()

@@ -234,7 +234,7 @@ class Daemon:
                 lambda text: self._event(f"a2cpid: {text}", "warning"),
                 link_lost=self.monitor.state is LinkState.LOST,
             )
-            self._save_state()
+            self._report_save_failure(self._saver.save_last(self.controller).failed)
             self._report_save_failure(self._saver.close())
             self.summary.state_saves = self._saver.saved
         finally:

@@ -82,6 +82,13 @@ class StateSaver:
         self._pending = self._writer.submit(save_state, self.path, capture(controller))
         return SaveReport(started=True, failed=failed)
 
+    def save_last(self, controller: A2CPIDController) -> SaveReport:
+        """As :meth:`save`, after waiting for a write still on its way: the file ends with what
+        ``controller`` has learned now, not with an older snapshot that happened to be in flight."""
+        if self._pending is not None:
+            self._pending.exception()  # waits; save() collects the outcome
+        return self.save(controller)
+
     def close(self) -> StateFileError | None:
         """Wait for the write in flight, stop the thread and return the failure not yet reported, if
         any (None when every write succeeded or was reported). Calling it again returns None."""

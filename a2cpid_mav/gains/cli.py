@@ -153,7 +153,7 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
     from a2cpid_mav.fileio import make_output_dir
     from a2cpid_mav.gains.backup import default_backup_path
     from a2cpid_mav.gains.session import PushOptions, VehicleInfo
-    from a2cpid_mav.gains.transaction import ConnectionParamLink, sigterm_as_interrupt
+    from a2cpid_mav.gains.transaction import ConnectionParamLink, stop_signals_as_interrupt
     from a2cpid_mav.mavlink.connection import Connection
     from a2cpid_mav.transport import open_transport
 
@@ -161,7 +161,7 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
     if not args.dry_run:  # an unusable directory is told before any parameter is read, not after 'y'
         make_output_dir(args.backup_dir, "--backup-dir")
     codec = companion_codec(getattr(args, "signing_key", None))
-    with sigterm_as_interrupt():
+    with stop_signals_as_interrupt():
         connection = Connection(open_transport(args.connect, allow_remote=args.allow_remote), codec)
         try:
             hb = connection.wait_heartbeat(args.heartbeat_wait)

@@ -7,10 +7,10 @@ over a :class:`~a2cpid_mav.mavlink.connection.Connection`) and against an in-mem
 A parameter counts as touched from the moment its PARAM_SET is first sent: an unconfirmed set may still
 have been applied (the echo, not the set, may be what got lost), so the rollback restores it too.
 
-A Ctrl-C (KeyboardInterrupt, and SIGTERM inside :func:`sigterm_as_interrupt`) in the middle of the sets
-is a failure like any other: what was touched is restored and verified, and the usual typed error is
-raised. While restoring, SIGINT and SIGTERM only print a note: a second Ctrl-C must not cut the restore
-short and leave half the gains applied.
+A Ctrl-C (KeyboardInterrupt, and SIGTERM or SIGHUP inside :func:`stop_signals_as_interrupt`) in the
+middle of the sets is a failure like any other: what was touched is restored and verified, and the
+usual typed error is raised. While restoring, the stop signals only print a note: a second Ctrl-C must
+not cut the restore short and leave half the gains applied.
 """
 
 from __future__ import annotations
@@ -37,12 +37,9 @@ from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.params import ParamReader, ParamSetTransaction, ParamValue, values_match
 from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink
+from a2cpid_mav.signals import STOP_SIGNALS, silence_if_hung_up
 
-__all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes", "sigterm_as_interrupt"]
-
-#: The argument of the KeyboardInterrupt that :func:`sigterm_as_interrupt` raises, to name the signal.
-_SIGTERM = "SIGTERM"
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+__all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes", "stop_signals_as_interrupt"]
 
 
 class ParamLink(Protocol):
@@ -120,40 +117,46 @@ def apply_changes(
 
 
 def _interrupt_name(interrupt: KeyboardInterrupt) -> str:
-    return _SIGTERM if interrupt.args == (_SIGTERM,) else "Ctrl-C (SIGINT)"
+    """The signal a KeyboardInterrupt stands for: the one :func:`stop_signals_as_interrupt` named."""
+    return str(interrupt.args[0]) if interrupt.args else "Ctrl-C (SIGINT)"
 
 
 @contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Inside the block SIGTERM raises KeyboardInterrupt, so a ``kill`` takes the Ctrl-C path (restore
-    what was changed) instead of ending the process with half the gains applied. Main thread only
-    (elsewhere Python cannot install handlers): then the block runs unchanged."""
+def stop_signals_as_interrupt() -> Iterator[None]:
+    """Inside the block SIGTERM and SIGHUP raise KeyboardInterrupt (naming the signal), so a ``kill``
+    or a closed SSH session takes the Ctrl-C path (restore what was changed) instead of ending the
+    process with half the gains applied. Main thread only (elsewhere Python cannot install handlers):
+    then the block runs unchanged."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def interrupt(_signum: int, _frame: FrameType | None) -> None:
-        raise KeyboardInterrupt(_SIGTERM)
+    def interrupt(signum: int, _frame: FrameType | None) -> None:
+        silence_if_hung_up(signum)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    others = [sig for sig in STOP_SIGNALS if sig != signal.SIGINT]
+    previous = {sig: signal.signal(sig, interrupt) for sig in others}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 @contextmanager
 def _interrupts_deferred(log: Callable[[str], None]) -> Iterator[None]:
-    """Inside the block SIGINT and SIGTERM only log a note (main thread; elsewhere they cannot be
+    """Inside the block the stop signals only log a note (main thread; elsewhere they cannot be
     caught anyway): the restore they would cut short is what puts the vehicle's gains back."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def note(signum: int, _frame: FrameType | None) -> None:
+        silence_if_hung_up(signum)
         log(f"{signal.Signals(signum).name} ignored: restoring the changed parameters first")
 
-    previous = {sig: signal.signal(sig, note) for sig in _STOP_SIGNALS}
+    previous = {sig: signal.signal(sig, note) for sig in STOP_SIGNALS}
     try:
         yield
     finally:

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon.connect import open_connection
 from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.signals import on_stop_signals
 from a2cpid_mav.tune_mode.session import TuneSession
 
 __all__ = ["check_tune_options", "run_tune"]
@@ -57,8 +57,7 @@ def run_tune(config: Config, args: argparse.Namespace) -> int:
         session = TuneSession(
             config, connection, duration_s=args.duration, out=None if args.quiet else sys.stderr
         )
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: session.request_stop())
+        on_stop_signals(session.request_stop)
         summary = session.run()
     finally:
         connection.close()

@@ -133,3 +133,30 @@ def test_the_pilot_selecting_the_mode_again_gives_control_back(tmp_path: Path) -
         summary = flight.stop()
     texts = [e.text for e in summary.events]
     assert texts.count("a2cpid: taking control") == 2
+
+
+def test_an_ssh_hang_up_hands_back_and_saves_like_sigterm(tmp_path: Path) -> None:
+    """The daemon's terminal goes away (its pty closed, then SIGHUP, as when an SSH session drops):
+    it still hands back, saves and exits 0, although nothing it prints can reach a terminal now."""
+    import os
+    import pty
+
+    state = tmp_path / "learner.a2s"
+    master, slave = pty.openpty()
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        command = [sys.executable, "-m", "a2cpid_mav", "run", "--connect", flight.sitl.companion_url, "--arm"]
+        command += ["--state", str(state), "--log-dir", str(tmp_path / "logs")]  # not --quiet: it prints
+        daemon = subprocess.Popen(command, stdin=slave, stdout=slave, stderr=slave)
+        os.close(slave)
+        _wait(lambda: any((tmp_path / "logs").glob("steps-*.csv")), 20.0, "the daemon to take control")
+        time.sleep(1.0)
+        os.close(master)  # the terminal is gone: a write to it now fails
+        daemon.send_signal(signal.SIGHUP)
+        assert daemon.wait(timeout=20) == 0
+        gcs = GroundStation(flight.gcs_port)
+        try:
+            gcs.hello()
+            assert gcs.wait_for(lambda hb: True).custom_mode == 2, "handed back to ALT_HOLD"
+        finally:
+            gcs.close()
+    assert load_state(state).steps > 50

@@ -166,7 +166,9 @@ def test_dry_run_bounds_nan_and_max_step_change_nothing(
         assert not (tmp_path / "backups").exists() or not list((tmp_path / "backups").iterdir())
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["ctrl-c", "sigterm", "ssh-hang-up"]
+)
 def test_a_signal_mid_push_restores_what_was_set_and_says_so(tmp_path: Path, sig: signal.Signals) -> None:
     # ATC_ANG_RLL_P is set and confirmed; ATC_ANG_PIT_P's echoes are lost (its set keeps retrying), and
     # then the user presses Ctrl-C (or the process is sent SIGTERM). The echoes come back for the restore.
@@ -203,7 +205,7 @@ def test_a_signal_mid_push_restores_what_was_set_and_says_so(tmp_path: Path, sig
         push.send_signal(sig)
         state["dropping"] = False
         _out, err = push.communicate(timeout=20.0)
-        name = "SIGTERM" if sig == signal.SIGTERM else "Ctrl-C (SIGINT)"
+        name = "Ctrl-C (SIGINT)" if sig == signal.SIGINT else sig.name
         assert push.returncode == 8, err
         assert f"interrupted by {name} at ATC_ANG_PIT_P" in err
         assert "restored and verified: ATC_ANG_PIT_P, ATC_ANG_RLL_P" in err and "backup:" in err

@@ -92,3 +92,30 @@ def test_a_bug_in_the_writer_is_raised_not_reported(tmp_path: Path, monkeypatch:
     with pytest.raises(RuntimeError, match="bug"):
         saver.save(controller)
     saver.close()
+
+
+def test_the_last_save_waits_for_a_write_in_flight_and_writes_the_state_as_it_is_now(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A periodic write still on its way when the run ends must not be the file's last word."""
+    import threading
+
+    release = threading.Event()
+    real_save = persistence.save_state
+
+    def slow(*args: object) -> None:
+        release.wait(5.0)
+        real_save(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(persistence, "save_state", slow)
+    path = tmp_path / "learner.a2s"
+    saver = StateSaver(path)
+    controller = _flown(steps=3)
+    assert saver.save(controller).started  # the periodic write, slow
+    controller.step(np.array([0.1, -0.05, 0.1, 1.0]), np.zeros(4), 0.01, np.zeros(4))
+    assert not saver.save(controller).started, "a plain save skips while one is in flight"
+    threading.Timer(0.2, release.set).start()
+    assert saver.save_last(controller).started
+    assert saver.close() is None
+    assert load_state(path).steps == controller.steps == 4
+    assert saver.saved == 2

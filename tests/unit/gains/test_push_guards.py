@@ -92,21 +92,22 @@ def test_ctrl_c_mid_push_restores_and_a_second_ctrl_c_does_not_cut_the_restore(
     assert ("ATC_ANG_RLL_P", 4.5) in vehicle.sets
 
 
-def test_sigterm_mid_push_takes_the_same_path_and_the_handler_is_put_back(
-    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["kill", "ssh-hang-up"])
+def test_sigterm_or_sighup_mid_push_takes_the_same_path_and_the_handler_is_put_back(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str], sig: signal.Signals
 ) -> None:
     def unhandled(_signum: int, _frame: FrameType | None) -> None:
-        raise RuntimeError("SIGTERM reached the process's own handler: the push did not handle it")
+        raise RuntimeError(f"{sig.name} reached the process's own handler: the push did not handle it")
 
-    previous = signal.signal(signal.SIGTERM, unhandled)
+    previous = signal.signal(sig, unhandled)
     try:
-        vehicle.on_set = _interrupt_at_pitch(signal.SIGTERM)  # type: ignore[assignment]
+        vehicle.on_set = _interrupt_at_pitch(sig)  # type: ignore[assignment]
         assert _push(tmp_path, ROLL_PITCH, "--yes") == 8
-        assert signal.getsignal(signal.SIGTERM) is unhandled
+        assert signal.getsignal(sig) is unhandled
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(sig, previous)
     err = capsys.readouterr().err
-    assert "interrupted by SIGTERM at ATC_ANG_PIT_P" in err and "restored and verified" in err
+    assert f"interrupted by {sig.name} at ATC_ANG_PIT_P" in err and "restored and verified" in err
     assert vehicle.vehicle.params == ANGLE_P
 
 

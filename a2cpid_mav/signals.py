@@ -1,0 +1,51 @@
+"""The signals that stop a run: Ctrl-C (SIGINT), ``kill`` (SIGTERM), and the hang-up (SIGHUP) of a
+terminal or SSH session that was closed. Each one takes the same orderly way out: hand back, restore
+the gains, save. After a hang-up the terminal is gone and a write to it fails, so stdout and stderr,
+where they are a terminal, are sent to /dev/null first: a print that fails must not cut a hand-back
+or a restore short. (Pipes and files, a journal say, still take what is written.)
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import stat
+import sys
+from collections.abc import Callable
+from types import FrameType
+
+__all__ = ["STOP_SIGNALS", "on_stop_signals", "silence_if_hung_up"]
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def silence_if_hung_up(signum: int) -> None:
+    """After SIGHUP, point stdout and stderr at /dev/null where they are a terminal (a character
+    device: a hung-up terminal may no longer answer as one), buffered text included."""
+    if signum != signal.SIGHUP:
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+    except OSError:
+        return
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                fd = stream.fileno()
+                if stat.S_ISCHR(os.fstat(fd).st_mode):
+                    os.dup2(null, fd)
+            except (AttributeError, OSError, ValueError):  # replaced (tests), closed, or gone
+                continue
+    finally:
+        os.close(null)
+
+
+def on_stop_signals(stop: Callable[[], None]) -> None:
+    """Call ``stop`` on each stop signal (main thread only, as Python's handlers are)."""
+
+    def handle(signum: int, _frame: FrameType | None) -> None:
+        silence_if_hung_up(signum)
+        stop()
+
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, handle)
