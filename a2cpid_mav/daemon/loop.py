@@ -110,7 +110,10 @@ class Daemon:
         start_s = self.clock()
         try:
             hb = self.conn.wait_heartbeat(
-                cfg.link.heartbeat_wait_s, observer=self._on_message, stop=lambda: self._stop is not None
+                cfg.link.heartbeat_wait_s,
+                observer=self._on_message,
+                stop=lambda: self._stop is not None,
+                hello=companion_heartbeat(),
             )
         except StopRequestedError:
             self._event("a2cpid: stopped before any vehicle was heard")

@@ -155,6 +155,7 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
     from a2cpid_mav.gains.session import PushOptions, VehicleInfo
     from a2cpid_mav.gains.transaction import ConnectionParamLink, stop_signals_as_interrupt
     from a2cpid_mav.mavlink.connection import Connection
+    from a2cpid_mav.mavlink.messages import companion_heartbeat
     from a2cpid_mav.transport import open_transport
 
     max_change = getattr(args, "max_change", None)  # positive and finite: checked by argparse
@@ -164,7 +165,7 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
     with stop_signals_as_interrupt():
         connection = Connection(open_transport(args.connect, allow_remote=args.allow_remote), codec)
         try:
-            hb = connection.wait_heartbeat(args.heartbeat_wait)
+            hb = connection.wait_heartbeat(args.heartbeat_wait, hello=companion_heartbeat())
             link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)
             link.last_heartbeat = hb
 

@@ -27,6 +27,7 @@ T = TypeVar("T")
 
 # Bound on datagrams drained per poll, so a flood cannot starve the caller's loop.
 _MAX_CHUNKS_PER_POLL = 256
+_HELLO_INTERVAL_S = 1.0  # our heartbeat while waiting for the vehicle's
 _STOP_CHECK_S = 0.1  # a wait that may be stopped asks its ``stop`` at least this often [s]
 
 
@@ -155,18 +156,26 @@ class Connection:
         *,
         observer: Callable[[MavMessage], None] | None = None,
         stop: Callable[[], bool] | None = None,
+        hello: MavMessage | None = None,
     ) -> Heartbeat:
         """Wait for an autopilot's HEARTBEAT and take the target ids from its source.
 
         Heartbeats of ground stations, onboard computers (ours included) and autopilot INVALID are skipped.
-        ``observer`` sees every received message. Raises :class:`LinkError` naming the URL and timeout,
-        and :class:`StopRequestedError` as soon as ``stop`` (asked at least every 0.1 s) returns True.
-        What arrived after the heartbeat in the same poll is left for the next :meth:`poll`.
+        ``hello``, if given, is sent at once and every second meanwhile, as MAVProxy and pymavlink do: a
+        ``udpout`` to an endpoint that listens (MAVProxy's ``--out udpin:``) is only answered once it
+        has heard from us. ``observer`` sees every received message. Raises :class:`LinkError` naming
+        the URL and timeout, and :class:`StopRequestedError` as soon as ``stop`` (asked at least every
+        0.1 s) returns True. What arrived after the heartbeat in the same poll is left for the next
+        :meth:`poll`.
         """
         deadline = self.clock() + timeout_s
+        next_hello_s = self.clock()
         while True:
             if stop is not None and stop():
                 raise StopRequestedError(f"stopped while waiting for a heartbeat on {self.url}")
+            if hello is not None and self.clock() >= next_hello_s:
+                self.send(hello)
+                next_hello_s = self.clock() + _HELLO_INTERVAL_S
             remaining = deadline - self.clock()
             if remaining <= 0:
                 s = self.codec.stats
@@ -174,7 +183,10 @@ class Connection:
                     f"no autopilot heartbeat on {self.url} within {timeout_s:g} s "
                     f"({s.bytes_in} bytes, {s.frames_ok} valid frames, {s.bad_frames} bad frames received)"
                 )
-            msgs = self.poll(remaining if stop is None else min(remaining, _STOP_CHECK_S))
+            wait_s = remaining if stop is None else min(remaining, _STOP_CHECK_S)
+            if hello is not None:
+                wait_s = max(0.0, min(wait_s, next_hello_s - self.clock()))
+            msgs = self.poll(wait_s)
             for i, msg in enumerate(msgs):
                 if observer is not None:
                     observer(msg)

@@ -140,6 +140,7 @@ class TuneSession:
                 self.config.link.heartbeat_wait_s,
                 observer=self._on_message,
                 stop=lambda: self._stop is not None,
+                hello=companion_heartbeat(),
             )
         except StopRequestedError:  # Ctrl-C before any vehicle was heard: nothing read or changed
             self.summary.reason = self._stop

@@ -140,7 +140,10 @@ class Flight:
 
     def fly(self, config: Config, options: RunOptions) -> RunSummary:
         """Run the daemon to the end in this thread."""
-        config = _connect(config, self.sitl)
+        return self.fly_over(_connect(config, self.sitl), options)
+
+    def fly_over(self, config: Config, options: RunOptions) -> RunSummary:
+        """As :meth:`fly`, over the link ``config`` names (another of the SITL's outputs, say)."""
         connection = open_connection(config, options.log_dir)
         try:
             self.daemon = Daemon(config, connection, options, out=None)

@@ -113,3 +113,17 @@ def test_a_vehicle_handed_over_in_the_air_flies_its_shape_from_there(tmp_path: P
     assert abs(log["z"][-1] - (log["z"][0] + 1.0)) < 0.05
     assert np.all(np.hypot(log["x_m"] - log["x_m"][0], log["y_m"] - log["y_m"][0]) < 0.2)
     assert np.all(np.abs(log["yaw"] - log["yaw"][0]) < math.radians(3))
+
+
+def test_a_udpout_connection_to_a_vehicle_that_waits_to_be_heard_first_flies(tmp_path: Path) -> None:
+    """The SITL's second output listens (udpin), as MAVProxy's --out udpin: does: it answers only once
+    it has heard from its client, so the daemon says hello while it waits for the vehicle."""
+    import dataclasses
+
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        config = flight_config("torque")
+        link = dataclasses.replace(config.link, connect=f"udpout:127.0.0.1:{flight.gcs_port}")
+        summary = flight.fly_over(
+            dataclasses.replace(config, link=link), RunOptions(duration_s=2.0, log_dir=tmp_path / "logs")
+        )
+    assert summary.steps > 150
