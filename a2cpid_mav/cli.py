@@ -11,7 +11,7 @@ from pathlib import Path
 from a2cpid_mav import __version__
 from a2cpid_mav.argtypes import positive_float, positive_int
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
-from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.gains.cli import add_gains_commands
 
 __all__ = ["main"]
@@ -299,7 +299,9 @@ def _run(args: argparse.Namespace) -> int:
     )
     logging_ = dataclasses.replace(config.logging, status_interval_s=0.0) if args.quiet else config.logging
     config = dataclasses.replace(config, control=control, link=link, flight=flight, logging=logging_)
-    with removed_if_left_empty(args.log_dir):
+    # A run that fails before it wrote anything leaves none of the directories it made behind.
+    state_dir = args.state.parent if args.state is not None else args.log_dir
+    with removed_if_left_empty(args.log_dir), removed_if_left_empty(state_dir):
         if args.mode == "tune":
             from a2cpid_mav.tune_mode.cli import run_tune
 
@@ -308,7 +310,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _fly(config: Config, args: argparse.Namespace) -> int:
-    from a2cpid_mav.daemon import Daemon, RunOptions
+    from a2cpid_mav.daemon import Daemon, DaemonExit, RunOptions
     from a2cpid_mav.daemon.connect import open_connection
     from a2cpid_mav.daemon.persistence import read_state_file
     from a2cpid_mav.signals import on_stop_signals
@@ -329,6 +331,9 @@ def _fly(config: Config, args: argparse.Namespace) -> int:
         summary = daemon.run()
     finally:
         connection.close()
+    if summary.reason is DaemonExit.VEHICLE_LOST:
+        print(f"a2cpid-mav: error: {summary.reason.value}; {summary.steps} control steps", file=sys.stderr)
+        return LinkError.exit_code
     print(
         f"a2cpid-mav: {summary.reason.value if summary.reason else 'stopped'}; {summary.steps} control steps"
     )

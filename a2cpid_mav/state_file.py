@@ -162,12 +162,21 @@ def check_fingerprint(config: Config, state: LearnerState, source: str = "state"
     """Refuse (StateFileError) a state made with a config whose axes, network sizes or signal scalings
     differ from ``config``'s."""
     expected = config_fingerprint(config)
-    if state.fingerprint != expected:
+    if state.fingerprint == expected:
+        return
+    control = state.config.get("control")
+    saved_mode = control.get("mode") if isinstance(control, dict) else None
+    if isinstance(saved_mode, str) and saved_mode != config.control.mode:
+        # Each mode has its own command units and scalings: the usual cause, named as such.
         raise StateFileError(
-            f"{source}: made with an incompatible config (fingerprint {state.fingerprint}, this config "
-            f"{expected}): axes, network sizes or signal scalings differ; use the config it was made with "
-            "or start without --state"
+            f"{source}: made in {saved_mode} mode, and this run is in {config.control.mode} mode; "
+            f"run with --mode {saved_mode} (control.mode), or start without --state"
         )
+    raise StateFileError(
+        f"{source}: made with an incompatible config (fingerprint {state.fingerprint}, this config "
+        f"{expected}): axes, network sizes or signal scalings differ; use the config it was made with "
+        "or start without --state"
+    )
 
 
 def _check_restorable(controller: A2CPIDController, state: LearnerState, source: str) -> dict[str, Any]:

@@ -71,10 +71,12 @@ class Daemon:
         self.out = out
         self.controller = A2CPIDController(self.config)
         self.controller.learning = self.controller.learning and options.learn
+        self._resumed_from: str | None = None  # said once the vehicle is heard
         if options.state_path is not None:
             state = read_state_file(options.state_path)
             if state is not None:
                 restore(self.controller, state, source=str(options.state_path))
+                self._resumed_from = f"{options.state_path} ({state.steps} learning steps)"
         cfg = self.config
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.period = ControlPeriod(cfg, self.controller, self.actuation)
@@ -93,7 +95,8 @@ class Daemon:
         self.mode_state = VehicleMode(vehicle_setup.ARDUCOPTER_MODES[cfg.flight.vehicle_mode])
         self._mode_retry_at_s: float | None = None  # a hand-back mode switch still to be made
         self._guid_options_before: float | None = None  # set back on the way out if this run changed it
-        self._first_telemetry_ms: int | None = None
+        self._first_telemetry_ms: int | None = None  # of the vehicle's current boot
+        self._earlier_boots_s = 0.0  # vehicle time flown before its last restart, for --duration
         self._stop: DaemonExit | None = None
         self._saver = StateSaver(options.state_path)
         self._interval_latency_us: list[float] = []
@@ -125,6 +128,8 @@ class Daemon:
         self._event(
             f"a2cpid: vehicle {hb.sysid}/{hb.compid}; {cfg.control.mode} mode, {cfg.control.rate_hz:g} Hz"
         )
+        if self._resumed_from is not None:
+            self._event(f"a2cpid: learner resumed from {self._resumed_from}")
         try:  # a set-up that fails part way is undone too (e.g. arming refused after GUID_OPTIONS was set)
             self._set_up_vehicle()
             self._loop(start_s)
@@ -244,19 +249,28 @@ class Daemon:
             if self.period.step_log is not None:
                 self.period.step_log.close()
         self.summary.total_steps = self.controller.steps
-        self._event(f"a2cpid: stopped after {self.summary.steps} steps")
+        self._event(
+            f"a2cpid: stopped after {self.summary.steps} control steps "
+            f"({self.controller.steps} learning steps in all, with the state file's)"
+        )
 
     def _check_duration(self, start_s: float) -> None:
         duration = self.options.duration_s
         if duration is None:
             return
-        vehicle_elapsed = 0.0
-        if self._attitude is not None and self._first_telemetry_ms is not None:
-            vehicle_elapsed = (self._attitude.time_boot_ms - self._first_telemetry_ms) / 1000.0
+        vehicle_elapsed = self._earlier_boots_s + self._this_boot_s()
         wall_elapsed = self.clock() - start_s
-        # The wall bound only ends a run whose vehicle clock stopped (vehicle gone).
-        if vehicle_elapsed >= duration or wall_elapsed >= duration + self.config.link.heartbeat_wait_s:
+        if vehicle_elapsed >= duration:
             self._stop = DaemonExit.DURATION
+        elif wall_elapsed >= duration + self.config.link.heartbeat_wait_s:
+            # The wall bound only ends a run whose vehicle clock stopped: gone, or (lock-step) idle.
+            self._stop = DaemonExit.VEHICLE_LOST if self.phase is Phase.LINK_LOST else DaemonExit.DURATION
+
+    def _this_boot_s(self) -> float:
+        """Vehicle time since the first telemetry of its current boot [s]."""
+        if self._attitude is None or self._first_telemetry_ms is None:
+            return 0.0
+        return max(0.0, (self._attitude.time_boot_ms - self._first_telemetry_ms) / 1000.0)
 
     # -- messages --------------------------------------------------------------------------------
 
@@ -321,7 +335,10 @@ class Daemon:
                 self.controller.reset_loop()
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
             if kind is LinkEventKind.RESTART:
-                # A new boot: nothing of the old one's arming counts (its next heartbeat says).
+                # A new boot: nothing of the old one's arming counts (its next heartbeat says), and its
+                # clock starts again (--duration keeps the time flown before).
+                self._earlier_boots_s += self._this_boot_s()
+                self._first_telemetry_ms = None
                 self.mode_state.forget()
                 self.intake.restart()
                 self._unwrap.reset()

@@ -34,6 +34,7 @@ class DaemonExit(enum.Enum):
     DURATION = "duration reached"
     STOPPED = "stop requested"
     HANDED_BACK = "control handed back"
+    VEHICLE_LOST = "the run's time ran out with the link lost: the vehicle was not heard again"
 
 
 @dataclass(frozen=True)

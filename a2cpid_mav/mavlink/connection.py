@@ -269,9 +269,14 @@ class Connection:
         return self.run(txn, timeout_s, observer=observer)
 
     def close(self) -> None:
-        """Close the transport and the tlog."""
+        """Close the transport and the tlog; a tlog of a connection that never received a valid frame
+        is discarded (it would hold nothing but what was said to nobody, e.g. unanswered hellos)."""
         self.transport.close()
-        if self.tlog is not None:
+        if self.tlog is None:
+            return
+        if self.codec.stats.frames_ok == 0:
+            self.tlog.discard()
+        else:
             self.tlog.close()
 
     def _time_us(self) -> int:

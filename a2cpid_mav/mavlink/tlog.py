@@ -51,6 +51,7 @@ class TlogWriter:
     def __init__(self, path: str | Path, *, append: bool = False, flush_interval_us: int = 0) -> None:
         self.path = Path(path)
         self._file: BinaryIO = open(self.path, "ab" if append else "wb")  # noqa: SIM115  closed in close()
+        self._start = self._file.tell()  # in append mode, where this writer's records begin
         self.records = 0
         self.flush_interval_us = flush_interval_us
         self._flushed_us: int | None = None
@@ -81,6 +82,17 @@ class TlogWriter:
         self._file.close()
         if empty:
             self.path.unlink(missing_ok=True)
+
+    def discard(self) -> None:
+        """Take back every record this writer wrote, then :meth:`close` (so a file left empty is removed
+        and one appended to is as it was)."""
+        if self._file.closed:
+            return
+        self._file.flush()
+        self._file.truncate(self._start)
+        self._file.seek(self._start)
+        self.records = 0
+        self.close()
 
     def __enter__(self) -> TlogWriter:
         return self

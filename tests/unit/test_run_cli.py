@@ -163,3 +163,24 @@ def test_a_state_file_of_an_incompatible_config_is_refused_before_any_log_is_cre
 def test_a_malformed_url_is_refused_before_any_log_is_created(workdir: Path) -> None:
     assert _run("--connect", "udpin:127.0.0.1:99999") == 2
     assert not (workdir / "logs").exists()
+
+
+def test_a_state_file_of_the_other_mode_is_refused_naming_the_modes(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = Config()
+    torque = dataclasses.replace(base, control=dataclasses.replace(base.control, mode="torque")).for_mode()
+    save_state(workdir / "torque.a2s", capture(A2CPIDController(torque)))
+    assert _run("--connect", "udpin:127.0.0.1:0", "--state", "torque.a2s") == 3
+    err = capsys.readouterr().err
+    assert "torque.a2s: made in torque mode, and this run is in rates mode; run with --mode torque" in err
+    same_mode = ("--state", "torque.a2s", "--mode", "torque", "--duration", "1")
+    assert _run("--connect", "udpin:127.0.0.1:0", *same_mode) == 5  # accepted: then no vehicle
+
+
+def test_a_failed_run_removes_the_state_directory_it_made(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1", "--state", "new/dir/learner.a2s") == 5
+    assert "no autopilot heartbeat" in capsys.readouterr().err
+    assert list(workdir.iterdir()) == [workdir / "quick.yaml"]

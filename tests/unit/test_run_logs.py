@@ -49,3 +49,36 @@ def test_a_connection_that_recorded_nothing_leaves_no_tlog(tmp_path: Path) -> No
     assert len(list(tmp_path.glob("a2cpid-*.tlog"))) == 1
     connection.close()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_connection_that_only_spoke_and_never_heard_leaves_no_tlog(tmp_path: Path) -> None:
+    ours, _ = memory_pair()
+    connection = open_connection(Config(), tmp_path, transport=ours)
+    connection.send(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))  # a hello nobody answered
+    connection.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_connection_that_heard_its_vehicle_keeps_both_directions(tmp_path: Path) -> None:
+    ours, theirs = memory_pair()
+    connection = open_connection(Config(), tmp_path, transport=ours)
+    connection.send(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+    theirs.send(_frame())
+    assert connection.poll(0.1)
+    connection.close()
+    (tlog,) = tmp_path.glob("a2cpid-*.tlog")
+    assert len(list(TlogReader(tlog))) == 2
+
+
+def test_discarding_an_appended_log_takes_back_only_its_own_records(tmp_path: Path) -> None:
+    path = tmp_path / "old.tlog"
+    with TlogWriter(path) as log:
+        log.write_frame(_frame(), T0_US)
+    appended = TlogWriter(path, append=True)
+    appended.write_frame(_frame(), T0_US + 1)
+    appended.discard()
+    assert [t for t, _ in TlogReader(path)] == [T0_US]
+    fresh = TlogWriter(tmp_path / "new.tlog")
+    fresh.write_frame(_frame(), T0_US)
+    fresh.discard()
+    assert not (tmp_path / "new.tlog").exists()
