@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from a2cpid_mav import __version__
-from a2cpid_mav.argtypes import positive_float, positive_int
+from a2cpid_mav.argtypes import non_negative_float, positive_float, positive_int
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.gains.cli import add_gains_commands
@@ -187,7 +187,7 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument(
         "--from",
         dest="from_s",
-        type=float,
+        type=non_negative_float,
         default=0.0,
         metavar="S",
         help="measure from S seconds after the first step, e.g. after the take-off (default 0)",

@@ -101,3 +101,13 @@ def test_an_unwritable_figure_is_an_error_naming_the_option(
     target = tmp_path / "no-such-dir" / "f.png"
     assert main(["plot", str(tmp_path / "steps.csv"), "--out", str(target)]) == 2
     assert f"--out {target}: cannot write the figure" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", ["-1", "nan", "inf", "soon"])
+def test_a_start_that_is_no_time_after_the_first_step_is_a_bad_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], bad: str
+) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["plot", str(tmp_path / "steps.csv"), "--from", bad])
+    assert stop.value.code == 2
+    assert "--from" in capsys.readouterr().err
