@@ -13,13 +13,22 @@ from a2cpid_mav.argtypes import non_negative_float, positive_float, positive_int
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.gains.cli import add_gains_commands
+from a2cpid_mav.signals import ignore_stop_signals
 
-__all__ = ["main"]
+__all__ = ["entry_point", "main"]
 
 _DESCRIPTION = """\
 A2CPID companion-computer autopilot tuner: an incremental PID per axis (roll, pitch, yaw, altitude)
 whose dynamic gains are learned online by an actor-critic network that also identifies the plant.
 """
+
+
+def entry_point() -> None:
+    """The ``a2cpid-mav`` program: :func:`main`, then the exit, with the stop signals ignored once the
+    command is done (see :func:`~a2cpid_mav.signals.ignore_stop_signals`)."""
+    code = main()
+    ignore_stop_signals()
+    sys.exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable
 from types import FrameType
 
-__all__ = ["STOP_SIGNALS", "on_stop_signals", "silence_if_hung_up"]
+__all__ = ["STOP_SIGNALS", "ignore_stop_signals", "on_stop_signals", "silence_if_hung_up"]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -49,3 +49,13 @@ def on_stop_signals(stop: Callable[[], None]) -> None:
 
     for sig in STOP_SIGNALS:
         signal.signal(sig, handle)
+
+
+def ignore_stop_signals() -> None:
+    """The command is done: a stop signal now has nothing left to stop, so it is ignored. Left to a
+    Python handler, a second SIGTERM close behind the first (``kill`` twice, a service manager) would
+    end the process with exit 143 after a verified restore: interpreter shutdown puts SIG_DFL back for
+    every signal that has a Python handler (CPython's ``_PySignal_Fini``) and then takes milliseconds
+    more. An ignored signal stays ignored through it."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)

@@ -5,19 +5,30 @@ YAML, human readable, written atomically (temporary file, fsync, rename)::
     format: a2cpid-gains-backup
     version: 1
     created_utc: '2025-01-01T12:00:00Z'
-    reason: push                      # or revert
+    reason: push                      # or revert (tune, tune-result: tune mode's files)
     profile: ardupilot                # profile the push used (informative)
     vehicle: {sysid: 1, compid: 1, autopilot: 3, url: 'udpin:127.0.0.1:14540'}
+    finished: true                    # false while the push runs: see below
+    count: 1                          # how many params follow: a file cut short is refused
     params:
     - {name: ATC_ANG_RLL_P, value: 4.5, type: 9}
 
 ``value`` is the value the vehicle reported (a float32, written exactly); ``type`` its MAV_PARAM_TYPE.
+
+A push writes its backup with ``finished: false`` before the first set and rewrites it with ``true``
+once every set is confirmed or the rollback is verified; a push killed in between (SIGKILL, power
+loss) leaves ``false``, and :func:`find_unfinished` finds it, so the next push does not take the
+half-applied values for the originals. ``finished`` and ``count`` are new top-level keys of version 1:
+older readers ignore them; a file without ``count`` is read, with :attr:`Backup.count_checked` False.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import shlex
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,10 +39,24 @@ from a2cpid_mav.config.schema import load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.fileio import write_atomic
 
-__all__ = ["BACKUP_FORMAT", "Backup", "BackupParam", "default_backup_path", "read_backup", "write_backup"]
+__all__ = [
+    "BACKUP_FORMAT",
+    "TUNE_RESULT",
+    "Backup",
+    "BackupParam",
+    "default_backup_path",
+    "find_unfinished",
+    "mark_finished",
+    "read_backup",
+    "revert_command",
+    "write_backup",
+]
 
 BACKUP_FORMAT = "a2cpid-gains-backup"
 _VERSION = 1
+
+#: The ``reason`` of a tune-mode result file (tune_mode writes it, ``push --tuned`` requires it).
+TUNE_RESULT = "tune-result"
 
 
 @dataclass(frozen=True)
@@ -43,6 +68,9 @@ class BackupParam:
 
 @dataclass(frozen=True)
 class Backup:
+    """A backup (or tune result); ``finished`` False: the push that wrote it has not (yet) completed;
+    ``count_checked`` False: read from an old file without ``count``, its completeness unknown."""
+
     params: tuple[BackupParam, ...]
     sysid: int
     compid: int
@@ -51,6 +79,8 @@ class Backup:
     profile: str
     reason: str
     created_utc: str
+    finished: bool = True
+    count_checked: bool = True
 
     def to_mapping(self) -> dict[str, Any]:
         return {
@@ -65,6 +95,8 @@ class Backup:
                 "autopilot": self.autopilot,
                 "url": self.url,
             },
+            "finished": self.finished,
+            "count": len(self.params),
             "params": [{"name": p.name, "value": p.value, "type": p.type} for p in self.params],
         }
 
@@ -84,20 +116,80 @@ def default_backup_path(directory: Path, sysid: int, reason: str) -> Path:
     return path
 
 
+def revert_command(path: Path | str, url: str = "URL") -> str:
+    """The command line that restores the backup ``path`` over ``url``."""
+    return f"a2cpid-mav gains revert --connect {shlex.quote(url)} --backup {shlex.quote(str(path))}"
+
+
+def _header(path: Path, backup: Backup) -> str:
+    """The comment on top of the file: what to do with it, which depends on its reason."""
+    if backup.reason == TUNE_RESULT:
+        return (
+            "# a2cpid-mav tune result (new rate gains): review and apply with\n"
+            f"#   a2cpid-mav gains push --connect URL --tuned {shlex.quote(str(path))}\n"
+        )
+    status = (
+        ""
+        if backup.finished
+        else "# UNFINISHED: the push that wrote it has not completed (or was killed): the vehicle may\n"
+        "# hold half-applied values; these are the originals.\n"
+    )
+    return f"{status}# a2cpid-mav gains backup: restore with\n#   {revert_command(path)}\n"
+
+
 def write_backup(path: Path, backup: Backup, *, what: str = "--backup-dir") -> None:
     """Write ``backup`` to ``path`` atomically; the directory is created if needed.
 
     A file that cannot be written is a ConfigError naming ``what`` (the option or key that chose the
     directory) and the path, not a traceback: the callers write it before the first change."""
-    text = (
-        "# a2cpid-mav gains backup: restore with\n"
-        f"#   a2cpid-mav gains revert --connect URL --backup {path}\n"
-        + yaml.safe_dump(backup.to_mapping(), sort_keys=False, default_flow_style=None)
+    text = _header(path, backup) + yaml.safe_dump(
+        backup.to_mapping(), sort_keys=False, default_flow_style=None
     )
     try:
         write_atomic(path, text.encode("utf-8"))
     except OSError as err:
         raise ConfigError(f"{what} {path.parent}: cannot write {path.name}: {err.strerror or err}") from None
+
+
+def mark_finished(
+    path: Path, backup: Backup, out: Callable[[str], None], *, what: str = "--backup-dir"
+) -> bool:
+    """Rewrite ``backup`` at ``path`` with ``finished: true``, atomically; whether that worked. A failure
+    is told, not raised: the vehicle's values are settled, an unfinished file only makes the next push
+    (or tune) refuse until it is reverted or named with --ignore-unfinished."""
+    try:
+        write_backup(path, dataclasses.replace(backup, finished=True), what=what)
+    except ConfigError as err:
+        out(f"warning: could not mark {path} finished: {err}")
+        return False
+    return True
+
+
+def find_unfinished(directory: Path, sysid: int) -> list[Path]:
+    """The backups of system ``sysid`` in ``directory`` whose push or revert did not finish, newest
+    first (an unfinished file was written once: its modification time is its creation). A file that
+    cannot be read as a backup is not one of ours and is passed over."""
+    found = []
+    for path in directory.glob(f"gains-backup-sys{sysid}-*.yaml"):
+        try:
+            backup = read_backup(path)
+        except ConfigError:
+            continue
+        if not backup.finished and backup.sysid == sysid:
+            found.append(path)
+    return sorted(found, key=lambda p: p.stat().st_mtime_ns, reverse=True)
+
+
+def _check_count(data: dict[str, Any], listed: int, errors: list[str]) -> bool:
+    """Whether the file has a ``count`` (old files have none); a wrong one is an error."""
+    if "count" not in data:
+        return False
+    count = data["count"]
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        errors.append(f"count: expected a positive integer, got {count!r}")
+    elif count != listed:
+        errors.append(f"count: the file says {count} params but holds {listed} (cut short or edited?)")
+    return True
 
 
 def read_backup(path: Path) -> Backup:
@@ -119,11 +211,15 @@ def read_backup(path: Path) -> Backup:
             errors.append(f"vehicle.{key}: expected an integer 0..255, got {v!r}")
             v = 0
         ids[key] = v
+    finished = data.get("finished", True)  # files written before the key: their push completed
+    if not isinstance(finished, bool):
+        errors.append(f"finished: expected true or false, got {finished!r}")
     raw_params = data.get("params")
     params: list[BackupParam] = []
     if not isinstance(raw_params, list) or not raw_params:
         errors.append("params: expected a non-empty list of {name, value, type}")
         raw_params = []
+    count_checked = _check_count(data, len(raw_params), errors)
     seen: set[str] = set()
     for i, p in enumerate(raw_params):
         key = f"params[{i}]"
@@ -155,4 +251,6 @@ def read_backup(path: Path) -> Backup:
         profile=str(data.get("profile", "")),
         reason=str(data.get("reason", "")),
         created_utc=str(data.get("created_utc", "")),
+        finished=bool(finished),
+        count_checked=count_checked,
     )

@@ -17,6 +17,7 @@ from a2cpid_mav.mavlink.exchange import RetryPolicy
 __all__ = ["add_gains_commands"]
 
 _CONNECT_HELP = "vehicle link: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/X,BAUD"
+_DEFAULT_WINDOW_S = 10.0
 
 
 def add_gains_commands(subparsers: Any) -> None:
@@ -63,7 +64,7 @@ def add_gains_commands(subparsers: Any) -> None:
         help="largest change per param [%%] (default: the profile's)",
     )
     _common(push)
-    push.set_defaults(handler=_push)
+    push.set_defaults(handler=_push, push_parser=push)
 
     revert = actions.add_parser("revert", help="restore a backup written by push (review, set, verify)")
     _vehicle_link_args(revert)
@@ -85,9 +86,8 @@ def _log_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--window",
         type=positive_float,
-        default=10.0,
         metavar="S",
-        help="averaging window [s of vehicle time], default 10",
+        help=f"averaging window [s of vehicle time], default {_DEFAULT_WINDOW_S:g}",
     )
 
 
@@ -97,6 +97,14 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--allow-armed", action="store_true", help="allow changes while the vehicle is armed")
     parser.add_argument(
         "--backup-dir", type=Path, default=Path("."), help="where the backup file goes (default: current dir)"
+    )
+    parser.add_argument(
+        "--ignore-unfinished",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="go on despite FILE, an unfinished backup in --backup-dir (a push cut short); repeatable",
     )
     parser.add_argument(
         "--heartbeat-wait",
@@ -117,9 +125,8 @@ def _report(args: argparse.Namespace) -> Any:
     from a2cpid_mav.gains.report import build_report
     from a2cpid_mav.state_file import load_state
 
-    return build_report(
-        load_state(args.state), source=str(args.state), log_path=args.log, window_s=args.window
-    )
+    window_s = args.window if args.window is not None else _DEFAULT_WINDOW_S
+    return build_report(load_state(args.state), source=str(args.state), log_path=args.log, window_s=window_s)
 
 
 def _dump(args: argparse.Namespace) -> int:
@@ -146,13 +153,34 @@ def _confirm(prompt: str) -> bool:
     return answer.strip().lower() in ("y", "yes")
 
 
-def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: float, run: Any) -> int:
+def _read_file(path: Path) -> Any:
+    """A backup-format file (``--backup``, ``--tuned``); one without ``count`` is read with a warning."""
+    from a2cpid_mav.gains.backup import read_backup
+
+    backup = read_backup(path)
+    if not backup.count_checked:
+        print(
+            f"warning: {path} has no 'count' (written by an older a2cpid-mav): whether it is complete "
+            "cannot be checked",
+            file=sys.stderr,
+        )
+    return backup
+
+
+def _session(
+    args: argparse.Namespace,
+    policy: RetryPolicy,
+    probe_timeout_s: float,
+    run: Any,
+    reverting: Path | None = None,
+) -> int:
     """Connect, wait for the vehicle and ``run(link, vehicle, options)``; SIGTERM acts as Ctrl-C meanwhile
-    (a push interrupted either way restores what it changed)."""
+    (a push interrupted either way restores what it changed). Refused first while ``--backup-dir`` holds
+    an unfinished backup of the vehicle, other than ``reverting`` or one named by --ignore-unfinished."""
     from a2cpid_mav.daemon.connect import companion_codec
     from a2cpid_mav.fileio import make_output_dir
     from a2cpid_mav.gains.backup import default_backup_path
-    from a2cpid_mav.gains.session import PushOptions, VehicleInfo
+    from a2cpid_mav.gains.session import PushOptions, VehicleInfo, refuse_if_unfinished
     from a2cpid_mav.gains.transaction import ConnectionParamLink, stop_signals_as_interrupt
     from a2cpid_mav.mavlink.connection import Connection
     from a2cpid_mav.mavlink.messages import companion_heartbeat
@@ -177,6 +205,8 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
                 return link.fresh_heartbeat(args.heartbeat_wait).armed
 
             vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed, armed_now)
+            allowed = [*args.ignore_unfinished, *([reverting] if reverting is not None else [])]
+            refuse_if_unfinished(args.backup_dir, vehicle, allowed)
             options = PushOptions(
                 dry_run=args.dry_run,
                 yes=args.yes,
@@ -190,13 +220,23 @@ def _session(args: argparse.Namespace, policy: RetryPolicy, probe_timeout_s: flo
             connection.close()
 
 
+def _refuse_log_options_without_state(args: argparse.Namespace) -> None:
+    """--log and --window average a state's increments: with another source they would be ignored."""
+    source = "--from" if args.from_file is not None else "--tuned" if args.tuned is not None else None
+    for option, value in (("--log", args.log), ("--window", args.window)):
+        if source is not None and value is not None:
+            args.push_parser.error(
+                f"argument {option}: not allowed with argument {source} (it averages a --state's gains)"
+            )
+
+
 def _push(args: argparse.Namespace) -> int:
-    from a2cpid_mav.gains.backup import read_backup
     from a2cpid_mav.gains.gainsfile import load_gains_file
     from a2cpid_mav.gains.profile import load_profile
     from a2cpid_mav.gains.session import execute, plan_push, plan_tuned
 
-    tuned = read_backup(args.tuned) if args.tuned is not None else None
+    _refuse_log_options_without_state(args)
+    tuned = _read_file(args.tuned) if args.tuned is not None else None
     name = args.profile if args.profile is not None else tuned.profile if tuned is not None else ""
     if not name:
         raise ConfigError("--profile: required with --state or --from (ardupilot, px4 or a profile file)")
@@ -229,12 +269,16 @@ def _push(args: argparse.Namespace) -> int:
 
 
 def _revert(args: argparse.Namespace) -> int:
-    from a2cpid_mav.gains.backup import read_backup
+    from a2cpid_mav.gains.backup import mark_finished
     from a2cpid_mav.gains.profile import ParamIO
     from a2cpid_mav.gains.session import execute, plan_revert
 
-    backup = read_backup(args.backup)
+    backup = _read_file(args.backup)
     io = ParamIO()
+
+    def done() -> None:  # the vehicle holds the backup's values again: its push is settled
+        if not backup.finished and mark_finished(args.backup, backup, print, what="--backup"):
+            print(f"{args.backup}: marked finished (the vehicle holds its values again)")
 
     def run(link: Any, vehicle: Any, options: Any) -> int:
         plan = plan_revert(link, vehicle, backup, options)
@@ -247,6 +291,8 @@ def _revert(args: argparse.Namespace) -> int:
             profile_name=backup.profile,
             confirm=_confirm,
             out=print,
+            on_done=done,
         )
 
-    return _session(args, RetryPolicy(io.timeout_s, io.retries), io.probe_timeout_s, run)
+    policy = RetryPolicy(io.timeout_s, io.retries)
+    return _session(args, policy, io.probe_timeout_s, run, reverting=args.backup)

@@ -3,7 +3,8 @@
 Pure: the current values come in as data. A plan is refused as a whole when any new value is non-finite
 or outside the profile bounds, when any change exceeds the maximum step, or when the vehicle is armed
 (unless allowed) and some parameter would change; nothing is then sent. The change of a parameter is
-``(new - old) / |old|`` in percent; from an old value of 0 any non-zero new value is an unbounded change.
+``(new - old) / |old|`` in percent; from an old value of 0 it is infinite, so a change from 0 is not
+step-limited (the maximum step does not apply; the bounds do).
 When the source has static gains, the review also tells the part of each change the learned increments
 make (``(new - static) / |old|``, static the value of the static gains alone); the rest comes from the
 static gains differing from the vehicle's value.
@@ -69,6 +70,7 @@ class Plan:
     refusals: tuple[str, ...]  # every reason the whole push is refused
     max_change_pct: float
     armed_refused: bool = False  # one of the refusals: the vehicle is armed
+    notes: tuple[str, ...] = ()  # told under the review, no refusal (e.g. a type the vehicle differs on)
 
     @property
     def refused(self) -> bool:
@@ -101,9 +103,11 @@ def build_plan(
     allow_armed: bool,
     unmapped: Iterable[Unmapped] = (),
     static: Mapping[str, float] | None = None,
+    notes: Iterable[str] = (),
 ) -> Plan:
-    """Review ``targets`` against the ``current`` values; ``max_change_pct`` None = no step limit;
-    ``static``: per param the value of the static gains alone (the learned part of each change).
+    """Review ``targets`` against the ``current`` values; ``max_change_pct`` None = no step limit (nor
+    is a change from 0: its percentage is infinite); ``static``: per param the value of the static gains
+    alone (the learned part of each change); ``notes``: lines told under the review.
 
     Armed is a refusal only when some parameter would change: with nothing to set, nothing is refused."""
     changes: list[ParamChange] = []
@@ -121,7 +125,7 @@ def build_plan(
             problems.append(f"the vehicle's value {cur.value!r} is not finite")
         else:
             pct = change_pct(cur.value, new)
-            if max_change_pct is not None and abs(pct) > max_change_pct:
+            if max_change_pct is not None and cur.value != 0.0 and abs(pct) > max_change_pct:
                 problems.append(f"change {pct:+.1f} % above the maximum step {max_change_pct:g} %")
         what = f"{t.axis} {t.role} = {t.conversion}" if t.axis else t.conversion
         base = static.get(t.param)
@@ -134,7 +138,7 @@ def build_plan(
             "the vehicle is armed (its heartbeat says so): land and disarm, or pass --allow-armed"
         )
     step = math.inf if max_change_pct is None else max_change_pct
-    return Plan(tuple(changes), tuple(unmapped), tuple(refusals), step, armed_refused)
+    return Plan(tuple(changes), tuple(unmapped), tuple(refusals), step, armed_refused, tuple(notes))
 
 
 def _as_sent(value: float) -> float:
@@ -152,10 +156,12 @@ def _pct(pct: float | None) -> str:
     return f"{pct:+8.1f}%" if math.isfinite(pct) else f"{pct!s:>9}"
 
 
-def _status(c: ParamChange) -> str:
+def _status(c: ParamChange, step_limited: bool) -> str:
     if c.problems:
         return "REFUSED: " + "; ".join(c.problems)
-    return "unchanged" if c.unchanged else "ok"
+    if c.unchanged:
+        return "unchanged"
+    return "ok (from 0: not step-limited)" if step_limited and c.old == 0.0 else "ok"
 
 
 def _summary(plan: Plan) -> str:
@@ -186,15 +192,17 @@ def review_table(plan: Plan) -> str:
     """The review as text: param, old, new, change %, the learned part of it (when the source has static
     gains), status; then the gains not pushed and a footer with the counts."""
     learned = any(c.static is not None for c in plan.changes)
+    step_limited = not math.isinf(plan.max_change_pct)
     learned_head = f" {'learned':>9}" if learned else ""
     rows = [f"{'param':16} {'old':>12} {'new':>12} {'change':>9}{learned_head}  {'from':36} status"]
     for c in plan.changes:
         learned_text = f" {_pct(c.learned_pct)}" if learned else ""
         rows.append(
             f"{c.param:16} {_num(c.old):>12} {_num(c.new):>12} {_pct(c.change_pct)}{learned_text}  "
-            f"{c.what:36} {_status(c)}"
+            f"{c.what:36} {_status(c, step_limited)}"
         )
     for u in plan.unmapped:
         rows.append(f"  not pushed: {u.axis} {u.gain} = {_num(u.value)} ({u.reason})")
     rows.append(_summary(plan))
+    rows += [f"note: {note}" for note in plan.notes]
     return "\n".join([*rows, *_static_note(plan)])

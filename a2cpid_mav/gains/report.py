@@ -2,7 +2,8 @@
 
 Built from a learner state file (:func:`a2cpid_mav.state_file.load_state`) and optionally the per-step
 log (docs/daemon.md), whose ``a_kp_d, a_ki_d, a_kd_d`` columns over the last ``window_s`` seconds of
-vehicle time give the averaged increments. Effective gains are what the daemon's PID multiplies the
+vehicle time give the averaged increments; a log whose header records other static gains than the
+state's (another run or config) is refused. Effective gains are what the daemon's PID multiplies the
 errors by, max(static + increment, 0) per gain (:meth:`a2cpid_mav.control.pid.IncrementalPID.output`
 cuts a negative total at zero): with a log the mean of that over the window's rows, else that of the
 current increments. Gains are in the daemon's units for the mode flown (:data:`COMMAND_UNITS`).
@@ -11,6 +12,7 @@ current increments. Gains are in the daemon's units for the mode flown (:data:`C
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +43,9 @@ COMMAND_UNITS = {
     "rates": {"roll": "rad/s", "pitch": "rad/s", "yaw": "rad/s", "z": "m/s^2"},
 }
 _HEALTH = ("skipped_updates", "zeroed_gains", "rejected_inputs", "adam_steps")
+_LOG_HEADER = "# a2cpid_mav step log; static gains: "  # daemon/steplog.py's first line
+_NUMBER = r"([-+]?(?:\d+(?:\.\d*)?(?:e[-+]?\d+)?|inf|nan))"  # as %g writes one
+_LOG_AXIS_GAINS = re.compile(rf"(\w+) kp={_NUMBER} ki={_NUMBER} kd={_NUMBER}")
 _FULL_SCALE_KEYS = {
     "roll": "roll_torque_full_scale_n",
     "pitch": "pitch_torque_full_scale_n",
@@ -123,6 +128,8 @@ def build_report(
     if mode not in COMMAND_UNITS:
         raise StateFileError(f"{source}: saved control mode {mode!r} is neither 'rates' nor 'torque'")
     dynamic = np.asarray(state.arrays["last_dynamic_gains"], dtype=np.float64).reshape(len(AXIS_NAMES), 3)
+    if log_path is not None:
+        _check_log_static_gains(log_path, static, source)
     windows, rows = (None, 0) if log_path is None else _log_windows(log_path, window_s)
     reports = []
     for i, axis in enumerate(AXIS_NAMES):
@@ -143,6 +150,40 @@ def _effective(static: Gains, increments: np.ndarray) -> Gains:
     or the mean of them over rows (n, 3): each row cut at zero first, as each step was flown."""
     gains = np.maximum(np.asarray(static, dtype=np.float64) + np.atleast_2d(increments), 0.0)
     return Gains(*(float(v) for v in gains.mean(axis=0)))
+
+
+def _log_static_gains(path: Path) -> dict[str, Gains]:
+    """The static gains a step log's first line records, per axis (as written, ``%g``)."""
+    try:
+        with path.open(encoding="utf-8") as f:
+            first = f.readline().rstrip("\n")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: cannot read step log: {err}") from err
+    parsed = {}
+    if first.startswith(_LOG_HEADER):
+        for part in first[len(_LOG_HEADER) :].split("; "):
+            match = _LOG_AXIS_GAINS.fullmatch(part)
+            if match is not None:
+                parsed[match[1]] = Gains(*(float(v) for v in match.groups()[1:]))
+    if set(parsed) != set(AXIS_NAMES):
+        raise ConfigError(
+            f"{path}: first line is not a step log's header {_LOG_HEADER!r} with kp, ki, kd for "
+            f"{', '.join(AXIS_NAMES)} (got {first[:80]!r}): cannot tell which run it is of"
+        )
+    return parsed
+
+
+def _check_log_static_gains(path: Path, static: Mapping[str, Gains], source: str) -> None:
+    """Refuse a step log whose static gains are not the state's: a log of another run or config, whose
+    increments were learned around other gains. Compared as the log writes them (``%g``)."""
+    logged = _log_static_gains(path)
+    for axis in AXIS_NAMES:
+        for name, want, got in zip(Gains._fields, static[axis], logged[axis], strict=True):
+            if float(f"{want:g}") != got:
+                raise ConfigError(
+                    f"--log {path}: static gain {axis} {name}={got:g} differs from the state's "
+                    f"{axis} {name}={want:g} (--state {source}): a step log of another run or config"
+                )
 
 
 def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | None], int]:

@@ -5,7 +5,10 @@ against one vehicle, with I/O passed in.
 2. refuse non-finite values, values outside the profile bounds, steps above the maximum, an armed vehicle
    (unless allowed); ask for confirmation unless told yes, then check the armed state again on a
    heartbeat received after the answer (the prompt may have waited for minutes);
-3. write a backup of the old values before the first change and print its path;
+3. write a backup of the old values before the first change and print its path, marked unfinished
+   until the vehicle holds one whole set of values again (all set, or the rollback verified); an
+   unfinished backup of the vehicle in the backup directory refuses later pushes and reverts
+   (:func:`refuse_if_unfinished`) but its own revert;
 4. set each param, confirmed by its PARAM_VALUE echo (timeout and retries), the armed state checked
    before each;
 5. on any failure (Ctrl-C and SIGTERM included) restore every param already touched, verify, and fail
@@ -15,12 +18,21 @@ against one vehicle, with I/O passed in.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from a2cpid_mav.errors import ConfigError, GainsRefusedError
-from a2cpid_mav.gains.backup import Backup, BackupParam, utc_now, write_backup
+from a2cpid_mav.errors import ConfigError, GainsRefusedError, PushFailedError
+from a2cpid_mav.gains.backup import (
+    TUNE_RESULT,
+    Backup,
+    BackupParam,
+    find_unfinished,
+    mark_finished,
+    revert_command,
+    utc_now,
+    write_backup,
+)
 from a2cpid_mav.gains.conversion import ATTITUDE_AXES, Target, convert
 from a2cpid_mav.gains.plan import CurrentValue, Plan, build_plan, review_table
 from a2cpid_mav.gains.profile import Profile
@@ -35,11 +47,9 @@ __all__ = [
     "plan_push",
     "plan_revert",
     "plan_tuned",
+    "refuse_if_unfinished",
     "resolve_full_scales",
 ]
-
-#: The ``reason`` of a tune-mode result file (tune_mode writes it, ``push --tuned`` requires it).
-TUNE_RESULT = "tune-result"
 
 
 @dataclass(frozen=True)
@@ -154,7 +164,7 @@ def plan_tuned(
     if tuned.reason != TUNE_RESULT:
         raise GainsRefusedError(
             f"the file's reason is {tuned.reason!r}, not {TUNE_RESULT!r}: it is not a tune-mode result "
-            "(a backup is restored with 'gains revert --backup FILE')"
+            f"(a backup is restored with '{revert_command('FILE', vehicle.url)}')"
         )
     bounds = profile.tuned.bounds()
     unknown = [p.name for p in tuned.params if p.name not in bounds]
@@ -176,21 +186,47 @@ def _plan_file(
     bounds: dict[str, tuple[float, float]],
     max_change_pct: float | None,
 ) -> Plan:
-    """Review of setting the values of a backup-format ``file`` (its types, the ones the vehicle reported)."""
+    """Review of setting the values of a backup-format ``file``. Each is sent (and backed up) with the
+    type the vehicle reports, as a push does; a file whose type differs gets a note in the review."""
     if file.sysid != vehicle.sysid:
         raise GainsRefusedError(
             f"the {what} is of system {file.sysid}, this vehicle is system {vehicle.sysid}: refusing"
         )
     targets = [Target("", "", p.name, what, p.value, *bounds[p.name]) for p in file.params]
     current = _read_current(link, [p.name for p in file.params])
-    types = {p.name: p.type for p in file.params}
-    current = {n: CurrentValue(v.value, types[n]) for n, v in current.items()}
+    notes = [
+        f"{p.name}: the {what} says type {p.type}, the vehicle reports {current[p.name].type}: "
+        f"sent and backed up as type {current[p.name].type}"
+        for p in file.params
+        if p.type != current[p.name].type
+    ]
     return build_plan(
         targets,
         current,
         max_change_pct=max_change_pct,
         armed=vehicle.armed(),
         allow_armed=options.allow_armed,
+        notes=notes,
+    )
+
+
+def refuse_if_unfinished(directory: Path, vehicle: VehicleInfo, allowed: Sequence[Path] = ()) -> None:
+    """Refuse (before anything is read) while ``directory`` holds an unfinished backup of this vehicle,
+    other than those ``allowed`` (the backup being reverted, ``--ignore-unfinished``): a push killed
+    half-way left the vehicle with some new values, which a new backup would take for the originals."""
+    ok = {p.resolve() for p in allowed}
+    unfinished = [p for p in find_unfinished(directory, vehicle.sysid) if p.resolve() not in ok]
+    if not unfinished:
+        return
+    commands = "\n".join(f"  {revert_command(p, vehicle.url)}" for p in unfinished)
+    order = " (newest first)" if len(unfinished) > 1 else ""
+    raise GainsRefusedError(
+        f"unfinished backup(s) of system {vehicle.sysid} in {directory}: "
+        f"{', '.join(str(p) for p in unfinished)}: a push or revert was cut short (killed?) after writing "
+        "it, so the vehicle may still hold some of that push's new values; nothing was read or changed. "
+        f"Restore the originals{order} with\n{commands}\n"
+        "or, if the vehicle's present values are known good, pass --ignore-unfinished FILE (or move FILE "
+        "out of --backup-dir)"
     )
 
 
@@ -215,14 +251,26 @@ def execute(
     profile_name: str,
     confirm: Callable[[str], bool],
     out: Callable[[str], None],
+    on_done: Callable[[], None] = lambda: None,
 ) -> int:
-    """Review, refuse or confirm, back up, apply with rollback. Returns 0 or raises the typed error."""
+    """Review, refuse or confirm, back up, apply with rollback. Returns 0 or raises the typed error.
+
+    ``on_done()`` runs once the vehicle is known to hold the plan's values (all set, or nothing to
+    change): a revert marks the backup it restored finished."""
     out(review_table(plan))
     if plan.refused:
         raise GainsRefusedError(f"{reason} refused, nothing changed: " + "; ".join(plan.refusals))
+    if not plan.changes:
+        out(
+            f"nothing to {reason}: nothing in the gains given maps to a parameter of profile "
+            f"{profile_name!r} (see 'not pushed' above)"
+        )
+        return 0
     changes = plan.to_apply
     if not changes:
         out("nothing to change: the vehicle already has these values")
+        if not options.dry_run:
+            on_done()
         return 0
     if options.dry_run:
         out(f"dry run: {len(changes)} param(s) would change; nothing was sent")
@@ -242,6 +290,7 @@ def execute(
         profile=profile_name,
         reason=reason,
         created_utc=utc_now(),
+        finished=False,
     )
     write_backup(path, backup, what="--backup-dir")
     out(f"backup of the old values: {path}")
@@ -251,6 +300,14 @@ def execute(
             return "the vehicle was armed meanwhile"
         return None
 
-    report = apply_changes(link, changes, guard=guard, log=out, backup_path=str(path))
+    # Unfinished until the vehicle is known to hold one whole set of values: all new (applied) or all
+    # old (rollback verified). A rollback not confirmed (RollbackFailedError) leaves it unfinished.
+    try:
+        report = apply_changes(link, changes, guard=guard, log=out, backup_path=str(path), url=vehicle.url)
+    except PushFailedError:
+        mark_finished(path, backup, out)
+        raise
+    mark_finished(path, backup, out)
+    on_done()
     out(f"{reason}: {len(report.applied)} param(s) set, each confirmed by its echo; backup {path}")
     return 0

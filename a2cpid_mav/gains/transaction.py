@@ -31,6 +31,7 @@ from a2cpid_mav.errors import (
     PushFailedError,
     RollbackFailedError,
 )
+from a2cpid_mav.gains.backup import revert_command
 from a2cpid_mav.gains.plan import ParamChange
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection
@@ -70,8 +71,10 @@ def apply_changes(
     guard: Callable[[], str | None] = lambda: None,
     log: Callable[[str], None] = lambda _line: None,
     backup_path: str = "",
+    url: str = "URL",
 ) -> ApplyReport:
-    """Set every change in order; raise PushFailedError / RollbackFailedError after restoring on failure.
+    """Set every change in order; raise PushFailedError / RollbackFailedError after restoring on failure
+    (the latter tells the command that restores ``backup_path`` over ``url``, the vehicle's link).
 
     ``guard()`` is asked before each set; a non-None answer (e.g. "vehicle armed") aborts like a failure.
     A KeyboardInterrupt during the sets aborts like a failure too (restore, verify, typed error).
@@ -111,7 +114,7 @@ def apply_changes(
         lost = "; ".join(f"{name}: {why}" for name, why in report.unrestored)
         raise RollbackFailedError(
             f"{summary}; NOT confirmed restored: {lost}. Check the vehicle's values and run "
-            f"'a2cpid-mav gains revert --backup FILE'{where}"
+            f"'{revert_command(backup_path or 'FILE', url)}'"
         )
     raise PushFailedError(summary + where)
 

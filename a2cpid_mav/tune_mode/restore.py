@@ -3,20 +3,47 @@
 Restoring keeps retrying (for a link that is down, "as soon as the link allows") until every
 parameter reads back equal to its original or ``timeout_s`` passes; it never leaves a parameter at an
 intermediate value silently: what could not be confirmed is raised as RollbackFailedError.
+
+A tune backup is written unfinished (``finished: false``, as a push's backup) and rewritten finished
+once every original is verified. One left unfinished means a session (or a push) was killed, or its
+restore failed, with the vehicle possibly still holding changed gains: the next session of that vehicle
+refuses to start (:func:`refuse_unfinished_tune`) rather than back up those values as originals, and
+so does a ``gains push``.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-from a2cpid_mav.errors import A2cpidError, ParamError, RollbackFailedError
-from a2cpid_mav.gains.backup import Backup, BackupParam, utc_now, write_backup
+from a2cpid_mav.errors import A2cpidError, ConfigError, ParamError, RollbackFailedError
+from a2cpid_mav.gains.backup import (
+    Backup,
+    BackupParam,
+    find_unfinished,
+    mark_finished,
+    read_backup,
+    revert_command,
+    utc_now,
+    write_backup,
+)
 from a2cpid_mav.gains.transaction import ParamLink
 from a2cpid_mav.mavlink.params import values_match
 
-__all__ = ["read_originals", "restore_originals", "write_param_file"]
+__all__ = [
+    "UnfinishedTuneError",
+    "read_originals",
+    "refuse_unfinished_tune",
+    "restore_originals",
+    "write_param_file",
+]
+
+
+class UnfinishedTuneError(ConfigError):
+    """``tune.backup_dir`` holds an unfinished backup of this vehicle (a tune or a push cut short) whose
+    values the vehicle does not hold: backing them up as originals would make half-applied gains
+    permanent. Exit 2, as the other refusals before anything changes."""
 
 
 def read_originals(link: ParamLink, names: Sequence[str]) -> list[BackupParam]:
@@ -36,10 +63,12 @@ def write_param_file(
     compid: int,
     url: str,
     reason: str,
+    finished: bool = True,
     what: str = "tune.backup_dir",
 ) -> Path:
     """A backup-format file of ``params`` (``gains revert --backup`` restores a backup, ``gains push
-    --tuned`` applies a tune result); returns ``path``. Unwritable: ConfigError naming ``what``."""
+    --tuned`` applies a tune result); returns ``path``. A session's backup is written unfinished
+    (``finished=False``) until its restore is verified. Unwritable: ConfigError naming ``what``."""
     backup = Backup(
         params=tuple(params),
         sysid=sysid,
@@ -49,9 +78,43 @@ def write_param_file(
         profile="ardupilot",
         reason=reason,
         created_utc=utc_now(),
+        finished=finished,
     )
     write_backup(path, backup, what=what)
     return path
+
+
+def refuse_unfinished_tune(
+    directory: Path,
+    sysid: int,
+    present: Mapping[str, float],
+    *,
+    url: str,
+    log: Callable[[str], None] = lambda _line: None,
+) -> None:
+    """Raise UnfinishedTuneError for the newest unfinished backup of system ``sysid`` in ``directory``
+    (a tune's or a push's) whose values differ from the vehicle's ``present`` ones (by name), naming it
+    and the revert command.
+
+    One whose values the vehicle holds (it was reverted, or its session stopped before any change) is
+    marked finished and passed: it is finished in fact."""
+    for path in find_unfinished(directory, sysid):
+        backup = read_backup(path)
+        differ = [
+            p.name
+            for p in backup.params
+            if p.name not in present or not values_match(p.value, present[p.name])
+        ]
+        if differ:
+            raise UnfinishedTuneError(
+                f"tune.backup_dir: {path} is the backup of a {backup.reason} of system {sysid} that did not "
+                f"finish (killed, or its restore failed); the vehicle now differs from it in "
+                f"{', '.join(differ)}. Nothing was changed. Restore it first: {revert_command(path, url)} "
+                "(or, to keep the vehicle's present values, move the file out of tune.backup_dir)"
+            )
+        if not mark_finished(path, backup, log, what="tune.backup_dir"):
+            raise ConfigError(f"tune.backup_dir: cannot mark {path} finished")
+        log(f"{path}: an unfinished backup whose values the vehicle holds again; marked finished")
 
 
 def restore_originals(
@@ -68,11 +131,13 @@ def restore_originals(
     deadline = clock() + timeout_s
     pending = list(originals)
     last_error: dict[str, str] = {}
+    sent: set[str] = set()  # a set whose echo was lost may have been applied: that one was restored too
     while pending:
         still: list[BackupParam] = []
         for p in pending:
             try:
                 if not values_match(p.value, link.read(p.name).value):
+                    sent.add(p.name)
                     link.set(p.name, p.value, p.type)
                     back = link.read(p.name)
                     if not values_match(p.value, back.value):
@@ -81,7 +146,10 @@ def restore_originals(
                 still.append(p)
                 last_error[p.name] = str(err)
                 continue
-            log(f"restored {p.name} = {p.value:.6g}, verified")
+            if p.name in sent:
+                log(f"restored {p.name} = {p.value:.6g}, verified")
+            else:
+                log(f"{p.name} = {p.value:.6g} unchanged (already the original), verified")
         pending = still
         if pending:
             if clock() >= deadline:

@@ -1,16 +1,18 @@
 """The tune-mode session: watch the autopilot's rate loops, adapt their gains, always restore them.
 
-1. Wait for the vehicle; read the nine ATC_RAT_*_{P,I,D} and GCS_PID_MASK and write the backup file
-   before anything changes; enable PID_TUNING on all axes; ask for ATTITUDE, PID_TUNING and
+1. Wait for the vehicle; read the nine ATC_RAT_*_{P,I,D} and GCS_PID_MASK; refuse to start while
+   ``tune.backup_dir`` holds an unfinished tune backup of this vehicle (:mod:`.restore`); write the
+   backup file before anything changes; enable PID_TUNING on all axes; ask for ATTITUDE, PID_TUNING and
    ATTITUDE_TARGET at ``tune.rate_hz``.
 2. Once the vehicle is armed, in whatever mode the pilot chose, one learner step per PID_TUNING frame
    (stamped with the newest ATTITUDE time); a write round of bounded gain changes at most
    ``tune.write_rate_hz`` times per second of vehicle time, each PARAM_SET confirmed by its echo.
 3. Stop on the duration, a stop request (SIGINT / SIGTERM), link loss, the pilot (mode change, disarm,
-   DO_AUTOTUNE_ENABLE 0) or an abnormality (:mod:`.safety`); then restore every original and verify
-   it (retrying while the link is down), and set the streams asked for back to the vehicle's default
-   rates (best effort). After a clean stop the gains that flew last are written to a tuned-gains file
-   that ``a2cpid-mav gains push --tuned FILE`` applies after review.
+   DO_AUTOTUNE_ENABLE 0) or an abnormality (:mod:`.safety`; also a PARAM_VALUE showing one of the
+   nine gains changed by someone else); then restore every original and verify it (retrying while
+   the link is down), mark the backup restored, and set the streams asked for back to the vehicle's
+   default rates (best effort). After a clean stop the gains that flew last are written to a
+   tuned-gains file that ``a2cpid-mav gains push --tuned FILE`` applies after review.
 """
 
 from __future__ import annotations
@@ -30,10 +32,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
-from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.errors import A2cpidError, ConfigError
 from a2cpid_mav.fileio import make_output_dir
-from a2cpid_mav.gains.backup import BackupParam, default_backup_path
-from a2cpid_mav.gains.session import TUNE_RESULT
+from a2cpid_mav.gains.backup import TUNE_RESULT, BackupParam, default_backup_path, mark_finished, read_backup
 from a2cpid_mav.gains.transaction import ConnectionParamLink
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
@@ -41,10 +42,16 @@ from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
 from a2cpid_mav.mavlink.messages import companion_heartbeat
+from a2cpid_mav.mavlink.params import decode_param_name
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate
 from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
-from a2cpid_mav.tune_mode.restore import read_originals, restore_originals, write_param_file
+from a2cpid_mav.tune_mode.restore import (
+    read_originals,
+    refuse_unfinished_tune,
+    restore_originals,
+    write_param_file,
+)
 from a2cpid_mav.tune_mode.safety import (
     OscillationMonitor,
     attitude_error,
@@ -154,9 +161,22 @@ class TuneSession:
         names = [*gain_params(), "GCS_PID_MASK"]
         self._originals = read_originals(self.link, names)
         self.summary.originals = {p.name: p.value for p in self._originals}
+        refuse_unfinished_tune(
+            directory,
+            hb.sysid,
+            self.summary.originals,
+            url=self.conn.url,
+            log=lambda line: self._event(f"a2cpid tune: {line}"),
+        )
         self.summary.backup_path = path = default_backup_path(directory, hb.sysid, "tune")
         write_param_file(
-            path, self._originals, sysid=hb.sysid, compid=hb.compid, url=self.conn.url, reason="tune"
+            path,
+            self._originals,
+            sysid=hb.sysid,
+            compid=hb.compid,
+            url=self.conn.url,
+            reason="tune",
+            finished=False,  # until the restore is verified
         )
         self._event(f"a2cpid tune: original gains backed up to {path}")
         try:
@@ -235,6 +255,21 @@ class TuneSession:
                 self.summary.rejected_pid_tuning += 1
             else:
                 self.frame.offer(rate)
+        elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_PARAM_VALUE:
+            self._check_param_value(msg)
+
+    def _check_param_value(self, msg: MavMessage) -> None:
+        """A gain changed by someone else (a ground station) while tuning: the guard, the step limit and
+        the tuned-gains file would all go by values that are not flying. Watched from the set-up until
+        the stop; the restore's own echoes and reads come after it."""
+        gate = self.gate
+        if self.writer is None or self._stop is not None or gate is None:
+            return
+        if gate.target_component not in (0, msg.get_srcComponent()):
+            return
+        reason = self.writer.foreign_change(decode_param_name(msg.param_id), float(msg.param_value))
+        if reason is not None:
+            self._abort(TuneExit.ABNORMAL, reason)
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
         self._heartbeat = hb
@@ -305,6 +340,7 @@ class TuneSession:
         for name, value in sets:
             if self._stop is not None:
                 return
+            self.writer.sending(name, value)
             try:
                 pv = self.link.set(name, value, self._type(name))
             except A2cpidError as err:
@@ -349,9 +385,20 @@ class TuneSession:
             )
             self.summary.restored = True
             self._event("a2cpid tune: original gains restored and verified")
+            self._mark_backup_restored(self.summary.backup_path)
         finally:  # also when the restore could not be confirmed: the streams go back all the same
             self._reset_streams()
         self._write_tuned()
+
+    def _mark_backup_restored(self, path: Path) -> None:
+        """The gains are back: the backup is finished (a failure is a warning; it only makes the next
+        session or push ask for a revert)."""
+        try:
+            backup = read_backup(path)
+        except ConfigError as err:
+            self._event(f"a2cpid tune: could not mark {path} finished: {err}", "warning")
+            return
+        mark_finished(path, backup, lambda text: self._event(f"a2cpid tune: {text}", "warning"))
 
     def _reset_streams(self) -> None:
         if self._streams_hz is not None:

@@ -4,7 +4,8 @@ Each gain stays within [original (1 - min(band, max_decrease)), original (1 + ba
 parameter's own range (rate P 0.01..2 as AutoTune, I 0..2, D 0..0.2); it moves by at most
 ``max_step_pct`` of its original per write and is written only when it moved more than
 ``deadband_pct``; write rounds come at most ``write_rate_hz`` times per second of vehicle time.
-A gain whose original is 0 is never moved.
+A gain whose original is 0 is never moved. The writer also knows what the vehicle should hold, so a
+PARAM_VALUE of a gain that is neither that nor the set in flight tells that someone else changed it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from a2cpid_mav.config.model import TuneConfig
+from a2cpid_mav.mavlink.params import values_match
 from a2cpid_mav.tune_mode.rate_model import gain_param
 
 __all__ = ["PARAM_RANGES", "GainWriter"]
@@ -38,6 +40,7 @@ class GainWriter:
     def __init__(self, originals: Mapping[str, float], tune: TuneConfig) -> None:
         self.originals = dict(originals)
         self.current = dict(originals)  # what the vehicle holds (confirmed by echo)
+        self.in_flight: tuple[str, float] | None = None  # the set sent and not confirmed yet
         self.period_s = 1.0 / tune.write_rate_hz
         self.step_fraction = tune.max_step_pct / 100.0
         self.deadband_fraction = tune.deadband_pct / 100.0
@@ -102,6 +105,26 @@ class GainWriter:
             ]
         )
 
+    def sending(self, name: str, value: float) -> None:
+        """Record a set about to be sent: its echo is expected until :meth:`confirmed`."""
+        self.in_flight = (name, value)
+
     def confirmed(self, name: str, value: float) -> None:
         """Record a set the vehicle confirmed by its echo."""
         self.current[name] = value
+        self.in_flight = None
+
+    def foreign_change(self, name: str, value: float) -> str | None:
+        """Why a PARAM_VALUE ``name`` = ``value`` from the vehicle shows the gain changed by someone
+        else, or None: not one of the nine gains, what the writer last set or confirmed (within float32
+        rounding), or the echo of the set in flight (a refused set echoes the old value, which matches)."""
+        expected = self.current.get(name)
+        if expected is None or values_match(expected, value):
+            return None
+        pending = self.in_flight
+        if pending is not None and pending[0] == name and values_match(pending[1], value):
+            return None
+        return (
+            f"{name} changed by someone else: the tuner expected {expected:.6g}, the vehicle reports "
+            f"{value:.6g}"
+        )

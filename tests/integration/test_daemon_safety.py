@@ -161,3 +161,21 @@ def test_an_ssh_hang_up_hands_back_and_saves_like_sigterm(tmp_path: Path) -> Non
         finally:
             gcs.close()
     assert load_state(state).steps > 50
+
+
+def test_sigterms_in_quick_succession_still_end_the_run_with_exit_0(tmp_path: Path) -> None:
+    """A burst of SIGTERMs (kill twice, a service manager): the first stops the run the orderly way, the
+    later ones, even during interpreter shutdown, do not turn that clean exit into a kill (143)."""
+    state = tmp_path / "learner.a2s"
+    with sitl_flight(tmp_path, "--lockstep") as flight:
+        daemon = _run_cli(flight.sitl.companion_url, state, tmp_path / "logs")
+        _wait(lambda: any((tmp_path / "logs").glob("steps-*.csv")), 20.0, "the daemon to take control")
+        time.sleep(0.5)
+        deadline = time.monotonic() + 20.0
+        while daemon.poll() is None and time.monotonic() < deadline:
+            daemon.send_signal(signal.SIGTERM)
+            time.sleep(0.005)
+        _, err = daemon.communicate(timeout=20)
+        assert daemon.returncode == 0, err.decode()[-400:]
+        assert b"handing back: daemon stopping" in err
+    assert load_state(state).steps > 0

@@ -166,47 +166,95 @@ def test_dry_run_bounds_nan_and_max_step_change_nothing(
         assert not (tmp_path / "backups").exists() or not list((tmp_path / "backups").iterdir())
 
 
+class PitchEchoesLost:
+    """A relay's ``drop`` and ``on_uplink``: once ATC_ANG_PIT_P's set was sent, its echoes are lost (the
+    vehicle applies it, the push keeps retrying it) until :attr:`dropping` is cleared."""
+
+    def __init__(self) -> None:
+        self.pitch_set = False
+        self.dropping = True
+
+    def drop(self, msg: Any) -> bool:
+        is_pitch = msg.get_type() == "PARAM_VALUE" and msg.param_id == "ATC_ANG_PIT_P"
+        return bool(is_pitch and self.pitch_set and self.dropping)
+
+    def watch(self, msg: Any) -> None:
+        if msg.get_type() == "PARAM_SET" and msg.param_id == "ATC_ANG_PIT_P":
+            self.pitch_set = True
+
+
+def _push_retrying_pitch(url: str, tmp_path: Path) -> subprocess.Popen[str]:
+    """A ``gains push`` process of :data:`GAINS`, returned once ATC_ANG_RLL_P is set and confirmed and
+    ATC_ANG_PIT_P's set is retrying (0.5 s timeout, 6 retries: 3.5 s in all)."""
+    (tmp_path / "gains.yaml").write_text(GAINS)
+    profile = _profile(tmp_path)
+    data = yaml.safe_load(profile.read_text()) | {"params": {"timeout_s": 0.5, "retries": 6}}
+    profile.write_text(yaml.safe_dump(data))
+    argv = ["gains", "push", "--connect", url, "--profile", str(profile), "--yes"]
+    argv += ["--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(tmp_path / "backups")]
+    push = subprocess.Popen(
+        [sys.executable, "-m", "a2cpid_mav", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )
+    assert push.stdout is not None
+    for line in push.stdout:
+        if line.startswith("set ATC_ANG_RLL_P"):
+            break
+    time.sleep(0.3)
+    return push
+
+
 @pytest.mark.parametrize(
     "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["ctrl-c", "sigterm", "ssh-hang-up"]
 )
 def test_a_signal_mid_push_restores_what_was_set_and_says_so(tmp_path: Path, sig: signal.Signals) -> None:
     # ATC_ANG_RLL_P is set and confirmed; ATC_ANG_PIT_P's echoes are lost (its set keeps retrying), and
     # then the user presses Ctrl-C (or the process is sent SIGTERM). The echoes come back for the restore.
-    state = {"pitch_set": False, "dropping": True}
-
-    def pitch_echoes(msg: Any) -> bool:
-        is_pitch = msg.get_type() == "PARAM_VALUE" and msg.param_id == "ATC_ANG_PIT_P"
-        return bool(is_pitch and state["pitch_set"] and state["dropping"])
-
-    def watch(msg: Any) -> None:
-        if msg.get_type() == "PARAM_SET" and msg.param_id == "ATC_ANG_PIT_P":
-            state["pitch_set"] = True
-
-    with lossy_vehicle(tmp_path, pitch_echoes, watch) as (url, _proxy, gcs):
+    lost = PitchEchoesLost()
+    with lossy_vehicle(tmp_path, lost.drop, lost.watch) as (url, _proxy, gcs):
         original = _values(gcs)
-        (tmp_path / "gains.yaml").write_text(GAINS)
-        profile = _profile(tmp_path)
-        data = yaml.safe_load(profile.read_text()) | {"params": {"timeout_s": 0.5, "retries": 6}}
-        profile.write_text(yaml.safe_dump(data))
-        argv = ["gains", "push", "--connect", url, "--profile", str(profile), "--yes"]
-        argv += ["--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(tmp_path / "backups")]
-        push = subprocess.Popen(
-            [sys.executable, "-m", "a2cpid_mav", *argv],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        )
-        assert push.stdout is not None
-        for line in push.stdout:
-            if line.startswith("set ATC_ANG_RLL_P"):
-                break
-        time.sleep(0.3)  # ATC_ANG_PIT_P's set is retrying (3.5 s in all)
+        push = _push_retrying_pitch(url, tmp_path)
         push.send_signal(sig)
-        state["dropping"] = False
+        lost.dropping = False
         _out, err = push.communicate(timeout=20.0)
         name = "Ctrl-C (SIGINT)" if sig == signal.SIGINT else sig.name
         assert push.returncode == 8, err
         assert f"interrupted by {name} at ATC_ANG_PIT_P" in err
         assert "restored and verified: ATC_ANG_PIT_P, ATC_ANG_RLL_P" in err and "backup:" in err
         assert _values(gcs) == original
+
+
+def test_a_push_killed_mid_way_blocks_the_next_push_until_its_backup_is_reverted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # SIGKILL while ATC_ANG_PIT_P's set retries: nothing restores. The next push would back up the
+    # half-applied values as "originals"; it is refused, naming the backup and the command to revert it.
+    lost = PitchEchoesLost()
+    with lossy_vehicle(tmp_path, lost.drop, lost.watch) as (url, _proxy, gcs):
+        original = _values(gcs)
+        push = _push_retrying_pitch(url, tmp_path)
+        push.kill()
+        push.communicate(timeout=20.0)
+        lost.dropping = False
+        assert push.returncode == -signal.SIGKILL
+        half_applied = _values(gcs)
+        assert half_applied == pytest.approx([5.0, 4.0, original[2]])
+        backups = tmp_path / "backups"
+        (backup,) = backups.iterdir()
+        profile = tmp_path / "profile.yaml"
+
+        assert _push(url, tmp_path, profile) == 7
+        err = capsys.readouterr().err
+        assert f"unfinished backup(s) of system 1 in {backups}: {backup}" in err
+        assert f"a2cpid-mav gains revert --connect {url} --backup {backup}" in err
+        assert _values(gcs) == half_applied and list(backups.iterdir()) == [backup]
+
+        revert = ["gains", "revert", "--connect", url, "--backup", str(backup), "--yes"]
+        assert main([*revert, "--backup-dir", str(backups)]) == 0
+        assert f"{backup}: marked finished" in capsys.readouterr().out
+        assert _values(gcs) == original  # the true originals, not the half-applied values
+        assert _push(url, tmp_path, profile) == 0
+        assert _values(gcs) == pytest.approx([5.0, 4.0, 3.0])

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+import signal
+import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -19,6 +22,7 @@ from a2cpid_mav.cli import main
 from a2cpid_mav.config import Config
 from a2cpid_mav.config.model import TuneConfig
 from a2cpid_mav.daemon.connect import open_connection
+from a2cpid_mav.gains.backup import read_backup
 from a2cpid_mav.mavlink.params import values_match
 from a2cpid_mav.sitl_process import free_udp_port, start_sitl
 from a2cpid_mav.tune_mode import TuneExit, TuneSession, TuneSummary
@@ -256,3 +260,127 @@ def test_rc_switch_from_mavproxy_aborts_and_restores(tmp_path: Path) -> None:
         assert summary.reason is TuneExit.PILOT and "RC switch: channel 7 at 2000" in summary.detail
         _assert_restored(run, summary)
         assert summary.tuned_path is None, "no tuned-gains file after an abort"
+
+
+def test_a_gain_set_back_by_the_ground_station_stops_tuning_and_restores(tmp_path: Path) -> None:
+    # The SITL sends the PARAM_VALUE of the ground station's set to every output, the tuner's included.
+    with _tune_flight(tmp_path, UNGUARDED) as run:
+        run.pilot.fly(8.0)
+        assert run.thread.is_alive() and run.session.summary.writes > 0, "tuning was changing gains"
+        moved = sorted(n for n, v in run.read_back().items() if not values_match(run.originals[n], v))
+        assert moved, "some gain on the vehicle differed from its original"
+        name = moved[0]
+        run.pilot.set_param(name, run.originals[name], mavlink2.MAV_PARAM_TYPE_REAL32)
+        run.pilot.fly(3.0, stop=lambda _t: not run.thread.is_alive())
+        summary = run.summary()
+        assert summary.reason is TuneExit.ABNORMAL, summary.detail
+        assert f"{name} changed by someone else" in summary.detail
+        assert f"the vehicle reports {run.originals[name]:.6g}" in summary.detail
+        _assert_restored(run, summary)
+        assert summary.tuned_path is None, "no tuned-gains file of values that did not fly"
+
+
+@contextmanager
+def _vehicle(tmp_path: Path) -> Iterator[tuple[ScriptedPilot, Callable[[], subprocess.Popen[bytes]]]]:
+    """The lock-step SITL with the scripted pilot, and a starter of ``a2cpid-mav run --mode tune``
+    processes on its companion output (backups in ``tmp_path``)."""
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text(SCENARIO.read_text())
+    gcs_port = free_udp_port()
+    sitl = start_sitl(
+        params_path=tmp_path / "eeprom.params",
+        extra_args=["--lockstep", "--scenario", str(scenario), "--out", f"udpin:127.0.0.1:{gcs_port}"],
+    )
+    config = tmp_path / "tune.yaml"
+    config.write_text(
+        yaml.safe_dump(
+            {
+                "tune": {"backup_dir": str(tmp_path), "guard_window_s": 0.0},
+                "link": {"heartbeat_timeout_s": 3.0, "telemetry_timeout_s": 1.0},
+            }
+        )
+    )
+    command = [sys.executable, "-m", "a2cpid_mav", "run", "--mode", "tune", "--quiet"]
+    command += ["--connect", sitl.companion_url, "--config", str(config)]
+    started: list[subprocess.Popen[bytes]] = []
+
+    def start_tuner() -> subprocess.Popen[bytes]:
+        started.append(subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE))
+        return started[-1]
+
+    pilot = ScriptedPilot(gcs_port)
+    try:
+        pilot.hello()
+        yield pilot, start_tuner
+    finally:
+        for tuner in started:
+            if tuner.poll() is None:
+                tuner.kill()
+                tuner.wait()
+        pilot.close()
+        sitl.stop()
+
+
+def _wait_until_tuning(pilot: ScriptedPilot, tuner: subprocess.Popen[bytes]) -> None:
+    """Until the tuner has backed up and enabled PID_TUNING (GCS_PID_MASK reads 7)."""
+    deadline = time.monotonic() + 20.0
+    while int(pilot.read_param("GCS_PID_MASK")) != 7:
+        assert tuner.poll() is None, tuner.communicate()[1].decode()[-400:]
+        assert time.monotonic() < deadline, "the tuner never enabled PID_TUNING"
+        time.sleep(0.1)
+    time.sleep(0.3)  # its stream requests follow the mask
+
+
+def test_sigterms_in_quick_succession_end_with_exit_0_after_the_restore(tmp_path: Path) -> None:
+    # A second SIGTERM ~30 ms after the first used to land after the restore, once interpreter
+    # shutdown had put SIG_DFL back, and ended the process with -15 (exit 143). A burst covers it all.
+    with _vehicle(tmp_path) as (pilot, start_tuner):
+        originals = {n: pilot.read_param(n) for n in gain_params()}
+        tuner = start_tuner()
+        _wait_until_tuning(pilot, tuner)
+        pilot.prepare()
+        pilot.fly(6.0)
+        deadline = time.monotonic() + 30.0
+        while tuner.poll() is None and time.monotonic() < deadline:
+            tuner.send_signal(signal.SIGTERM)
+            time.sleep(0.005)
+        stdout, stderr = tuner.communicate(timeout=30)
+        assert tuner.returncode == 0, (tuner.returncode, stdout.decode(), stderr.decode()[-400:])
+        assert "original gains restored and verified" in stdout.decode()
+        back = {n: pilot.read_param(n) for n in gain_params()}
+        assert all(values_match(originals[n], back[n]) for n in originals), (originals, back)
+
+
+def test_after_a_killed_tune_the_next_refuses_until_the_backup_is_reverted(tmp_path: Path) -> None:
+    with _vehicle(tmp_path) as (pilot, start_tuner):
+        originals = {n: pilot.read_param(n) for n in [*gain_params(), "GCS_PID_MASK"]}
+        killed = start_tuner()
+        _wait_until_tuning(pilot, killed)
+        pilot.prepare()
+        pilot.fly(8.0)
+        killed.kill()  # SIGKILL: no restore
+        killed.wait()
+        half_tuned = {n: pilot.read_param(n) for n in originals}
+        assert half_tuned != pytest.approx(originals), "the killed tuner had left gains changed"
+        (backup,) = tmp_path.glob("gains-backup-sys1-tune-*.yaml")
+
+        refused = start_tuner()
+        _stdout, stderr = refused.communicate(timeout=30)
+        assert refused.returncode == 2, stderr.decode()
+        assert {n: pilot.read_param(n) for n in originals} == half_tuned, "the refusal changed nothing"
+        assert list(tmp_path.glob("gains-backup-sys1-tune-*.yaml")) == [backup]
+        found = re.search(r"a2cpid-mav (gains revert --connect \S+ --backup \S+)", stderr.decode())
+        assert found is not None and found.group(1).endswith(f"--backup {backup}"), stderr.decode()
+
+        # The command it names, run as it is (plus the answers a script gives: the vehicle is in flight).
+        revert = [*found.group(1).split(), "--yes", "--allow-armed", "--backup-dir", str(tmp_path / "revert")]
+        assert main(revert) == 0
+        assert {n: pilot.read_param(n) for n in originals} == pytest.approx(originals)
+
+        again = start_tuner()  # the vehicle holds the backup's values again: it starts
+        _wait_until_tuning(pilot, again)
+        again.send_signal(signal.SIGTERM)
+        _stdout, stderr = again.communicate(timeout=30)
+        assert again.returncode == 0, stderr.decode()[-400:]
+        assert read_backup(backup).finished, "marked finished by the revert (the next tune found it so)"
+        assert {n: pilot.read_param(n) for n in originals} == pytest.approx(originals)

@@ -23,6 +23,7 @@ class FakeLink:
     dead_after: int | None = None  # after this many sets, nothing is confirmed any more (link gone)
     stuck: set[str] = field(default_factory=set)  # sets of these are echoed as applied, change nothing
     sets: list[tuple[str, float]] = field(default_factory=list)
+    set_types: list[int] = field(default_factory=list)  # the MAV_PARAM_TYPE of each set
     on_set: object = None
 
     def read(self, name: str) -> ParamValue:
@@ -37,6 +38,7 @@ class FakeLink:
         if callable(self.on_set):
             self.on_set(name, value)
         self.sets.append((name, value))
+        self.set_types.append(param_type)
         if name in self.refuse:
             raise ParamRefusedError(name, value, self.values[name])
         if name in self.stuck:  # a lying vehicle: the echo confirms, a fresh read tells the truth

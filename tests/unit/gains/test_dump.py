@@ -15,7 +15,7 @@ from a2cpid_mav.cli import main
 from a2cpid_mav.config import AXIS_NAMES, Config
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.control.pid import PidErrors
-from a2cpid_mav.daemon.steplog import step_log_columns
+from a2cpid_mav.daemon.steplog import StepLog, step_log_columns
 from a2cpid_mav.gains.conversion import Gains
 from a2cpid_mav.gains.gainsfile import load_gains_file
 from a2cpid_mav.gains.report import AxisReport, GainsReport, build_report, report_table
@@ -32,6 +32,22 @@ def make_state(path: Path, mode: str = "torque", steps: int = 40) -> A2CPIDContr
         y = 0.9 * y + 0.02 * step.command
     save_state(path, capture(controller))
     return controller
+
+
+def write_log(path: Path, static_gains: np.ndarray, increments: list[dict[str, str]]) -> Path:
+    """A step log with the header the daemon writes for ``static_gains`` (axes, 3) and one row per
+    entry of ``increments`` at t = 0, 1, 2 ... s, each giving the same ``{kp_d, ki_d, kd_d}`` to all axes."""
+    StepLog(path, static_gains).close()
+    columns = step_log_columns()
+    rows = []
+    for k, gains in enumerate(increments):
+        row = {c: "" for c in columns} | {"t_s": str(float(k))}
+        for axis in AXIS_NAMES:
+            row |= {f"{axis}_{name}": value for name, value in gains.items()}
+        rows.append(",".join(row[c] for c in columns) + "\n")
+    with path.open("a", encoding="utf-8") as f:
+        f.writelines(rows)
+    return path
 
 
 def _dump(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, dict[str, object]]:
@@ -63,18 +79,10 @@ def test_json_shape_and_values(tmp_path: Path, capsys: pytest.CaptureFixture[str
 
 
 def test_step_log_window_average(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    make_state(tmp_path / "s.a2s")
-    columns = step_log_columns()
-    log = tmp_path / "steps.csv"
-    rows = []
-    for k in range(30):  # t = 0..29 s; roll kp_d = t / 100, so the last 10 s (t >= 19) average 0.24
-        row = {c: "" for c in columns} | {"t_s": str(float(k))}
-        for axis in AXIS_NAMES:
-            row |= {f"{axis}_kp_d": str(k / 100), f"{axis}_ki_d": "0", f"{axis}_kd_d": "0.01"}
-        rows.append(",".join(row[c] for c in columns))
-    log.write_text(
-        "# a2cpid_mav step log; static gains: ...\n" + ",".join(columns) + "\n" + "\n".join(rows) + "\n"
-    )
+    controller = make_state(tmp_path / "s.a2s")
+    # t = 0..29 s; roll kp_d = t / 100, so the last 10 s (t >= 19) average 0.24
+    increments = [{"kp_d": str(k / 100), "ki_d": "0", "kd_d": "0.01"} for k in range(30)]
+    log = write_log(tmp_path / "steps.csv", controller.static_gains, increments)
     data = _dump(capsys, "--state", str(tmp_path / "s.a2s"), "--log", str(log), "--window", "10")
     roll = data["roll"]
     assert roll["log_rows"] == 11
@@ -102,16 +110,10 @@ def test_a_negative_increment_on_a_zero_static_gain_is_cut_at_zero_as_the_pid_do
 def test_the_window_average_is_of_the_gains_each_step_flew(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    make_state(tmp_path / "s.a2s")
-    columns = step_log_columns()
-    log = tmp_path / "steps.csv"
-    rows = []
-    for k in range(10):  # roll ki_d alternates -0.02, +0.02 on a static Ki of 0: the PID flew 0, 0.02, ...
-        row = {c: "" for c in columns} | {"t_s": str(float(k))}
-        for axis in AXIS_NAMES:
-            row |= {f"{axis}_kp_d": "0", f"{axis}_ki_d": str(0.02 if k % 2 else -0.02), f"{axis}_kd_d": "0"}
-        rows.append(",".join(row[c] for c in columns))
-    log.write_text("# a2cpid_mav step log\n" + ",".join(columns) + "\n" + "\n".join(rows) + "\n")
+    controller = make_state(tmp_path / "s.a2s")
+    # roll ki_d alternates -0.02, +0.02 on a static Ki of 0: the PID flew 0, 0.02, ...
+    increments = [{"kp_d": "0", "ki_d": str(0.02 if k % 2 else -0.02), "kd_d": "0"} for k in range(10)]
+    log = write_log(tmp_path / "steps.csv", controller.static_gains, increments)
     roll = _dump(capsys, "--state", str(tmp_path / "s.a2s"), "--log", str(log), "--window", "100")["roll"]
     assert roll["dynamic_mean"] == pytest.approx({"kp": 0.0, "ki": 0.0, "kd": 0.0})
     assert roll["effective"] == pytest.approx({"kp": 0.5, "ki": 0.01, "kd": 0.2})
@@ -177,3 +179,24 @@ def test_the_table_lines_up_for_any_value() -> None:
         assert text in "\n".join(rows)
     for title in ("static", "dynamic (current)", "dynamic (mean)", "effective"):
         assert title in groups
+
+
+def test_a_step_log_of_other_static_gains_or_without_its_header_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    controller = make_state(tmp_path / "s.a2s")
+    state = str(tmp_path / "s.a2s")
+    other = controller.static_gains.copy()
+    other[1, 2] = 0.25  # pitch kd of another config (the state's is 0.2)
+    log = write_log(tmp_path / "other.csv", other, [{"kp_d": "0", "ki_d": "0", "kd_d": "0"}])
+    for command in (
+        ["gains", "dump"],
+        ["gains", "push", "--connect", "udpin:127.0.0.1:1", "--profile", "px4"],
+    ):
+        assert main([*command, "--state", state, "--log", str(log)]) == 2
+        err = capsys.readouterr().err
+        assert f"--log {log}" in err and f"--state {state}" in err
+        assert "pitch kd=0.25 differs from the state's pitch kd=0.2" in err
+    log.write_text(log.read_text().split("\n", 1)[1])  # the header comment cut off
+    assert main(["gains", "dump", "--state", state, "--log", str(log)]) == 2
+    assert f"{log}: first line is not a step log's header" in capsys.readouterr().err

@@ -114,3 +114,13 @@ def test_the_review_tells_the_learned_part_from_the_static_gains_mismatch() -> N
 def test_without_static_gains_there_is_no_learned_column() -> None:
     table = review_table(_plan(5.0))
     assert "learned" not in table and "note:" not in table
+
+
+def test_a_change_from_zero_is_not_step_limited_but_bounded() -> None:
+    # ATC_RAT_RLL_I at 0 (ArduPilot's I may be 0): any step from it is infinite in %, yet it must be
+    # pushable; the profile bounds still hold.
+    plan = _plan(0.6, old=0.0)
+    assert not plan.refused and [c.new for c in plan.to_apply] == [pytest.approx(0.6)]
+    assert "ok (from 0: not step-limited)" in review_table(plan)
+    assert "outside the profile bounds" in _plan(41.0, old=0.0).refusals[0]
+    assert "from 0" not in review_table(_plan(0.6, old=0.0, max_change_pct=None))  # no limit to tell

@@ -17,7 +17,7 @@ import pytest
 
 from a2cpid_mav.cli import _parser, main
 from a2cpid_mav.errors import ConfigError
-from a2cpid_mav.gains.backup import BackupParam, read_backup, write_backup
+from a2cpid_mav.gains.backup import Backup, BackupParam, default_backup_path, read_backup, write_backup
 from a2cpid_mav.gains.session import TUNE_RESULT
 from a2cpid_mav.tune_mode.restore import write_param_file
 
@@ -49,6 +49,25 @@ def armed_vehicles(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[MemoryVehic
 
     monkeypatch.setattr("a2cpid_mav.transport.open_transport", open_transport)
     yield reached
+    for v in reached:
+        v.__exit__()
+
+
+@pytest.fixture
+def params(monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, float]]:
+    """One vehicle's params, reached by several commands in a row: each ``--connect`` gets a fresh
+    in-memory link (a command closes its own) to a vehicle holding this same dict."""
+    shared = dict(ANGLE_P)
+    reached: list[MemoryVehicle] = []
+
+    def open_transport(_url: str, **_kw: object) -> object:
+        v = MemoryVehicle(shared)
+        v.vehicle.params = shared
+        reached.append(v.__enter__())
+        return v.near
+
+    monkeypatch.setattr("a2cpid_mav.transport.open_transport", open_transport)
+    yield shared
     for v in reached:
         v.__exit__()
 
@@ -242,3 +261,67 @@ def test_a_change_while_armed_is_refused_a_dry_run_too(
     assert "2 of 2 params differ, the vehicle is armed: nothing will be sent" in out and "armed" in err
     assert _push(tmp_path, ROLL_PITCH, "--dry-run", "--allow-armed") == 0
     assert len(armed_vehicles) == 3 and _nothing_set(armed_vehicles)
+
+
+def _unfinished_push(tmp_path: Path, params: dict[str, float]) -> Path:
+    """What a push SIGKILLed after its first set leaves: its backup of the originals, unfinished, and
+    the vehicle holding one new value."""
+    path = default_backup_path(tmp_path / "backups", 1, "push")
+    originals = (BackupParam("ATC_ANG_RLL_P", 4.5, 9), BackupParam("ATC_ANG_PIT_P", 4.5, 9))
+    write_backup(path, Backup(originals, 1, 1, 3, "x", "ardupilot", "push", "t", finished=False))
+    params["ATC_ANG_RLL_P"] = 5.0
+    return path
+
+
+def test_an_unfinished_backup_refuses_the_next_push_until_it_is_reverted(
+    tmp_path: Path, params: dict[str, float], capsys: pytest.CaptureFixture[str]
+) -> None:
+    unfinished = _unfinished_push(tmp_path, params)
+    assert _push(tmp_path, ROLL_PITCH, "--yes") == 7
+    err = capsys.readouterr().err
+    assert str(unfinished) in err and "nothing was read or changed" in err
+    assert f"a2cpid-mav gains revert --connect udpin:127.0.0.1:14540 --backup {unfinished}" in err
+    assert params["ATC_ANG_PIT_P"] == 4.5 and len(list((tmp_path / "backups").iterdir())) == 1
+    other = _backup_of(tmp_path, ANGLE_P)
+    assert _revert(tmp_path, other, "--yes") == 7  # another backup's revert is refused too
+    assert str(unfinished) in capsys.readouterr().err
+
+    assert _push(tmp_path, ROLL_PITCH, "--dry-run", "--ignore-unfinished", str(unfinished)) == 0
+    capsys.readouterr()
+    assert _revert(tmp_path, unfinished, "--yes") == 0  # the unfinished one itself may be reverted
+    assert f"{unfinished}: marked finished" in capsys.readouterr().out
+    assert params == ANGLE_P and read_backup(unfinished).finished
+    assert _push(tmp_path, ROLL_PITCH, "--yes") == 0
+    assert params["ATC_ANG_RLL_P"] == 5.0
+
+
+def test_reverting_an_unfinished_backup_the_vehicle_already_has_marks_it_finished(
+    tmp_path: Path, params: dict[str, float], capsys: pytest.CaptureFixture[str]
+) -> None:
+    unfinished = _unfinished_push(tmp_path, params)
+    params["ATC_ANG_RLL_P"] = 4.5  # killed before its first set
+    assert _revert(tmp_path, unfinished, "--dry-run") == 0 and not read_backup(unfinished).finished
+    assert _revert(tmp_path, unfinished, "--yes") == 0
+    assert "nothing to change" in capsys.readouterr().out and read_backup(unfinished).finished
+
+
+@pytest.mark.parametrize("source", ["--from", "--tuned"])
+@pytest.mark.parametrize("option", [["--log", "steps.csv"], ["--window", "5"]])
+def test_log_and_window_are_refused_without_a_state(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], source: str, option: list[str]
+) -> None:
+    argv = ["gains", "push", "--connect", "udpin:127.0.0.1:14540", "--profile", "ardupilot"]
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, source, str(tmp_path / "gains.yaml"), *option])
+    assert exit_.value.code == 2
+    assert f"error: argument {option[0]}: not allowed with argument {source}" in capsys.readouterr().err
+
+
+def test_a_backup_without_count_is_restored_with_a_warning(
+    tmp_path: Path, params: dict[str, float], capsys: pytest.CaptureFixture[str]
+) -> None:
+    old = _backup_of(tmp_path, {"ATC_ANG_RLL_P": 4.0})
+    old.write_text("".join(line for line in old.read_text().splitlines(True) if "count:" not in line))
+    assert _revert(tmp_path, old, "--yes") == 0
+    assert f"warning: {old} has no 'count'" in capsys.readouterr().err
+    assert params["ATC_ANG_RLL_P"] == 4.0

@@ -2,17 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 
 from a2cpid_mav.errors import GainsRefusedError, PushFailedError, RollbackFailedError
-from a2cpid_mav.gains.backup import read_backup
+from a2cpid_mav.gains.backup import Backup, BackupParam, read_backup
 from a2cpid_mav.gains.conversion import Gains
 from a2cpid_mav.gains.plan import ParamChange, review_table
 from a2cpid_mav.gains.profile import load_profile
 from a2cpid_mav.gains.report import GainSet
-from a2cpid_mav.gains.session import PushOptions, VehicleInfo, execute, plan_push
+from a2cpid_mav.gains.session import (
+    TUNE_RESULT,
+    PushOptions,
+    VehicleInfo,
+    execute,
+    plan_push,
+    plan_revert,
+    plan_tuned,
+)
 from a2cpid_mav.gains.transaction import apply_changes
 
 from .fakes import FakeLink
@@ -198,3 +207,84 @@ def test_a_restore_is_verified_by_a_fresh_read_not_by_its_echo() -> None:
     with pytest.raises(RollbackFailedError, match=r"NOT confirmed restored: A: read back 5\.0") as err:
         apply_changes(link, _changes("A", "B"), backup_path="b.yaml")
     assert "restored and verified: B;" in str(err.value) and ("A", 4.5) in link.sets
+
+
+class ProcessKilled(BaseException):
+    """Stands for a SIGKILL: nothing of the push runs after it (no rollback, no rewrite)."""
+
+
+def _file(values: dict[str, float], param_type: int = 9, reason: str = "push") -> Backup:
+    params = tuple(BackupParam(n, v, param_type) for n, v in values.items())
+    return Backup(params, 1, 1, 3, "x", "ardupilot", reason, "2025-01-01T00:00:00Z")
+
+
+def test_a_push_s_backup_is_unfinished_until_the_vehicle_holds_one_whole_set_of_values(
+    tmp_path: Path,
+) -> None:
+    def killed_at_pitch(name: str, _value: float) -> None:
+        if name == "ATC_ANG_PIT_P":
+            raise ProcessKilled
+
+    link = FakeLink(dict(ORIGINAL))
+    link.on_set = killed_at_pitch
+    with pytest.raises(ProcessKilled):
+        _run(link, tmp_path, yes=True)
+    assert read_backup(tmp_path / "push.yaml").finished is False  # what a killed push leaves behind
+    (tmp_path / "push.yaml").unlink()
+
+    assert _run(FakeLink(dict(ORIGINAL)), tmp_path, yes=True) == 0
+    assert read_backup(tmp_path / "push.yaml").finished is True
+    (tmp_path / "push.yaml").unlink()
+
+    with pytest.raises(PushFailedError):  # rolled back, verified: the vehicle has the originals
+        _run(FakeLink(dict(ORIGINAL), refuse={"ATC_ANG_PIT_P"}), tmp_path, yes=True)
+    assert read_backup(tmp_path / "push.yaml").finished is True
+    (tmp_path / "push.yaml").unlink()
+
+    with pytest.raises(RollbackFailedError):  # not confirmed: the vehicle may hold some new values
+        _run(FakeLink(dict(ORIGINAL), dead_after=1), tmp_path, yes=True)
+    assert read_backup(tmp_path / "push.yaml").finished is False
+
+
+@pytest.mark.parametrize("reason", ["revert", "tuned"])
+def test_revert_and_tuned_send_and_back_up_the_vehicle_s_type_and_tell_a_different_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], reason: str
+) -> None:
+    options = PushOptions(yes=True, backup_path=lambda reason: tmp_path / f"{reason}.yaml")
+    link = FakeLink(dict(ORIGINAL))  # reports every param as type 9 (MAV_PARAM_TYPE_REAL32)
+    if reason == "revert":
+        plan = plan_revert(link, _vehicle(), _file({"ATC_ANG_RLL_P": 4.0}, 6), options)
+    else:
+        tuned = _file({"ATC_RAT_RLL_P": 0.15}, 6, TUNE_RESULT)
+        plan = plan_tuned(link, _vehicle(), tuned, load_profile("ardupilot"), options)
+    execute(
+        link,
+        _vehicle(),
+        plan,
+        options,
+        reason=reason,
+        profile_name="ardupilot",
+        confirm=lambda _: True,
+        out=print,
+    )
+    assert link.set_types == [9]
+    assert [p.type for p in read_backup(tmp_path / f"{reason}.yaml").params] == [9]
+    assert "says type 6, the vehicle reports 9: sent and backed up as type 9" in capsys.readouterr().out
+
+
+def test_an_unconfirmed_restore_names_the_revert_command_with_the_vehicle_s_url(tmp_path: Path) -> None:
+    vehicle = dataclasses.replace(_vehicle(), url="udpin:127.0.0.1:14540")
+    with pytest.raises(RollbackFailedError) as err:
+        _run(FakeLink(dict(ORIGINAL), dead_after=1), tmp_path, vehicle=vehicle, yes=True)
+    expected = f"a2cpid-mav gains revert --connect udpin:127.0.0.1:14540 --backup {tmp_path / 'push.yaml'}"
+    assert expected in str(err.value)
+
+
+def test_gains_that_map_to_no_param_of_the_profile_say_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    only_z = GainSet("rates", {"z": Gains(1.0, 0.1, 0.5)}, {}, "only-z.yaml")
+    assert _run(FakeLink(dict(ORIGINAL)), tmp_path, only_z, yes=True) == 0
+    out = capsys.readouterr().out
+    assert "nothing in the gains given maps to a parameter of profile 'ardupilot'" in out
+    assert "already has these values" not in out

@@ -75,6 +75,23 @@ def test_writes_are_bounded_in_step_band_and_rate() -> None:
     assert writer.plan(nan, now_s=20.0) == []
 
 
+def test_a_param_value_neither_set_by_the_writer_nor_its_set_in_flight_is_a_foreign_change() -> None:
+    writer = GainWriter(DEFAULTS, TuneConfig())
+    assert writer.foreign_change("ATC_RAT_RLL_P", 0.135) is None  # the original, as read
+    assert writer.foreign_change("ATC_RAT_RLL_P", float(np.float32(0.135))) is None  # float32 rounding
+    assert writer.foreign_change("GCS_PID_MASK", 7.0) is None  # not a gain
+    writer.sending("ATC_RAT_RLL_P", 0.14175)
+    assert writer.foreign_change("ATC_RAT_RLL_P", 0.14175) is None  # the echo of our set in flight
+    assert writer.foreign_change("ATC_RAT_RLL_P", 0.135) is None  # refused: the old value echoed
+    writer.confirmed("ATC_RAT_RLL_P", 0.14175)
+    assert writer.foreign_change("ATC_RAT_RLL_P", 0.14175) is None  # a duplicate echo
+    reason = writer.foreign_change("ATC_RAT_RLL_P", 0.135)  # a ground station set it back
+    assert reason == (
+        "ATC_RAT_RLL_P changed by someone else: the tuner expected 0.14175, the vehicle reports 0.135"
+    )
+    assert writer.foreign_change("ATC_RAT_YAW_P", 0.2) is not None  # untuned gains are watched too
+
+
 def test_the_slew_monitor_passes_a_step_and_trips_on_an_oscillation() -> None:
     tune = TuneConfig(max_error_slew_rad_s2=40.0, slew_filter_s=0.3)
     dt = 0.01
@@ -171,3 +188,18 @@ def test_restore_is_verified_by_a_fresh_read_not_by_its_echo(tmp_path: Path) -> 
             clock=lambda: float(next(clock)), wait=lambda _s: None,
         )  # fmt: skip
     assert ("ATC_RAT_RLL_P", 0.135) in link.sets
+
+
+def test_the_restore_log_tells_restored_gains_from_unchanged_ones(tmp_path: Path) -> None:
+    link = FakeLink(dict(DEFAULTS))
+    originals = read_originals(link, list(DEFAULTS))
+    link.values["ATC_RAT_RLL_P"] = 0.2
+    link.fail_sets = {"ATC_RAT_RLL_P"}  # applied, echo lost: found in place on the retry, still "restored"
+    lines: list[str] = []
+    restore_originals(
+        link, originals, timeout_s=5.0, backup_path=tmp_path / "b.yaml", log=lines.append,
+        wait=lambda _s: None,
+    )  # fmt: skip
+    assert "restored ATC_RAT_RLL_P = 0.135, verified" in lines
+    assert "ATC_RAT_YAW_P = 0.18 unchanged (already the original), verified" in lines
+    assert not [line for line in lines if line.startswith("restored ATC_RAT_YAW_P")]

@@ -1,5 +1,6 @@
 """TuneSession against an in-memory vehicle (real MAVLink framing): what arrives during a parameter
-exchange reaches the session, and an unusable backup directory is refused before anything is read."""
+exchange reaches the session, a gain changed by someone else stops tuning, and an unusable backup
+directory is refused before anything is read."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from a2cpid_mav.errors import ConfigError, RollbackFailedError
 from a2cpid_mav.transport import memory_pair
 from a2cpid_mav.tune_mode import TuneExit, TuneSession
 from a2cpid_mav.tune_mode import session as session_module
+from a2cpid_mav.tune_mode.rate_model import gain_params
 
 from ..gains.fakes import MemoryVehicle
 from .test_tune_parts import DEFAULTS
@@ -24,11 +26,11 @@ from .test_tune_parts import DEFAULTS
 PARAMS = {**DEFAULTS, "GCS_PID_MASK": 0.0}  # the session first sets the mask: one PARAM_SET before tuning
 
 
-def _session(vehicle: MemoryVehicle, backup_dir: Path) -> TuneSession:
+def _session(vehicle: MemoryVehicle, backup_dir: Path, guard_window_s: float = 3.0) -> TuneSession:
     base = Config()
     config = dataclasses.replace(
         base,
-        tune=dataclasses.replace(base.tune, backup_dir=str(backup_dir)),
+        tune=dataclasses.replace(base.tune, backup_dir=str(backup_dir), guard_window_s=guard_window_s),
         logging=dataclasses.replace(base.logging, tlog=False),
     )
     return TuneSession(config, open_connection(config, None, transport=vehicle.near), out=None)
@@ -141,3 +143,66 @@ def test_the_streams_go_back_to_the_defaults_also_when_the_restore_fails(
     asked = {msg_id for msg_id, interval_us in intervals if interval_us > 0}
     assert asked, "the session asked for its streams"
     assert {msg_id for msg_id, interval_us in intervals if interval_us == 0} == asked
+
+
+def _rate_stream(time_boot_ms: int) -> list[mavlink2.MAVLink_message]:
+    """ATTITUDE and a PID_TUNING frame whose achieved rate lags the desired one: the tuner moves gains."""
+    desired = 20.0 * math.sin(2.0 * time_boot_ms / 1000.0)
+    return [
+        mavlink2.MAVLink_attitude_message(time_boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        *(
+            mavlink2.MAVLink_pid_tuning_message(axis, desired, 0.8 * desired, 0.0, 0.0, 0.0, 0.0)
+            for axis in (1, 2, 3)
+        ),
+    ]
+
+
+def _param_value(vehicle: MemoryVehicle, name: str) -> mavlink2.MAVLink_message:
+    names = list(vehicle.vehicle.params)
+    value = vehicle.vehicle.params[name]
+    return mavlink2.MAVLink_param_value_message(name.encode(), value, 9, len(names), names.index(name))
+
+
+def test_a_gain_set_back_by_a_ground_station_mid_tune_stops_tuning_and_restores(tmp_path: Path) -> None:
+    moved: list[tuple[str, float]] = []  # (gain, the tuner's value the ground station overwrote)
+
+    def stream(vehicle: MemoryVehicle, time_boot_ms: int) -> list[mavlink2.MAVLink_message]:
+        messages = _rate_stream(time_boot_ms)
+        params = vehicle.vehicle.params
+        changed = [n for n in gain_params() if params[n] != PARAMS[n]]
+        if changed and not moved:  # the ground station's PARAM_SET, applied; its echo goes to every output
+            moved.append((changed[0], params[changed[0]]))
+            params[changed[0]] = PARAMS[changed[0]]
+            messages.append(_param_value(vehicle, changed[0]))
+        return messages
+
+    with MemoryVehicle(PARAMS, stream=stream) as vehicle:
+        vehicle.armed = True
+        session = _session(vehicle, tmp_path, guard_window_s=0.0)
+        session.duration_s = 20.0  # the bound if the change went unnoticed
+        summary = session.run()
+        session.conn.close()
+    assert moved, "the tuner had changed a gain"
+    (name, tuners_value), seen = moved[0], PARAMS[moved[0][0]]
+    assert summary.reason is TuneExit.ABNORMAL, summary.detail
+    expected = f"the tuner expected {tuners_value:.6g}, the vehicle reports {seen:.6g}"
+    assert summary.detail == f"{name} changed by someone else: {expected}"
+    assert summary.restored and summary.tuned_path is None, "no tuned-gains file of values that did not fly"
+    assert all(vehicle.vehicle.params[n] == pytest.approx(v) for n, v in PARAMS.items())
+
+
+def test_the_tuners_own_echoes_and_a_ground_stations_reads_do_not_stop_tuning(tmp_path: Path) -> None:
+    def stream(vehicle: MemoryVehicle, time_boot_ms: int) -> list[mavlink2.MAVLink_message]:
+        messages = _rate_stream(time_boot_ms)
+        if time_boot_ms % 300 < 20:  # a ground station reads the gains: the answers reach every output
+            messages += [_param_value(vehicle, n) for n in gain_params()]
+        return messages
+
+    with MemoryVehicle(PARAMS, stream=stream) as vehicle:
+        vehicle.armed = True
+        session = _session(vehicle, tmp_path, guard_window_s=0.0)
+        session.duration_s = 3.0
+        summary = session.run()
+        session.conn.close()
+    assert summary.reason is TuneExit.DURATION, summary.detail
+    assert summary.writes > 0 and summary.restored and summary.tuned_path is not None
