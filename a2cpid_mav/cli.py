@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,7 +27,11 @@ whose dynamic gains are learned online by an actor-critic network that also iden
 def entry_point() -> None:
     """The ``a2cpid-mav`` program: :func:`main`, then the exit, with the stop signals ignored once the
     command is done (see :func:`~a2cpid_mav.signals.ignore_stop_signals`)."""
-    code = main()
+    try:
+        code = main()
+    except BrokenPipeError:  # the reader went away (`| head`): the rest has no one to read it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = 141  # as a shell reports a command ended by SIGPIPE
     ignore_stop_signals()
     sys.exit(code)
 

@@ -22,6 +22,8 @@ from a2cpid_mav.experiments.metrics import run_metrics
 
 __all__ = ["FlightPlot", "plot_flight"]
 
+_FIGURE_FORMATS = (".png", ".pdf", ".svg")
+
 
 @dataclass(frozen=True)
 class FlightPlot:
@@ -33,12 +35,17 @@ class FlightPlot:
     learning_steps: int  # steps with an identifier estimate (learning on, the transition complete)
     metrics: dict[str, Any]  # run_metrics() of the steps from ``from_s`` on
     last_dynamic_gains: dict[str, tuple[float, float, float]]  # per axis, the last finite K_d row
+    from_s: float = 0.0
 
     def summary_lines(self) -> list[str]:
         lines = [
             f"{self.flown_s:.2f} s flown, {self.steps} control steps ({self.learning_steps} with learning)",
             f"{'axis':<6} {'RMSE':>10} {'max error':>10}   last K_d (kp, ki, kd)",
         ]
+        if self.from_s > self.flown_s:
+            lines.insert(
+                1, f"--from {self.from_s:g} s is past the end of the flight: measured over all of it"
+            )
         for axis in AXIS_NAMES:
             if axis == "z":
                 rmse, worst, unit = self.metrics["rmse_z_m"], self.metrics["max_error_z_m"], "m"
@@ -53,8 +60,14 @@ class FlightPlot:
 def plot_flight(step_log: Path, out: Path | None = None, from_s: float = 0.0) -> FlightPlot:
     """Draw ``step_log`` into ``out`` (default: the log's name with .png) and measure it from ``from_s``
     [s] of vehicle time after its first step. A ConfigError names the file if it is no step log."""
-    log = _read(step_log)
     figure = out if out is not None else step_log.with_suffix(".png")
+    if figure.suffix.lower() not in _FIGURE_FORMATS:
+        raise ConfigError(
+            f"--out {figure}: the figure's format comes from its name: end it in .png, .pdf or .svg"
+        )
+    if figure.resolve() == step_log.resolve():
+        raise ConfigError(f"--out {figure}: that is the step log itself")
+    log = _read(step_log)
     t = log["t_s"] - log["t_s"][0]
     _draw(figure, step_log.name, t, log)
     last: dict[str, tuple[float, float, float]] = {}
@@ -69,6 +82,7 @@ def plot_flight(step_log: Path, out: Path | None = None, from_s: float = 0.0) ->
         learning_steps=int(np.isfinite(log["roll_sm"]).sum()),
         metrics=run_metrics(log, from_s),
         last_dynamic_gains=last,
+        from_s=from_s,
     )
 
 

@@ -173,7 +173,8 @@ class Daemon:
                     min(next_heartbeat, next_status if cfg.logging.status_interval_s > 0 else now + 0.05)
                     - now,
                 )
-                for msg in self.conn.poll(min(wait, 0.05)):
+                received = self.conn.poll(min(wait, 0.05))
+                for msg in received:
                     self._on_message(msg)
                 attitude = self._attitude
                 if (
@@ -182,6 +183,10 @@ class Daemon:
                     and attitude.time_boot_ms != self._stepped_ms
                 ):
                     self._control_step()
+                elif self.options.lockstep and self.phase is Phase.ACTIVE and _shows_attitude(received):
+                    # A sample already acted on, shown again (telemetry latency repeats the first one):
+                    # a lock-step vehicle moves only when commanded, so the last command goes again.
+                    self._hold_last_command()
                 self._check_duration(start_s)
         finally:
             gc.unfreeze()
@@ -263,8 +268,10 @@ class Daemon:
         if vehicle_elapsed >= duration:
             self._stop = DaemonExit.DURATION
         elif wall_elapsed >= duration + self.config.link.heartbeat_wait_s:
-            # The wall bound only ends a run whose vehicle clock stopped: gone, or (lock-step) idle.
-            self._stop = DaemonExit.VEHICLE_LOST if self.phase is Phase.LINK_LOST else DaemonExit.DURATION
+            # The wall bound only ends a run whose vehicle clock stopped short of the duration: lost
+            # while we fly it (or its link is), else a lock-step vehicle nobody commands.
+            flying = self.phase in (Phase.ACTIVE, Phase.LINK_LOST)
+            self._stop = DaemonExit.VEHICLE_LOST if flying else DaemonExit.DURATION
 
     def _this_boot_s(self) -> float:
         """Vehicle time since the first telemetry of its current boot [s]."""
@@ -331,6 +338,8 @@ class Daemon:
             was_active = self.phase is Phase.ACTIVE
             self.phase = Phase.LINK_LOST
             self._event(f"a2cpid: link lost ({detail}); not commanding", "warning")
+            if self.options.stop_on_link_loss and self._stop is None:
+                self._stop = DaemonExit.VEHICLE_LOST
             if was_active:
                 self.controller.reset_loop()
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
@@ -492,3 +501,7 @@ class Daemon:
                 loss_fraction=self.quality.tracker.loss_fraction,
             )
         )
+
+
+def _shows_attitude(messages: list[MavMessage]) -> bool:
+    return any(msg.get_type() == "ATTITUDE" for msg in messages)

@@ -34,7 +34,7 @@ class DaemonExit(enum.Enum):
     DURATION = "duration reached"
     STOPPED = "stop requested"
     HANDED_BACK = "control handed back"
-    VEHICLE_LOST = "the run's time ran out with the link lost: the vehicle was not heard again"
+    VEHICLE_LOST = "the vehicle was lost before the run's duration: not heard again, or its clock stopped"
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,7 @@ class RunOptions:
     # the .tlog, or quiet for a link that should carry nothing the run does not use.
     stream_rates_hz: Mapping[int, float] = field(default_factory=dict)
     stop_on_handback: bool = False  # end the run when control is handed back (experiments: the run failed)
+    stop_on_link_loss: bool = False  # end the run when the link is lost (experiments: the SITL is gone)
     # The vehicle's clock advances only with our commands (a lock-step simulator): a sample that arrives
     # late on our clock is not stale there, so arrival lateness is not checked (a loaded machine would
     # otherwise change the flight).

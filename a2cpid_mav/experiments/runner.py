@@ -113,6 +113,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     run_dir = spec.out_dir / "runs" / (spec.label or f"{scenario.name}-{spec.controller}-seed{spec.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
     sitl_args = ["--lockstep", "--scenario", str(scenario.path), "--seed", str(spec.seed)]
+    sitl_args += ["--lockstep-period-ms", str(_lockstep_period_ms(config, scenario.path))]
     if spec.spin_wait_s > 0 and spec.transport == "udp":
         sitl_args += ["--spin-us", str(round(spec.spin_wait_s * 1e6))]
         config = dataclasses.replace(
@@ -123,6 +124,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         log_dir=run_dir,
         stream_rates_hz=_STREAM_RATES_HZ,
         stop_on_handback=True,
+        stop_on_link_loss=True,
         lockstep=True,
     )
     start = time.perf_counter()
@@ -134,6 +136,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     if summary.steps == 0:
         raise LinkError(f"{run_dir}: the daemon never commanded the vehicle (see sitl.err there)")
     metrics = run_metrics(read_step_log(summary.step_log_path), scenario.metrics_from_s)
+    _check_flown(summary, metrics["sim_s"], scenario.duration_s, config.control.rate_hz, run_dir)
     return {
         "scenario": scenario.name,
         "controller": spec.controller,
@@ -145,6 +148,31 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         "step_log": str(summary.step_log_path),
         "tlog": str(tlog) if tlog else None,
     }
+
+
+def _lockstep_period_ms(config: Config, scenario_path: Path) -> int:
+    """The SITL's lock-step period for the scenario's control rate: whole milliseconds, as it takes."""
+    period_ms = 1000.0 / config.control.rate_hz
+    if abs(period_ms - round(period_ms)) > 1e-9:
+        raise ConfigError(
+            f"{scenario_path}: controller.control.rate_hz {config.control.rate_hz:g} Hz: a lock-step run "
+            f"needs a period of whole milliseconds (e.g. 50, 100, 200 or 250 Hz), not {period_ms:g} ms"
+        )
+    return round(period_ms)
+
+
+def _check_flown(
+    summary: RunSummary, flown_s: float, duration_s: float, rate_hz: float, run_dir: Path
+) -> None:
+    """A run must fly its whole duration, or end by a hand-back (recorded as such); one that stopped
+    short (the SITL died or stopped answering) is a failure, not a result."""
+    if summary.reason is DaemonExit.HANDED_BACK:
+        return
+    if summary.reason is DaemonExit.VEHICLE_LOST or flown_s < duration_s - 2.0 / rate_hz:
+        raise LinkError(
+            f"{run_dir}: flew {flown_s:.2f} s of {duration_s:g} s: the vehicle stopped answering "
+            "(see sitl.err there)"
+        )
 
 
 def _fly(config: Config, connection: Connection, options: RunOptions) -> tuple[RunSummary, Path | None]:
@@ -185,9 +213,10 @@ class RunFailure:
 
     spec: RunSpec
     error: A2cpidError
+    scenario: str  # the scenario's name, as in the run directory's
 
     def __str__(self) -> str:
-        return f"{self.spec.scenario_path.stem} {self.spec.controller} seed {self.spec.seed}: {self.error}"
+        return f"{self.scenario} {self.spec.controller} seed {self.spec.seed}: {self.error}"
 
 
 def run_many(
@@ -215,7 +244,7 @@ def run_many(
         try:
             reported = results[i] = outcome()
         except A2cpidError as err:
-            reported = RunFailure(specs[i], err)
+            reported = RunFailure(specs[i], err, _scenario_name(specs[i].scenario_path))
             failures.append(reported)
         if progress is not None:
             progress(done, len(specs), reported)
@@ -229,6 +258,14 @@ def run_many(
             for done, future in enumerate(as_completed(futures), start=1):
                 record(done, futures[future], future.result)
     return [r for r in results if r is not None], failures
+
+
+def _scenario_name(path: Path) -> str:
+    """The ``name:`` of the scenario file (its base name if it cannot be read)."""
+    try:
+        return load_scenario(path).name
+    except A2cpidError:
+        return path.stem
 
 
 def _usable_cores() -> int:

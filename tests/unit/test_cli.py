@@ -136,3 +136,25 @@ def test_ctrl_c_says_interrupted_and_exits_130(
     monkeypatch.setattr("a2cpid_mav.cli._config_check", interrupted)
     assert main(["config", "check", "configs/default.yaml"]) == 130
     assert "a2cpid-mav: interrupted" in capsys.readouterr().err
+
+
+def test_output_piped_into_a_reader_that_is_gone_ends_quietly() -> None:
+    """`a2cpid-mav config doc | head -1`, the reader gone before the rest is written: no
+    BrokenPipeError traceback, and the shell's status for a command ended by SIGPIPE."""
+    import os
+    import subprocess
+    import sys
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone: every write fails
+    try:
+        doc = subprocess.run(
+            [sys.executable, "-m", "a2cpid_mav", "config", "doc"],
+            check=False,
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            timeout=30,
+        )
+    finally:
+        os.close(write_end)
+    assert doc.stderr == b"" and doc.returncode == 141

@@ -87,4 +87,4 @@ def test_a_run_that_ends_with_the_vehicle_gone_is_a_link_error() -> None:
         summary = daemon.run()
     assert summary.steps > 20, "it flew before the vehicle went"
     assert summary.reason is DaemonExit.VEHICLE_LOST
-    assert "the vehicle was not heard again" in summary.reason.value
+    assert "not heard again" in summary.reason.value

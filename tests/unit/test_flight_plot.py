@@ -111,3 +111,22 @@ def test_a_start_that_is_no_time_after_the_first_step_is_a_bad_command_line(
         main(["plot", str(tmp_path / "steps.csv"), "--from", bad])
     assert stop.value.code == 2
     assert "--from" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["flight.csv", "flight", "steps.csv"])
+def test_a_figure_name_without_an_image_format_or_the_log_itself_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    _fly(tmp_path / "steps.csv", steps=20)
+    before = (tmp_path / "steps.csv").read_bytes()
+    assert main(["plot", str(tmp_path / "steps.csv"), "--out", str(tmp_path / name)]) == 2
+    assert f"--out {tmp_path / name}: " in capsys.readouterr().err
+    assert (tmp_path / "steps.csv").read_bytes() == before
+
+
+def test_a_start_past_the_end_of_the_flight_is_said_and_everything_measured(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fly(tmp_path / "steps.csv", steps=100)
+    assert main(["plot", str(tmp_path / "steps.csv"), "--from", "50"]) == 0
+    assert "--from 50 s is past the end of the flight: measured over all of it" in capsys.readouterr().out
