@@ -1,11 +1,13 @@
 """The ``tuned-pid`` baseline: fixed gains optimised offline with scipy.optimize, flown through the real loop.
 
-Cost: mean roll, pitch and yaw RMSE [deg] plus 10 x z RMSE [m] of one run of the nominal airframe with
-no disturbance (the ``square`` scenario by default, so steps on every axis), each candidate flown by the
+Cost: mean roll, pitch and yaw RMSE [deg] plus 10 x z RMSE [m] of one run of the scenario's airframe
+with every disturbance taken out (the ``square`` scenario by default, so steps on every axis), each
+candidate flown by the
 daemon against the SITL in lock-step over UDP, exactly as the experiments fly. Roll and pitch share
 their gains (the airframe is symmetric); z keeps its static gains. Nelder-Mead on the logarithms of
-the gains keeps them positive. The result is written as a config overlay (``configs/tuned_pid.yaml``)
-with the cost, scenario, seed and evaluations in its header.
+the gains keeps them positive; so it starts from the static defaults with roll and pitch K_i 0.05
+instead of their 0. A point already flown is not flown again. The result is written as a config
+overlay (``configs/tuned_pid.yaml``) with the cost, scenario, seed and evaluations in its header.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def tune_pid(
     _check_out(out_path)  # now, not after the last of the evaluations
     data = load_yaml_mapping(path)
     data.update({"duration_s": float(duration_s), "name": f"{data.get('name', path.stem)}-tune"})
-    data["disturbances"] = {**(data.get("disturbances") or {}), "gusts": {"preset": "none"}}
+    data["disturbances"] = {"gusts": {"preset": "none"}}  # nor a mass schedule, noise or latency
     base = Config().axes
     start = np.log([base.roll.static.kp, 0.05, base.roll.static.kd, base.yaw.static.kp, base.yaw.static.kd])
     history: list[tuple[float, np.ndarray]] = []
@@ -90,12 +92,17 @@ def tune_pid(
         tuning_scenario = work / "scenario.yaml"
         tuning_scenario.write_text(yaml.safe_dump(data, sort_keys=False))
 
+        flown: dict[tuple[float, ...], float] = {}  # Nelder-Mead asks for its start point again
+
         def objective(log_gains: np.ndarray) -> float:
+            key = tuple(float(g) for g in log_gains)
+            if key in flown:
+                return flown[key]
             gains = np.exp(log_gains)
             spec = RunSpec(
                 tuning_scenario, "pid", seed, work, overrides=_overlay(gains), label=f"eval{len(history)}"
             )
-            cost = _cost(run_one(spec))
+            cost = flown[key] = _cost(run_one(spec))
             history.append((cost, gains))
             log(f"  eval {len(history):3d}: cost {cost:8.4f}  " + " ".join(f"{g:.4g}" for g in gains))
             return cost
@@ -107,10 +114,11 @@ def tune_pid(
     best_cost, best = min(history, key=lambda item: item[0])
     header = (
         "# tuned-pid: fixed gains optimised offline by `a2cpid-mav experiment tune` (scipy Nelder-Mead on\n"
-        f"# log gains), scenario '{scenario}' for {duration_s:g} s, seed {seed}, no disturbance, nominal\n"
-        f"# airframe, {len(history)} evaluations. Cost = mean attitude RMSE [deg] + 10 x z RMSE [m]:\n"
-        f"# {initial_cost:.4f} with the static defaults, {best_cost:.4f} tuned. Laid over each scenario's\n"
-        "# config by `--controller tuned-pid` (axes only).\n"
+        f"# log gains), scenario '{scenario}' for {duration_s:g} s, seed {seed}, its airframe, no\n"
+        f"# disturbance, {len(history)} evaluations. Cost = mean attitude RMSE [deg] + 10 x z RMSE [m]:\n"
+        f"# {initial_cost:.4f} at the start (the static defaults, roll/pitch K_i 0.05 for the log search),\n"
+        f"# {best_cost:.4f} tuned. Laid over each scenario's config by `--controller tuned-pid`\n"
+        "# (axes only).\n"
     )
     try:
         out_path.write_text(header + yaml.safe_dump(_overlay(best), sort_keys=True))
