@@ -122,6 +122,17 @@ class Vehicle:
         self._history: deque[Snapshot] = deque(maxlen=102)
         self._snap: Snapshot | None = None
         self._refresh_params()
+        if self._latency:
+            self._prime_latency()
+
+    def _prime_latency(self) -> None:
+        """With a telemetry latency from the start (a scenario's), the vehicle has run SIM_TLM_LAT
+        periods, on the ground and idle, before its first sample is shown: from then on every sample
+        shown is a new one, one period on per period, as a lock-step companion needs (it acts on new
+        samples only, and the vehicle moves only when commanded). A latency set in flight starts a
+        fresh history instead, whose first samples repeat: a lock-step run stalls on them."""
+        self._history.append(self._measure(self.time_us))
+        self.advance(self._latency * self.period_us)
 
     # ------------------------------------------------------------------ parameters
     def _gust_cfg(self) -> GustConfig:

@@ -173,8 +173,7 @@ class Daemon:
                     min(next_heartbeat, next_status if cfg.logging.status_interval_s > 0 else now + 0.05)
                     - now,
                 )
-                received = self.conn.poll(min(wait, 0.05))
-                for msg in received:
+                for msg in self.conn.poll(min(wait, 0.05)):
                     self._on_message(msg)
                 attitude = self._attitude
                 if (
@@ -183,10 +182,6 @@ class Daemon:
                     and attitude.time_boot_ms != self._stepped_ms
                 ):
                     self._control_step()
-                elif self.options.lockstep and self.phase is Phase.ACTIVE and _shows_attitude(received):
-                    # A sample already acted on, shown again (telemetry latency repeats the first one):
-                    # a lock-step vehicle moves only when commanded, so the last command goes again.
-                    self._hold_last_command()
                 self._check_duration(start_s)
         finally:
             gc.unfreeze()
@@ -502,6 +497,3 @@ class Daemon:
             )
         )
 
-
-def _shows_attitude(messages: list[MavMessage]) -> bool:
-    return any(msg.get_type() == "ATTITUDE" for msg in messages)

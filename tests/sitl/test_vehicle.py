@@ -150,3 +150,15 @@ def test_first_controller_dt_is_one_loop_period() -> None:
     v.advance(10_000)
     assert seen[0] == pytest.approx(1.0 / 400.0)  # SCHED_LOOP_RATE at 1 kHz physics
     assert seen[1:] == pytest.approx([0.003, 0.002, 0.003])  # then the true spacing (3, 2, 3 ... ms)
+
+
+def test_a_latency_from_the_start_shows_a_new_sample_every_period_from_the_first() -> None:
+    """A lock-step companion acts on new samples only: with the latency of a scenario, the first sample
+    shown is already the latent one, and each period shows the next, never one again."""
+    v = Vehicle(load_airframe("paper"), ParamStore(), Scenario(telemetry_latency_periods=3))
+    shown = [v.snapshot().time_us]
+    for _ in range(10):
+        v.advance(10_000)
+        shown.append(v.snapshot().time_us)
+    assert shown == [shown[0] + 10_000 * k for k in range(11)]
+    assert v.time_us - shown[-1] == 30_000
