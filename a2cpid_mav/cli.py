@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from a2cpid_mav import __version__
-from a2cpid_mav.argtypes import non_negative_float, positive_float, positive_int
+from a2cpid_mav.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.gains.cli import add_gains_commands
@@ -130,7 +130,9 @@ def _parser() -> argparse.ArgumentParser:
         help="fly scenarios with controllers and seeds; write results.md, results.json and figures",
         description=(
             "Each run starts the SITL in lock-step with the scenario and flies the daemon against it over "
-            "MAVLink on UDP. Scenarios are names in configs/scenarios (square, helix, mass, gusts) or files."
+            "MAVLink: on UDP, the SITL its own process (default), or with --transport memory in this process "
+            "over an in-memory link. Scenarios are names in configs/scenarios (square, helix, mass, gusts) "
+            "or files."
         ),
     )
     exp_run.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_FILE")
@@ -161,7 +163,11 @@ def _parser() -> argparse.ArgumentParser:
         help="udp: the SITL as its own process over UDP (default); memory: in this process, in-memory link",
     )
     exp_run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    exp_run.add_argument("--json", action="store_true", help="print the results list as JSON on stdout")
+    exp_run.add_argument(
+        "--json",
+        action="store_true",
+        help="print the list of the runs that flew as JSON on stdout (also when some failed)",
+    )
     exp_run.set_defaults(handler=_experiment_run)
 
     tune = experiment_commands.add_parser(
@@ -174,7 +180,7 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument(
         "--duration", type=_scenario_duration, default=40.0, help="seconds per evaluation (default 40)"
     )
-    tune.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    tune.add_argument("--seed", type=non_negative_int, default=0, help="seed (default 0)")
     tune.add_argument("--evaluations", type=positive_int, default=40, help="closed-loop runs (default 40)")
     tune.add_argument("--out", type=Path, help="overlay file (default configs/tuned_pid.yaml)")
     tune.set_defaults(handler=_experiment_tune)
@@ -358,7 +364,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
     from a2cpid_mav.experiments.session import run_experiment
 
     controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
-    results = run_experiment(
+    run_experiment(
         args.scenarios,
         controllers,
         seeds=args.seeds,
@@ -368,9 +374,8 @@ def _experiment_run(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         log=sys.stderr,
         transport=args.transport,
+        json_out=sys.stdout if args.json else None,
     )
-    if args.json:
-        print(json.dumps(results))
     return 0
 
 

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .airframe import missing_airframe
+from .airframe import missing_airframe, resolve_airframe
 from .errors import ConfigError
 from .wind import GUST_PRESETS, GustConfig
 from .yamlcheck import Section, load_mapping
@@ -55,7 +55,7 @@ class SensorNoise:
 
 @dataclass(frozen=True)
 class Scenario:
-    airframe: str = "paper"  # a name in configs/airframes or a path
+    airframe: str = "paper"  # a name in configs/airframes or a path (absolute if the file gave a path)
     seed: int = 0
     duration_s: float = 100.0
     gusts: GustConfig | None = None  # None: leave the SIM_GUST_* params as they are
@@ -67,7 +67,7 @@ class Scenario:
 def load_scenario(path: Path) -> Scenario:
     top = Section(load_mapping(path), path)
     top.ignore(*_COMPANION_SECTIONS)
-    airframe = top.string("airframe", "paper")
+    airframe = _airframe_relative_to_file(path, top.string("airframe", "paper"))
     why = missing_airframe(airframe)
     if why is not None:
         raise top.error("airframe", why)
@@ -110,6 +110,14 @@ def load_scenario(path: Path) -> Scenario:
     )
     dist.done()
     return Scenario(airframe, seed, duration, gusts, schedule, noise, latency)
+
+
+def _airframe_relative_to_file(scenario: Path, airframe: str) -> str:
+    """An airframe path given in a scenario file is relative to that file's directory, not to the
+    current one; it is made absolute, so that it still holds in a copy elsewhere. A name stays a name."""
+    if resolve_airframe(airframe).is_absolute():  # a name (configs/airframes/NAME.yaml) or an absolute path
+        return airframe
+    return str((scenario.parent / airframe).resolve())
 
 
 def _mass_schedule(dist: Section, duration_s: float) -> MassSchedule:

@@ -496,4 +496,3 @@ class Daemon:
                 loss_fraction=self.quality.tracker.loss_fraction,
             )
         )
-

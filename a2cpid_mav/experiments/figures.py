@@ -11,7 +11,7 @@ import numpy as np
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.mavlink.tlog import TlogReader
 
-__all__ = ["make_figures", "plot_dynamic_gains", "plot_tracking"]
+__all__ = ["make_figures", "plot_dynamic_gains", "plot_tracking", "remove_figures"]
 
 
 def _truth(tlog: Path) -> dict[str, np.ndarray]:
@@ -42,8 +42,18 @@ def _has_gusts(truth: dict[str, np.ndarray] | None) -> bool:
     return truth is not None and len(truth["gust"]) > 0 and bool(np.abs(truth["gust"]).max() > 0)
 
 
+def remove_figures(out_dir: Path) -> None:
+    """Remove the PNGs of ``OUT/figures`` (they are ours: those of an earlier experiment there would not
+    match this one's results)."""
+    fig_dir = out_dir / "figures"
+    if fig_dir.is_dir():
+        for png in fig_dir.glob("*.png"):
+            png.unlink()
+
+
 def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
-    """Write the figures of every scenario that has the runs they need; return their paths."""
+    """Write the figures of every scenario that has the runs they need into ``OUT/figures``, and only
+    those (an earlier experiment's are removed first); return their paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,6 +61,7 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
 
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
+    remove_figures(out_dir)
     written: list[Path] = []
 
     def save(fig: Any, name: str) -> None:

@@ -4,16 +4,50 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["PAPER_GUSTS_RMSE_DEG", "mean_and_spread", "spread_note", "summarise", "write_results"]
+from a2cpid_mav.fileio import write_atomic
+
+__all__ = [
+    "PAPER_GUSTS_RMSE_DEG",
+    "FailedRun",
+    "RunName",
+    "mean_and_spread",
+    "spread_note",
+    "summarise",
+    "write_results_json",
+    "write_results_md",
+]
 
 # The paper's table (RMSE in degrees under gusts), roll / pitch / yaw.
 PAPER_GUSTS_RMSE_DEG = {"pid": (4.49, 3.85, 2.50), "a2cpid": (1.20, 1.83, 0.35)}
 _AXES = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class RunName:
+    """One run of an experiment, as its directory ``runs/SCENARIO-CONTROLLER-seedN`` names it."""
+
+    scenario: str  # the scenario's ``name:``
+    controller: str
+    seed: int
+
+    def __str__(self) -> str:
+        return f"{self.scenario} {self.controller} seed {self.seed}"
+
+
+@dataclass(frozen=True)
+class FailedRun:
+    run: RunName
+    error: str
+
+    def __str__(self) -> str:
+        return f"{self.run}: {self.error}"
 
 
 def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -60,30 +94,57 @@ def spread_note(rows: list[dict[str, Any]]) -> str:
     return f"{spread}; a row of one seed: its value alone" if 1 in seeds else spread
 
 
-def write_results(out_dir: Path, results: list[dict[str, Any]], figures: list[Path]) -> tuple[Path, Path]:
-    """Write results.json (every run) and results.md (the summary table, the paper's, the figures)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    json_path = out_dir / "results.json"
-    json_path.write_text(json.dumps(results, indent=2) + "\n")
+def write_results_json(out_dir: Path, results: list[dict[str, Any]]) -> Path:
+    """Write results.json: the list of the runs that flew (a reader sees the old file or the new one)."""
+    path = out_dir / "results.json"
+    write_atomic(path, (json.dumps(results, indent=2) + "\n").encode())
+    return path
+
+
+def write_results_md(
+    out_dir: Path,
+    results: list[dict[str, Any]],
+    figures: list[Path],
+    failed: Sequence[FailedRun] = (),
+    not_flown: Sequence[RunName] | None = None,
+) -> Path:
+    """Write results.md: the summary table, the paper's, the runs that failed, the figures.
+
+    ``not_flown``: the runs an interrupt left unflown (None: the experiment was not interrupted).
+    """
     rows = summarise(results)
-    lines = [
-        "# Results",
-        "",
-        f"RMSE ({spread_note(rows)}); attitude in degrees, z and x-y in metres;",
-        "wall is the wall-clock time of one run (SITL in lock-step and the daemon over MAVLink: UDP, or the",
-        "in-memory link of `--transport memory`).",
-        "",
-        "| scenario | controller | seeds | roll | pitch | yaw | z | x-y | sim s | wall s | hand-backs |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        d = r["rmse_deg"]
-        cells = [r["scenario"], r["controller"], str(r["seeds"])]
-        n = r["seeds"]
-        cells += [mean_and_spread(d[axis], 2, n) for axis in _AXES]
-        cells += [mean_and_spread(r["rmse_z_m"], 3, n), mean_and_spread(r["rmse_xy_m"], 3, n)]
-        cells += [f"{r['sim_s']['mean']:.0f}", f"{r['wall_s']['mean']:.1f}", str(r["handed_back"])]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines = ["# Results", ""]
+    if not_flown is not None:
+        finished = len(results) + len(failed)
+        lines += [
+            f"**The experiment was interrupted** after {finished} of {finished + len(not_flown)} runs; "
+            "these did not fly, or not to the end:",
+            "",
+            *(f"- {run}" for run in not_flown),
+            "",
+        ]
+    if not rows:
+        lines.append("No run succeeded.")
+    else:
+        lines += [
+            f"RMSE ({spread_note(rows)}); attitude in degrees, z and x-y in metres;",
+            "wall is the wall-clock time of one run (SITL in lock-step and the daemon over MAVLink: UDP, or",
+            "the in-memory link of `--transport memory`).",
+            "",
+            "| scenario | controller | seeds | roll | pitch | yaw | z | x-y | sim s | wall s | hand-backs |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            d = r["rmse_deg"]
+            cells = [r["scenario"], r["controller"], str(r["seeds"])]
+            n = r["seeds"]
+            cells += [mean_and_spread(d[axis], 2, n) for axis in _AXES]
+            cells += [mean_and_spread(r["rmse_z_m"], 3, n), mean_and_spread(r["rmse_xy_m"], 3, n)]
+            cells += [f"{r['sim_s']['mean']:.0f}", f"{r['wall_s']['mean']:.1f}", str(r["handed_back"])]
+            lines.append("| " + " | ".join(cells) + " |")
+    if failed:
+        lines += ["", "## Failed runs", "", "Not in the table above nor in results.json:", ""]
+        lines += [f"- {f.run}: {' '.join(f.error.split())}" for f in failed]  # an error of one line
     lines += [
         "",
         "The paper's table under gusts (RMSE, degrees, roll / pitch / yaw): "
@@ -91,6 +152,6 @@ def write_results(out_dir: Path, results: list[dict[str, Any]], figures: list[Pa
         "",
     ]
     lines += [f"![{p.stem}]({p.relative_to(out_dir)})" for p in figures]
-    md_path = out_dir / "results.md"
-    md_path.write_text("\n".join(lines) + "\n")
-    return json_path, md_path
+    path = out_dir / "results.md"
+    write_atomic(path, ("\n".join(lines) + "\n").encode())
+    return path

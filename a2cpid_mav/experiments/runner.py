@@ -39,6 +39,7 @@ __all__ = [
     "RunFailure",
     "RunSpec",
     "controller_config",
+    "lockstep_period_ms",
     "run_many",
     "run_one",
 ]
@@ -113,7 +114,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     run_dir = spec.out_dir / "runs" / (spec.label or f"{scenario.name}-{spec.controller}-seed{spec.seed}")
     run_dir.mkdir(parents=True, exist_ok=True)
     sitl_args = ["--lockstep", "--scenario", str(scenario.path), "--seed", str(spec.seed)]
-    sitl_args += ["--lockstep-period-ms", str(_lockstep_period_ms(config, scenario.path))]
+    sitl_args += ["--lockstep-period-ms", str(lockstep_period_ms(config, scenario.path))]
     if spec.spin_wait_s > 0 and spec.transport == "udp":
         sitl_args += ["--spin-us", str(round(spec.spin_wait_s * 1e6))]
         config = dataclasses.replace(
@@ -150,7 +151,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     }
 
 
-def _lockstep_period_ms(config: Config, scenario_path: Path) -> int:
+def lockstep_period_ms(config: Config, scenario_path: Path) -> int:
     """The SITL's lock-step period for the scenario's control rate: whole milliseconds, as it takes."""
     period_ms = 1000.0 / config.control.rate_hz
     if abs(period_ms - round(period_ms)) > 1e-9:
@@ -213,10 +214,6 @@ class RunFailure:
 
     spec: RunSpec
     error: A2cpidError
-    scenario: str  # the scenario's name, as in the run directory's
-
-    def __str__(self) -> str:
-        return f"{self.scenario} {self.spec.controller} seed {self.spec.seed}: {self.error}"
 
 
 def run_many(
@@ -244,7 +241,7 @@ def run_many(
         try:
             reported = results[i] = outcome()
         except A2cpidError as err:
-            reported = RunFailure(specs[i], err, _scenario_name(specs[i].scenario_path))
+            reported = RunFailure(specs[i], err)
             failures.append(reported)
         if progress is not None:
             progress(done, len(specs), reported)
@@ -258,14 +255,6 @@ def run_many(
             for done, future in enumerate(as_completed(futures), start=1):
                 record(done, futures[future], future.result)
     return [r for r in results if r is not None], failures
-
-
-def _scenario_name(path: Path) -> str:
-    """The ``name:`` of the scenario file (its base name if it cannot be read)."""
-    try:
-        return load_scenario(path).name
-    except A2cpidError:
-        return path.stem
 
 
 def _usable_cores() -> int:

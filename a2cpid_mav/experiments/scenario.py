@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,8 @@ MIN_DURATION_S = 0.1  # the shortest scenario duration, here and in the SITL [s]
 DURATION_EXPECTED = (
     f"expected a finite number of seconds >= {MIN_DURATION_S:g} (the shortest scenario duration)"
 )
+# A name is part of the run directories' names (runs/NAME-CONTROLLER-seedN): nothing that leaves --out.
+_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 _SITL_KEYS = ("airframe", "disturbances")
 _KEYS = (
     "name",
@@ -87,6 +90,8 @@ def resolve_scenario(name_or_path: str) -> Path:
 
 def load_scenario(path: Path) -> Scenario:
     data = load_yaml_mapping(path)
+    if not data:
+        raise ConfigError(f"{path}: empty scenario file")
     errors = [f"{path}: {key}: unknown key (known: {', '.join(_KEYS)})" for key in data if key not in _KEYS]
     if errors:
         raise ConfigError("\n".join(errors))
@@ -107,9 +112,15 @@ def load_scenario(path: Path) -> Scenario:
     if not isinstance(controller, Mapping):
         raise ConfigError(f"{path}: controller: expected a mapping of config sections")
     reference = from_mapping(ReferenceConfig, data.get("reference", {}) or {}, source=f"{path} (reference)")
+    name = data.get("name", path.stem)
+    if "name" in data and not (isinstance(name, str) and _NAME.fullmatch(name)):
+        raise ConfigError(
+            f"{path}: name: expected letters, digits, '_', '-' and '.', not starting with '.' (it names "
+            f"the run directories), got {name!r}"
+        )
     scenario = Scenario(
         path=path,
-        name=str(data.get("name", path.stem)),
+        name=name,
         description=str(data.get("description", "")),
         duration_s=number("duration_s", 100.0, MIN_DURATION_S),
         seed=seed,
@@ -117,5 +128,9 @@ def load_scenario(path: Path) -> Scenario:
         reference=reference,
         controller=controller,
     )
-    scenario.config(Config())  # validate the overrides now, not in the middle of a run
+    # The overrides are validated now, not in the middle of a run; and a run is measured on its step log.
+    if not scenario.config(Config()).logging.step_log:
+        raise ConfigError(
+            f"{path}: controller.logging.step_log: must stay true (a run's metrics come from its step log)"
+        )
     return scenario

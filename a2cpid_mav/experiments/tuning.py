@@ -27,6 +27,7 @@ from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.runner import RunSpec, run_one
 from a2cpid_mav.experiments.scenario import check_duration, load_scenario, resolve_scenario
 from a2cpid_mav.fileio import check_writable
+from sitl.scenario import load_scenario as load_sitl_scenario
 
 __all__ = ["tune_pid"]
 
@@ -83,6 +84,8 @@ def tune_pid(
     _check_out(out_path)  # now, not after the last of the evaluations
     data = load_yaml_mapping(path)
     data.update({"duration_s": float(duration_s), "name": f"{data.get('name', path.stem)}-tune"})
+    if "airframe" in data:  # the copy lives elsewhere: an airframe path relative to the file, made absolute
+        data["airframe"] = load_sitl_scenario(path).airframe
     data["disturbances"] = {"gusts": {"preset": "none"}}  # nor a mass schedule, noise or latency
     base = Config().axes
     start = np.log([base.roll.static.kp, 0.05, base.roll.static.kd, base.yaw.static.kp, base.yaw.static.kd])

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from a2cpid_mav.daemon import DaemonExit, RunSummary
-from a2cpid_mav.errors import ConfigError, LinkError, RunsFailedError
+from a2cpid_mav.errors import ConfigError, LinkError
 from a2cpid_mav.experiments.runner import _check_flown
 from a2cpid_mav.experiments.session import run_experiment
 
@@ -50,8 +50,8 @@ def test_a_telemetry_latency_and_another_control_rate_fly_their_whole_duration(t
     assert results["rate50"]["sim_s"] == pytest.approx(2.0, abs=0.04)
 
 
-def test_a_control_rate_the_lock_step_cannot_keep_is_a_failed_run_naming_the_key(tmp_path: Path) -> None:
-    with pytest.raises(RunsFailedError) as failed:
+def test_a_control_rate_the_lock_step_cannot_keep_is_refused_before_any_run(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError) as refused:
         run_experiment(
             [_scenario(tmp_path, "rate300", rate_hz=300)],
             ["pid"],
@@ -60,11 +60,10 @@ def test_a_control_rate_the_lock_step_cannot_keep_is_a_failed_run_naming_the_key
             out_dir=tmp_path,
             figures=False,
         )
-    assert "rate300 pid seed 1: " in str(failed.value)
     assert "controller.control.rate_hz 300 Hz: a lock-step run needs a period of whole milliseconds" in str(
-        failed.value
+        refused.value
     )
-    assert failed.value.exit_code == ConfigError.exit_code
+    assert not (tmp_path / "runs").exists()
 
 
 def _summary(reason: DaemonExit) -> RunSummary:

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -105,3 +110,52 @@ def test_in_memory_transport_flies_the_same_run_as_udp(tmp_path: Path) -> None:
     assert results["memory"]["rmse_deg"] == results["udp"]["rmse_deg"]
     assert results["memory"]["rmse_z_m"] == results["udp"]["rmse_z_m"]
     assert results["memory"]["steps"] == results["udp"]["steps"] > 400
+
+
+def _alive_in_group(group: int) -> list[str]:
+    """The processes of process group ``group`` that still run (a zombie runs no more), from /proc."""
+    alive = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):  # gone meanwhile
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            alive.append(stat.parent.name)
+    return alive
+
+
+# a2cpid-mav as started from a terminal: Ctrl-C raises KeyboardInterrupt (a test runner started in the
+# background may have SIGINT ignored, and that is inherited).
+_CTRL_C_TAKEN = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from a2cpid_mav.cli import main; sys.exit(main())"
+)
+
+
+def test_ctrl_c_writes_the_finished_runs_and_leaves_no_process(tmp_path: Path) -> None:
+    out, stderr_path = tmp_path / "out", tmp_path / "stderr"
+    args = ["experiment", "run", "helix", "--controller", "pid", "--seeds", "3", "--duration", "20"]
+    with stderr_path.open("w") as stderr:
+        process = subprocess.Popen(
+            [sys.executable, "-c", _CTRL_C_TAKEN, *args, "--no-figures", "--out", str(out)],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            start_new_session=True,  # its own process group, as a shell's job is
+        )
+    try:
+        deadline = time.monotonic() + 60
+        while "[1/3]" not in stderr_path.read_text():
+            assert process.poll() is None and time.monotonic() < deadline, stderr_path.read_text()
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole group
+        assert process.wait(timeout=30) == 130, stderr_path.read_text()
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert [r["seed"] for r in json.loads((out / "results.json").read_text())] == [1]
+    md = (out / "results.md").read_text()
+    assert "**The experiment was interrupted** after 1 of 3 runs" in md and "- helix pid seed 3" in md
+    time.sleep(0.5)  # the SITL of the interrupted run was told to stop; give it its moment
+    assert _alive_in_group(process.pid) == []

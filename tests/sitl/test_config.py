@@ -174,3 +174,22 @@ def test_cli_help_and_bench_json() -> None:
     data = json.loads(res.stdout)
     assert data["realtime_factor"] > 1.0 and data["physics_steps_per_s"] > 1000.0
     assert data["final_altitude_m"] > 0.5
+
+
+def test_an_airframe_path_in_a_scenario_is_relative_to_the_scenario_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    frames = tmp_path / "scenarios" / "frames"
+    frames.mkdir(parents=True)
+    (frames / "mine.yaml").write_text((ROOT / "configs" / "airframes" / "paper.yaml").read_text())
+    scenario = tmp_path / "scenarios" / "s.yaml"
+    scenario.write_text("airframe: frames/mine.yaml\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    airframe = load_scenario(Path("..") / "scenarios" / "s.yaml").airframe
+    assert Path(airframe) == (frames / "mine.yaml").resolve()  # absolute: it holds from a copy too
+    assert load_airframe(airframe).mass_kg == load_airframe("paper").mass_kg
+    assert load_scenario(scenario).airframe == airframe
+    scenario.write_text("airframe: paper_code\n")  # a name stays a name
+    assert load_scenario(scenario).airframe == "paper_code"

@@ -3,6 +3,7 @@ results are kept by name), controllers, the duration; and the copies made for --
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from pathlib import Path
@@ -152,3 +153,84 @@ def test_a_non_finite_number_in_a_scenario_is_refused_naming_file_and_key(
     path.write_text(f"reference: {{kind: hover}}\n{line}\n")
     with pytest.raises(ConfigError, match=rf"^{path}: {key}: expected a finite number"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    "value", ["../../escaped", "a/b", "[x, y]", "null", '""', "'.hidden'", "7", "'two words'"]
+)
+def test_a_name_that_is_not_a_plain_file_name_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, value: str
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    path = tmp_path / "s.yaml"
+    path.write_text(f"name: {value}\nreference: {{kind: hover}}\n")
+    with pytest.raises(ConfigError, match=rf"^{path}: name: expected letters, digits"):
+        run_experiment([str(path)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_name_of_letters_digits_dashes_underscores_and_dots_is_taken(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("name: Gusts_2-v1.5\nreference: {kind: hover}\n")
+    assert load_scenario(path).name == "Gusts_2-v1.5"
+
+
+def test_a_scenario_without_step_log_is_refused_before_any_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _must_not_fly)
+    path = tmp_path / "s.yaml"
+    path.write_text("reference: {kind: hover}\ncontroller: {logging: {step_log: false}}\n")
+    with pytest.raises(ConfigError, match=rf"^{path}: controller\.logging\.step_log: must stay true"):
+        run_experiment([str(path)], ["pid"], seeds=1, jobs=1, out_dir=tmp_path / "out")
+
+
+@pytest.mark.parametrize("text", ["", "# nothing but a comment\n", "{}\n"])
+def test_an_empty_scenario_file_is_refused(tmp_path: Path, text: str) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=rf"^{path}: empty scenario file$"):
+        load_scenario(path)
+
+
+def _airframe_of_run(spec: RunSpec) -> dict[str, Any]:
+    """A result recording the airframe the SITL of the run would load."""
+    from sitl.airframe import load_airframe
+    from sitl.scenario import load_scenario as load_sitl_scenario
+
+    airframe = load_sitl_scenario(spec.scenario_path).airframe
+    return {**_fake_run(spec), "airframe": airframe, "mass_kg": load_airframe(airframe).mass_kg}
+
+
+@pytest.mark.parametrize("duration", [None, 2.0])
+def test_an_airframe_path_is_relative_to_the_scenario_file_also_in_the_copy(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, duration: float | None
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _airframe_of_run)
+    mine = tmp_path / "mine"
+    (mine / "frames").mkdir(parents=True)
+    frame = mine / "frames" / "heavy.yaml"
+    frame.write_text((SCENARIO_DIR.parent / "airframes" / "paper.yaml").read_text().replace("0.65", "0.9"))
+    (mine / "s.yaml").write_text("reference: {kind: hover}\nairframe: frames/heavy.yaml\n")
+    monkeypatch.chdir(tmp_path)  # neither the scenario's directory nor the output's
+    (result,) = run_experiment(
+        ["mine/s.yaml"], ["pid"], seeds=1, jobs=1, out_dir=Path("out"), duration_s=duration, figures=False
+    )
+    assert Path(result["airframe"]) == frame.resolve() and result["mass_kg"] == 0.9
+
+
+def test_a_duration_within_the_take_off_warns_once_per_scenario(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _fake_run)
+    log = io.StringIO()
+    run_experiment(
+        ["gusts", "square"], ["pid", "a2cpid"], seeds=2, jobs=1, out_dir=tmp_path, duration_s=2.0,
+        figures=False, log=log,
+    )  # fmt: skip
+    warnings = [line for line in log.getvalue().splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 2 and "gusts" in warnings[0] and "square" in warnings[1]
+    assert "--duration 2 s" in warnings[0] and "the metrics cover every step" in warnings[0]
+    log = io.StringIO()
+    run_experiment(["gusts"], ["pid"], seeds=1, jobs=1, out_dir=tmp_path, duration_s=30.0, log=log)
+    assert "warning" not in log.getvalue()

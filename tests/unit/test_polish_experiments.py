@@ -130,3 +130,42 @@ def test_the_synopsis_of_experiment_tune_has_every_option_and_its_default(
     for option in sorted(_tune_options(capsys)):
         assert option in synopsis, f"{option} missing from the synopsis of `experiment tune`"
     assert "[--seed 0]" in synopsis and "[--out configs/tuned_pid.yaml]" in synopsis
+
+
+@pytest.mark.parametrize("figures", [True, False])
+def test_figures_of_an_earlier_experiment_are_removed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, figures: bool
+) -> None:
+    monkeypatch.setattr(runner, "run_one", _fake_run)
+    old = tmp_path / "figures" / "helix_attitude.png"
+    old.parent.mkdir()
+    old.write_bytes(b"an earlier experiment's figure")
+    # pid alone draws no figure: figures/ must then hold none, as results.md lists none
+    run_experiment(["square"], ["pid"], seeds=1, jobs=1, out_dir=tmp_path, figures=figures)
+    assert list((tmp_path / "figures").glob("*.png")) == []
+    assert ".png" not in (tmp_path / "results.md").read_text()
+
+
+def test_the_help_of_experiment_run_names_both_transports(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["experiment", "run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "over MAVLink on UDP." not in text
+    assert "over MAVLink: on UDP" in text and "--transport memory in this process" in text
+
+
+def test_hand_backs_show_on_the_progress_line_and_in_the_summary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def handed_back_on_seed_2(spec: RunSpec) -> dict[str, Any]:
+        return {**_fake_run(spec), "handed_back": spec.seed == 2}
+
+    monkeypatch.setattr(runner, "run_one", handed_back_on_seed_2)
+    log = io.StringIO()
+    run_experiment(["square"], ["pid"], seeds=3, jobs=1, out_dir=tmp_path, figures=False, log=log)
+    lines = log.getvalue().splitlines()
+    progress = [line for line in lines if line.startswith("[")]
+    assert ["handed back" in line for line in progress] == [False, True, False]
+    header = next(line for line in lines if line.startswith("scenario"))
+    row = next(line for line in lines if line.startswith("square"))
+    assert header.endswith("hand-backs") and row.split()[-1] == "1"
