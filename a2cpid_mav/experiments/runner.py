@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -52,6 +53,7 @@ TUNED_PID_FILE = Path(__file__).resolve().parents[2] / "configs" / "tuned_pid.ya
 # 10 Hz (the gusts' correlation time is seconds); the SITL's other default streams are switched off.
 _TRUTH_HZ = 10.0
 _SPIN_WAIT_S = 0.002
+_WATCH_S = 0.1  # how often a run looks whether its SITL process is still there
 _STREAM_RATES_HZ = {
     mavlink2.MAVLINK_MSG_ID_DEBUG_VECT: _TRUTH_HZ,
     mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _TRUTH_HZ,
@@ -176,11 +178,30 @@ def _check_flown(
         )
 
 
-def _fly(config: Config, connection: Connection, options: RunOptions) -> tuple[RunSummary, Path | None]:
-    """Run the daemon to the end over ``connection`` (closed afterwards); the summary and the .tlog."""
+def _fly(
+    config: Config, connection: Connection, options: RunOptions, gone: Callable[[], bool] = lambda: False
+) -> tuple[RunSummary, Path | None]:
+    """Run the daemon to the end over ``connection`` (closed afterwards); the summary and the .tlog.
+    Once ``gone()`` (the SITL process has exited) the daemon is asked to stop: it would wait for a
+    heartbeat that cannot come, or for the link to be lost."""
     tlog = connection.tlog.path if connection.tlog is not None else None
     try:
-        return Daemon(config, connection, options, out=None).run(), tlog
+        daemon = Daemon(config, connection, options, out=None)
+        done = threading.Event()
+
+        def watch() -> None:
+            while not done.wait(_WATCH_S):
+                if gone():
+                    daemon.request_stop()
+                    return
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            return daemon.run(), tlog
+        finally:
+            done.set()
+            watcher.join()
     finally:
         connection.close()
 
@@ -192,12 +213,26 @@ def _fly_over_udp(
         extra_args=sitl_args, params_path=run_dir / "eeprom.params", stderr_path=run_dir / "sitl.err"
     ) as sitl:
         config = sitl.unattended_config(config)
+        process = sitl.process
+
+        def exited() -> bool:
+            return process.poll() is not None
+
         try:
-            return _fly(config, open_connection(config, run_dir), options)
+            summary, tlog = _fly(config, open_connection(config, run_dir), options, gone=exited)
         except LinkError:
-            if sitl.process.poll() is not None:  # the SITL refused the scenario: say why
-                raise ConfigError((run_dir / "sitl.err").read_text().strip()) from None
+            if exited():  # the SITL refused the scenario: say why
+                raise ConfigError(_sitl_error(run_dir)) from None
             raise
+        if summary.steps == 0 and exited():
+            raise ConfigError(_sitl_error(run_dir))
+        return summary, tlog
+
+
+def _sitl_error(run_dir: Path) -> str:
+    """What the SITL said on its way out (its stderr, kept in the run's directory)."""
+    said = (run_dir / "sitl.err").read_text().strip()
+    return said or f"{run_dir}: the SITL exited before the run (nothing on its stderr)"
 
 
 def _fly_in_process(

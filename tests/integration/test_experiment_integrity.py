@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from a2cpid_mav.daemon import DaemonExit, RunSummary
-from a2cpid_mav.errors import ConfigError, LinkError
+from a2cpid_mav.errors import ConfigError, LinkError, RunsFailedError
 from a2cpid_mav.experiments.runner import _check_flown
 from a2cpid_mav.experiments.session import run_experiment
 
@@ -79,3 +79,20 @@ def test_a_run_that_stopped_short_is_a_failure_and_a_hand_back_is_a_result(tmp_p
         _check_flown(_summary(DaemonExit.DURATION), 41.86, 100.0, 100.0, tmp_path)
     with pytest.raises(LinkError, match=r"flew 99\.99 s of 100 s"):
         _check_flown(_summary(DaemonExit.VEHICLE_LOST), 99.99, 100.0, 100.0, tmp_path)
+
+
+def test_a_sitl_that_exits_at_once_fails_its_run_at_once_saying_why(tmp_path: Path) -> None:
+    """The SITL refuses its params file and exits: the run fails with its words, without waiting out
+    the heartbeat wait (10 s) for a vehicle that cannot come."""
+    import time
+
+    run_dir = tmp_path / "runs" / "quick-pid-seed1"
+    run_dir.mkdir(parents=True)
+    (run_dir / "eeprom.params").write_text("GARBAGE 1\n")
+    started = time.monotonic()
+    with pytest.raises(RunsFailedError) as failed:
+        run_experiment(
+            [_scenario(tmp_path, "quick")], ["pid"], seeds=1, jobs=1, out_dir=tmp_path, figures=False
+        )
+    assert time.monotonic() - started < 6.0
+    assert "unknown parameter 'GARBAGE'" in str(failed.value)
