@@ -10,6 +10,7 @@ empty on steps without learning). Static gains are constant and written once, in
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import TextIO
 
@@ -19,8 +20,11 @@ from a2cpid_mav.config import AXIS_NAMES
 from a2cpid_mav.control.controller import ControlStep
 from a2cpid_mav.control.learner import LearnStats
 
-__all__ = ["StepLog", "read_step_log", "step_log_columns"]
+__all__ = ["StepLog", "read_step_log", "read_step_log_static_gains", "step_log_columns"]
 
+_HEADER = "# a2cpid_mav step log; static gains: "  # then per axis "roll kp=%g ki=%g kd=%g", "; " apart
+_NUMBER = r"([-+]?(?:\d+(?:\.\d*)?(?:e[-+]?\d+)?|inf|nan))"  # as %g writes one
+_AXIS_GAINS = re.compile(rf"(\w+) kp={_NUMBER} ki={_NUMBER} kd={_NUMBER}")
 _PER_AXIS = ("ref", "", "ep", "ei", "ed", "kp_d", "ki_d", "kd_d", "u", "sigma", "sm", "reward", "td")
 
 
@@ -41,7 +45,7 @@ class StepLog:
             f"{axis} kp={g[0]:g} ki={g[1]:g} kd={g[2]:g}"
             for axis, g in zip(AXIS_NAMES, static_gains, strict=True)
         )
-        self._file.write(f"# a2cpid_mav step log; static gains: {gains}\n")
+        self._file.write(f"{_HEADER}{gains}\n")
         self._file.write(",".join(step_log_columns()) + "\n")
         self._file.flush()  # a run killed before its first rows still leaves a log that says what it is
         self._rows = 0
@@ -113,3 +117,19 @@ def read_step_log(path: Path) -> dict[str, np.ndarray]:
             raise ValueError(f"{path}: line {n}: {err}") from None
     table = np.array(values, dtype=np.float64).reshape(len(values), len(header))
     return {name: table[:, i] for i, name in enumerate(header)}
+
+
+def read_step_log_static_gains(path: Path) -> dict[str, tuple[float, float, float]] | None:
+    """The static gains (kp, ki, kd) per axis that a step log's first line records, as written (%g);
+    None if its first line is not that header. OSError / UnicodeDecodeError if it cannot be read."""
+    with path.open(encoding="utf-8") as f:
+        first = f.readline().rstrip("\n")
+    if not first.startswith(_HEADER):
+        return None
+    parsed = {}
+    for part in first[len(_HEADER) :].split("; "):
+        match = _AXIS_GAINS.fullmatch(part)
+        if match is not None:
+            kp, ki, kd = (float(v) for v in match.groups()[1:])
+            parsed[match[1]] = (kp, ki, kd)
+    return parsed if set(parsed) == set(AXIS_NAMES) else None

@@ -12,7 +12,6 @@ current increments. Gains are in the daemon's units for the mode flown (:data:`C
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from a2cpid_mav.config import AXIS_NAMES
-from a2cpid_mav.daemon.steplog import read_step_log
+from a2cpid_mav.daemon.steplog import read_step_log, read_step_log_static_gains
 from a2cpid_mav.errors import ConfigError, StateFileError
 from a2cpid_mav.gains.conversion import ATTITUDE_AXES, Gains
 from a2cpid_mav.state_file import LearnerState
@@ -43,9 +42,6 @@ COMMAND_UNITS = {
     "rates": {"roll": "rad/s", "pitch": "rad/s", "yaw": "rad/s", "z": "m/s^2"},
 }
 _HEALTH = ("skipped_updates", "zeroed_gains", "rejected_inputs", "adam_steps")
-_LOG_HEADER = "# a2cpid_mav step log; static gains: "  # daemon/steplog.py's first line
-_NUMBER = r"([-+]?(?:\d+(?:\.\d*)?(?:e[-+]?\d+)?|inf|nan))"  # as %g writes one
-_LOG_AXIS_GAINS = re.compile(rf"(\w+) kp={_NUMBER} ki={_NUMBER} kd={_NUMBER}")
 _FULL_SCALE_KEYS = {
     "roll": "roll_torque_full_scale_n",
     "pitch": "pitch_torque_full_scale_n",
@@ -155,22 +151,15 @@ def _effective(static: Gains, increments: np.ndarray) -> Gains:
 def _log_static_gains(path: Path) -> dict[str, Gains]:
     """The static gains a step log's first line records, per axis (as written, ``%g``)."""
     try:
-        with path.open(encoding="utf-8") as f:
-            first = f.readline().rstrip("\n")
+        parsed = read_step_log_static_gains(path)
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"{path}: cannot read step log: {err}") from err
-    parsed = {}
-    if first.startswith(_LOG_HEADER):
-        for part in first[len(_LOG_HEADER) :].split("; "):
-            match = _LOG_AXIS_GAINS.fullmatch(part)
-            if match is not None:
-                parsed[match[1]] = Gains(*(float(v) for v in match.groups()[1:]))
-    if set(parsed) != set(AXIS_NAMES):
+    if parsed is None:
         raise ConfigError(
-            f"{path}: first line is not a step log's header {_LOG_HEADER!r} with kp, ki, kd for "
-            f"{', '.join(AXIS_NAMES)} (got {first[:80]!r}): cannot tell which run it is of"
+            f"{path}: its first line is not a step log's header (static gains kp, ki, kd for "
+            f"{', '.join(AXIS_NAMES)}): cannot tell which run it is of"
         )
-    return parsed
+    return {axis: Gains(*gains) for axis, gains in parsed.items()}
 
 
 def _check_log_static_gains(path: Path, static: Mapping[str, Gains], source: str) -> None:

@@ -47,3 +47,14 @@ def test_a_bad_row_before_the_end_is_an_error_naming_its_line(tmp_path: Path, ro
     with pytest.raises(ValueError, match=what) as err:
         read_step_log(path)
     assert str(path) in str(err.value)
+
+
+def test_the_static_gains_of_the_header_read_back_as_the_writer_wrote_them(tmp_path: Path) -> None:
+    from a2cpid_mav.daemon.steplog import StepLog, read_step_log_static_gains
+
+    gains = np.array([[0.5, 0.0, 0.2], [0.5, 1e-7, 0.2], [3.0, 0.0, 0.3], [15.0, 2.0, -1.5]])
+    StepLog(tmp_path / "steps.csv", gains).close()
+    read = read_step_log_static_gains(tmp_path / "steps.csv")
+    assert read is not None and list(read) == ["roll", "pitch", "yaw", "z"]
+    np.testing.assert_array_equal(np.array(list(read.values())), gains)
+    assert read_step_log_static_gains(_log(tmp_path, HEADER + "0.01,0.5,\n")) is None  # not our header

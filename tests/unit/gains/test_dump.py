@@ -199,4 +199,4 @@ def test_a_step_log_of_other_static_gains_or_without_its_header_is_refused(
         assert "pitch kd=0.25 differs from the state's pitch kd=0.2" in err
     log.write_text(log.read_text().split("\n", 1)[1])  # the header comment cut off
     assert main(["gains", "dump", "--state", state, "--log", str(log)]) == 2
-    assert f"{log}: first line is not a step log's header" in capsys.readouterr().err
+    assert f"{log}: its first line is not a step log's header" in capsys.readouterr().err
