@@ -47,6 +47,7 @@ __all__ = [
     "default_backup_path",
     "find_unfinished",
     "mark_finished",
+    "new_stamped_path",
     "read_backup",
     "revert_command",
     "write_backup",
@@ -107,7 +108,12 @@ def utc_now() -> str:
 
 def default_backup_path(directory: Path, sysid: int, reason: str) -> Path:
     """``DIR/gains-backup-SYS<id>-<reason>-YYYYmmdd-HHMMSS[-n].yaml``, never an existing file."""
-    stem = f"gains-backup-sys{sysid}-{reason}-{time.strftime('%Y%m%d-%H%M%S')}"
+    return new_stamped_path(directory, f"gains-backup-sys{sysid}-{reason}")
+
+
+def new_stamped_path(directory: Path, prefix: str) -> Path:
+    """``DIR/<prefix>-YYYYmmdd-HHMMSS[-n].yaml``, never an existing file."""
+    stem = f"{prefix}-{time.strftime('%Y%m%d-%H%M%S')}"
     path = directory / f"{stem}.yaml"
     n = 1
     while path.exists():

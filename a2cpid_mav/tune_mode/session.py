@@ -34,7 +34,14 @@ from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.errors import A2cpidError, ConfigError
 from a2cpid_mav.fileio import make_output_dir
-from a2cpid_mav.gains.backup import TUNE_RESULT, BackupParam, default_backup_path, mark_finished, read_backup
+from a2cpid_mav.gains.backup import (
+    TUNE_RESULT,
+    BackupParam,
+    default_backup_path,
+    mark_finished,
+    new_stamped_path,
+    read_backup,
+)
 from a2cpid_mav.gains.transaction import ConnectionParamLink
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
@@ -412,12 +419,7 @@ class TuneSession:
         if not clean or self.summary.writes == 0 or self.gate is None:
             return
         params = [BackupParam(p.name, final[p.name], p.type) for p in self._originals if p.name in final]
-        directory = Path(self.tune.backup_dir)
-        stem = f"tuned-gains-sys{self.gate.target_system}-{time.strftime('%Y%m%d-%H%M%S')}"
-        path = directory / f"{stem}.yaml"
-        n = 1
-        while path.exists():
-            path, n = directory / f"{stem}-{n}.yaml", n + 1
+        path = new_stamped_path(Path(self.tune.backup_dir), f"tuned-gains-sys{self.gate.target_system}")
         write_param_file(
             path, params, sysid=self.gate.target_system, compid=self.gate.target_component, url=self.conn.url,
             reason=TUNE_RESULT,
