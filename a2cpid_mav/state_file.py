@@ -290,6 +290,8 @@ def load_state(path: Path) -> LearnerState:
     """Read and verify a state file; any fault is a StateFileError naming the file and the fault."""
     path = Path(path)
     try:
+        if path.exists() and not path.is_file():  # a FIFO would block the read for ever
+            raise StateFileError(f"{path}: not a regular file (a directory, a FIFO, a device): no state file")
         blob = path.read_bytes()
     except OSError as err:
         raise StateFileError(f"{path}: cannot read state file: {err.strerror or err}") from err

@@ -53,10 +53,13 @@ _TCP_CHUNK = 4096
 class Transport(Protocol):
     """A bidirectional byte link. ``recv`` returns one datagram or stream chunk, ``None`` on timeout.
 
-    ``url`` names the link in error messages. A transport is a context manager that closes it.
+    ``url`` names the link in error messages; ``datagrams`` is True when each ``recv`` is one whole
+    datagram (UDP, in-memory), False for a byte stream (TCP, serial). A transport is a context manager
+    that closes it.
     """
 
     url: str
+    datagrams: bool
 
     def send(self, data: bytes) -> None: ...
 
@@ -136,6 +139,8 @@ class UdpInTransport(_SocketTransport):
     silently sharing the vehicle's datagrams.
     """
 
+    datagrams = True
+
     def __init__(self, host: str, port: int, *, url: str | None = None) -> None:
         self.url = url or f"udpin:{host}:{port}"
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -183,6 +188,8 @@ class UdpOutTransport(_SocketTransport):
     dropped and counted in ``refused``, and recv returns ``None``.
     """
 
+    datagrams = True
+
     def __init__(self, host: str, port: int, *, url: str | None = None) -> None:
         self.url = url or f"udpout:{host}:{port}"
         try:
@@ -220,6 +227,8 @@ class UdpOutTransport(_SocketTransport):
 class TcpTransport(_SocketTransport):
     """TCP client connected to ``(host, port)`` within ``connect_timeout_s`` [s]."""
 
+    datagrams = False
+
     def __init__(
         self, host: str, port: int, *, url: str | None = None, connect_timeout_s: float = 5.0
     ) -> None:
@@ -253,6 +262,8 @@ class TcpTransport(_SocketTransport):
 
 class SerialTransport(_Closing):
     """Serial port ``device`` at ``baud`` [bit/s] through pyserial (imported only here)."""
+
+    datagrams = False
 
     def __init__(self, device: str, baud: int, *, url: str | None = None) -> None:
         self.url = url or f"{device},{baud}"
@@ -295,6 +306,8 @@ class SerialTransport(_Closing):
 
 class MemoryTransport(_Closing):
     """One end of an in-memory link; every :meth:`send` is one datagram at the other end. Thread safe."""
+
+    datagrams = True
 
     def __init__(self, url: str) -> None:
         self.url = url

@@ -49,6 +49,10 @@ def load_mapping(path: Path) -> dict[str, Any]:
         data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply to read (lists or mappings hundreds deep)") from None
+    except ValueError as exc:  # an integer of more digits than Python converts (4300), say
+        raise ConfigError(f"{path}: a value cannot be read ({str(exc).split(';')[0]})") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):

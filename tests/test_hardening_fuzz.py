@@ -137,9 +137,9 @@ def test_daemon_message_path_survives_110k_hostile_datagrams_and_counts_them() -
     for data in rand + mutated:
         if _is_valid(data):
             continue
-        codec.reset()  # one datagram each, like the SITL: no carry-over hides a frame
         for msg in codec.decode(data):
             daemon._on_message(msg)
+        codec.end_datagram()  # as Connection.poll does after each datagram: no carry-over hides a frame
     assert _daemon_state(daemon) == before, "no invalid frame reached the daemon's state"
     stats = codec.stats
     assert stats.frames_ok == 0 and stats.bad_frames > 50_000  # the status line's "bad frames"

@@ -117,6 +117,10 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}: {getattr(err, 'problem', err)}") from err
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply to read (lists or mappings hundreds deep)") from None
+    except ValueError as err:  # an integer of more digits than Python converts (4300), say
+        raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -204,6 +204,13 @@ class Codec:
         """Drop any partially received frame (e.g. after reopening the transport)."""
         self._reset_parser()
 
+    def end_datagram(self) -> None:
+        """A datagram was decoded in full: a frame it left incomplete is malformed (a datagram holds whole
+        frames) and is dropped, so that it cannot swallow the start of the next datagram."""
+        if self._mav.buf_len() > 0:
+            self._malformed += 1
+            self._reset_parser()
+
     @property
     def stats(self) -> DecodeStats:
         """A snapshot of the decode counters."""

@@ -83,6 +83,9 @@ class Connection:
         # A listener (udpin) replies to a sender only once a datagram of it held valid (with signing:
         # verified) MAVLink from the vehicle: junk or a forged frame cannot redirect the command stream.
         self._learn_sender: Callable[[], None] | None = getattr(transport, "learn_sender", None)
+        # Each datagram is parsed on its own: a torn frame in one cannot swallow the next (a stream's
+        # frames may span reads, so there the parser keeps what it has).
+        self._datagrams = bool(getattr(transport, "datagrams", False))
 
     @property
     def url(self) -> str:
@@ -130,6 +133,8 @@ class Connection:
         chunks = 0
         while data is not None:
             decoded = self.codec.decode(data)
+            if self._datagrams:
+                self.codec.end_datagram()
             if decoded and self._learn_sender is not None and self._from_vehicle(decoded):
                 self._learn_sender()
             out.extend(decoded)
@@ -146,9 +151,12 @@ class Connection:
         return out
 
     def _from_vehicle(self, msgs: list[MavMessage]) -> bool:
-        """Any of ``msgs`` from the vehicle (from anyone before the vehicle is known)."""
-        target = self.target_system
-        return target is None or any(m.get_srcSystem() == target for m in msgs)
+        """Any of ``msgs`` from the vehicle's own component (from anyone before the vehicle is known):
+        another component of its system, or anyone using its system id, is not where commands go."""
+        system, component = self.target_system, self.target_component
+        if system is None:
+            return True
+        return any(m.get_srcSystem() == system and m.get_srcComponent() == component for m in msgs)
 
     def wait_heartbeat(
         self,

@@ -1,8 +1,9 @@
 """One vehicle's incoming messages, checked: what the daemon and tune mode act on.
 
 The :class:`~a2cpid_mav.mavlink.telemetry.TelemetryGate` decides what may be used, the
-:class:`~a2cpid_mav.mavlink.link.LinkMonitor` hears every attitude or position sample of the vehicle
-(restart detection; only the samples the gate passed keep the link up) and every heartbeat, and an
+:class:`~a2cpid_mav.mavlink.link.LinkMonitor` hears every attitude or position sample of the vehicle's
+own component (restart detection; only an attitude the gate passed keeps the link up: control runs on
+attitude) and every heartbeat, and an
 optional
 :class:`~a2cpid_mav.mavlink.link.LinkQuality` follows the vehicle's sequence numbers (packet loss).
 Pure: the caller passes the time.
@@ -39,18 +40,24 @@ class TelemetryIntake:
 
     def offer(self, msg: MavMessage, now_s: float) -> Telemetry | None:
         """The sample of ``msg`` if the gate passes it (a heartbeat only from the vehicle's own
-        component), else None. The link monitor and the loss tracker see all of the vehicle's messages;
-        a sample the gate refused (NaN, duplicate, out of order, absurd) does not keep the link up."""
+        component), else None. The link monitor and the loss tracker see all of the messages of the
+        vehicle's own component; a sample the gate refused (NaN, duplicate, out of order, absurd), or a
+        position, does not keep the link up."""
         gate = self.gate
         if gate is None:
             return None
         sample = from_mavlink(msg)
-        from_vehicle = msg.get_srcSystem() == gate.target_system
-        if from_vehicle and self.quality is not None and msg.get_srcComponent() == gate.target_component:
+        # Its own component only: another one of its system (a gimbal, a second board booted later)
+        # has its own clock, which would look like a restart.
+        from_vehicle = (
+            msg.get_srcSystem() == gate.target_system and msg.get_srcComponent() == gate.target_component
+        )
+        if from_vehicle and self.quality is not None:
             self.quality.on_seq(msg.get_seq())
         accepted = gate.offer(msg, sample)
         if from_vehicle and isinstance(sample, Attitude | LocalPositionNed):
-            self.monitor.on_telemetry(sample.time_boot_ms, now_s, usable=accepted is not None)
+            # A position stream alone (its attitude NaN, or gone) is no flight: it keeps nothing up.
+            self.monitor.on_telemetry(sample.time_boot_ms, now_s, usable=isinstance(accepted, Attitude))
         if isinstance(accepted, Heartbeat):
             if accepted.compid != gate.target_component:
                 return None

@@ -53,8 +53,8 @@ def test_udpin_udpout_round_trip() -> None:
 
 
 def test_a_stray_datagram_cannot_redirect_the_command_stream() -> None:
-    # A listener replies to the sender of the last valid MAVLink from the vehicle, not to whoever
-    # sent last: here a junk datagram arrives after the vehicle's frame.
+    # A listener replies to the sender of the last valid MAVLink from the vehicle's own component, not
+    # to whoever sent last: here junk and others' frames arrive after the vehicle's.
     with _udpin() as server:
         conn = Connection(server, Codec(1, 191))
         port = server.local_address[1]
@@ -71,8 +71,11 @@ def test_a_stray_datagram_cannot_redirect_the_command_stream() -> None:
             stranger.sendto(b"\x00 garbage, not MAVLink", ("127.0.0.1", port))
             other = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)  # valid, but not the vehicle
             stranger.sendto(other.heartbeat_encode(6, 8, 0, 0, 4).pack(other), ("127.0.0.1", port))
+            # Valid and of the vehicle's system, but another component (a camera, or anyone unsigned).
+            camera = mavlink2.MAVLink(None, srcSystem=1, srcComponent=100)
+            stranger.sendto(camera.heartbeat_encode(30, 8, 0, 0, 4).pack(camera), ("127.0.0.1", port))
             deadline = time.monotonic() + RECV_S
-            while conn.messages_in < 2:  # the junk, then the valid heartbeat of another system
+            while conn.messages_in < 3:  # the junk, then the valid heartbeats of another system and component
                 assert time.monotonic() < deadline, "the stranger's datagrams never arrived"
                 conn.poll(0.05)
             conn.send(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))

@@ -39,3 +39,25 @@ def test_in_a_scenario_file(tmp_path: Path) -> None:
         sitl.errors.ConfigError, match=r"key 'duration_s': expected a number in \[0\.1, 1e\+06\]"
     ):
         load_sitl_scenario(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "what"),
+    [
+        ("control:\n  rate_hz: " + "9" * 5000 + "\n", "cannot be read (Exceeds the limit (4300 digits)"),
+        ("x: " + "[" * 1000 + "]" * 1000 + "\n", "nested too deeply to read"),
+        ("a: " + "{a: " * 3000 + "1" + "}" * 3000 + "\n", "nested too deeply to read"),
+    ],
+    ids=["5000-digit integer", "1000 nested lists", "3000 nested mappings"],
+)
+def test_what_python_cannot_hold_is_a_config_error_of_the_file_in_both_readers(
+    tmp_path: Path, text: str, what: str
+) -> None:
+    path = tmp_path / "odd.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"odd\.yaml: ") as companion:
+        load_config(path)
+    assert what in str(companion.value)
+    with pytest.raises(sitl.errors.ConfigError) as sitl_side:
+        load_sitl_scenario(path)
+    assert what in str(sitl_side.value)

@@ -22,3 +22,30 @@ def test_a_file_of_another_kind_still_has_bad_magic(tmp_path: Path) -> None:
     other.write_text("hello")
     with pytest.raises(StateFileError, match="bad magic"):
         load_state(other)
+
+
+def test_a_fifo_or_a_directory_is_refused_at_once_not_read(tmp_path: Path) -> None:
+    import os
+    import threading
+
+    fifo = tmp_path / "pipe.a2s"
+    os.mkfifo(fifo)  # reading it blocks until a writer comes
+    errors: list[BaseException] = []
+
+    def load(path: Path) -> None:
+        try:
+            load_state(path)
+        except BaseException as err:
+            errors.append(err)
+
+    for path in (fifo, tmp_path):
+        reader = threading.Thread(target=load, args=(path,), daemon=True)
+        reader.start()
+        reader.join(5.0)
+        if reader.is_alive():  # blocked on the FIFO: unblock it, then fail
+            with fifo.open("wb"):
+                pass
+            reader.join(5.0)
+            pytest.fail(f"{path}: load_state blocked instead of refusing it")
+    assert len(errors) == 2 and all(isinstance(e, StateFileError) for e in errors)
+    assert all("not a regular file" in str(e) for e in errors)

@@ -90,3 +90,37 @@ def test_refused_samples_still_show_a_restart() -> None:
     assert intake.offer(_attitude(90_000), 1.0) is not None
     assert intake.offer(_attitude(100), 1.1) is None  # the new boot's first sample: refused by the gate
     assert LinkEventKind.RESTART in [e.kind for e in intake.monitor.update(1.1)]
+
+
+def _position(time_boot_ms: int) -> mavlink2.MAVLink_message:
+    return _decoded(_VEHICLE, _VEHICLE.local_position_ned_encode(time_boot_ms, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0))
+
+
+def test_another_component_of_the_vehicle_with_its_own_clock_is_no_restart() -> None:
+    """A gimbal (1/154) booted later than the flight controller: its samples are far behind the
+    vehicle's clock, which from the vehicle's own component would be a reboot."""
+    intake = _intake()
+    intake.start(Heartbeat(1, 1, 2, 3, 129, 20, 4, True), 0.0)
+    assert intake.offer(_attitude(60_000), 0.0) is not None
+    for i in range(10):
+        late = _decoded(_GIMBAL, _GIMBAL.attitude_encode(1 + i, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        assert intake.offer(late, 0.01 * i) is None
+    assert LinkEventKind.RESTART not in [e.kind for e in intake.monitor.update(0.1)]
+    assert intake.monitor.restarts == 0
+
+
+def test_a_position_stream_alone_does_not_keep_the_link_up() -> None:
+    """The attitudes NaN (refused) while positions keep coming: no usable attitude is a lost link."""
+    intake = _intake()
+    intake.start(Heartbeat(1, 1, 2, 3, 129, 20, 4, True), 0.0)
+    assert intake.offer(_attitude(1_000), 0.0) is not None
+    assert [e.kind for e in intake.monitor.update(0.0)] == [LinkEventKind.UP]
+    for i in range(1, 80):
+        t_ms = 1_000 + 10 * i
+        intake.offer(
+            _decoded(_VEHICLE, _VEHICLE.attitude_encode(t_ms, float("nan"), 0, 0, 0, 0, 0)), 0.01 * i
+        )
+        assert intake.offer(_position(t_ms), 0.01 * i) is not None
+        intake.monitor.on_heartbeat(0.01 * i)
+    assert intake.monitor.telemetry_age_s(0.79) > 0.5
+    assert LinkEventKind.LOST in [e.kind for e in intake.monitor.update(0.8)]

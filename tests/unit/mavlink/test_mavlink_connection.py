@@ -36,6 +36,7 @@ class VehicleTransport:
     """A Transport whose far end is a FakeVehicle; an idle recv advances the fake clock by its timeout."""
 
     url = "memory:vehicle"
+    datagrams = True
 
     def __init__(self, clock: FakeClock, vehicle: FakeVehicle, drop: Callable[[MavMessage], bool]) -> None:
         self.clock = clock
@@ -231,3 +232,50 @@ def test_each_long_text_gets_its_own_chunk_id_and_a_short_one_none() -> None:
     assert [(m.id, m.chunk_seq) for m in texts] == [(1, 0), (1, 1), (0, 0), (2, 0), (2, 1)]
     sender.close()
     receiver.close()
+
+
+def test_a_torn_frame_in_one_datagram_does_not_swallow_the_next() -> None:
+    """A datagram holding only the start of a frame (junk from anyone): the vehicle's next datagrams
+    are still read whole, and the torn one is counted as malformed."""
+    ours, theirs = memory_pair()
+    conn = Connection(ours, Codec(1, 191))
+    vehicle = Codec(*VEHICLE)
+    for i in range(6):
+        if i % 2 == 0:
+            theirs.send(b"\xfd\xff\x00")  # a MAVLink 2 start that promises 255 bytes of payload
+        theirs.send(vehicle.encode(mavlink2.MAVLink_attitude_message(10 * i, 0, 0, 0, 0, 0, 0)))
+    got = [m for m in conn.poll(0.1) if m.get_type() == "ATTITUDE"]
+    assert [m.time_boot_ms for m in got] == [0, 10, 20, 30, 40, 50]
+    assert conn.stats.malformed == 3
+    conn.close()
+
+
+class _StreamTransport:
+    """A byte stream (as TCP or serial): a frame may span two reads."""
+
+    url = "tcp:fake:1"
+    datagrams = False
+
+    def __init__(self, chunks: list[bytes]) -> None:
+        self.chunks = chunks
+
+    def send(self, data: bytes) -> None:
+        pass
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        return self.chunks.pop(0) if self.chunks else None
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> _StreamTransport:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def test_on_a_byte_stream_a_frame_split_across_reads_is_read() -> None:
+    frame = Codec(*VEHICLE).encode(mavlink2.MAVLink_attitude_message(70, 0, 0, 0, 0, 0, 0))
+    conn = Connection(_StreamTransport([frame[:9], frame[9:]]), Codec(1, 191))
+    assert [m.time_boot_ms for m in conn.poll(0.0)] == [70]
