@@ -97,6 +97,7 @@ class Daemon:
         self._guid_options_before: float | None = None  # set back on the way out if this run changed it
         self._first_telemetry_ms: int | None = None  # of the vehicle's current boot
         self._earlier_boots_s = 0.0  # vehicle time flown before its last restart, for --duration
+        self._lost_while_flying = False  # the link was lost while we flew: resume on the same origin
         self._stop: DaemonExit | None = None
         self._saver = StateSaver(options.state_path)
         self._interval_latency_us: list[float] = []
@@ -316,6 +317,7 @@ class Daemon:
         modes.observe(hb.custom_mode, hb.armed)
         if not modes.armed_in_our_mode:
             self._mode_retry_at_s = None  # the vehicle is out of the mode nobody commands
+            self._lost_while_flying = False  # and the pilot's: a later take-over starts from where it is
         if self.phase is Phase.ACTIVE and not modes.armed_in_our_mode:
             why = "disarmed" if not hb.armed else f"mode changed to {vehicle_setup.mode_name(hb.custom_mode)}"
             self._hand_back(f"pilot took control ({why})", switch_mode=False)
@@ -337,12 +339,14 @@ class Daemon:
                 self._stop = DaemonExit.VEHICLE_LOST
             if was_active:
                 self.controller.reset_loop()
+                self._lost_while_flying = True  # still ours: when the link is back, the same origin
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
             if kind is LinkEventKind.RESTART:
                 # A new boot: nothing of the old one's arming counts (its next heartbeat says), and its
                 # clock starts again (--duration keeps the time flown before).
                 self._earlier_boots_s += self._this_boot_s()
                 self._first_telemetry_ms = None
+                self._lost_while_flying = False  # a new boot: the old origin went with the old one
                 self.mode_state.forget()
                 self.intake.restart()
                 self._unwrap.reset()
@@ -391,12 +395,14 @@ class Daemon:
         # Ages count from here: before, a lock-step vehicle's clock stands still while ours runs.
         self._attitude_age.reset()
         self._last_command = None
-        self.period.restart()
+        self.period.restart(keep_origin=self._lost_while_flying)
+        self._lost_while_flying = False
         self._stepped_ms = None
         self._event("a2cpid: taking control")
 
     def _hand_back(self, reason: str, *, switch_mode: bool) -> None:
         self.phase = Phase.HANDED_BACK
+        self._lost_while_flying = False  # the pilot's now: a later take-over starts from where it is
         if self.options.stop_on_handback and self._stop is None:
             self._stop = DaemonExit.HANDED_BACK
         self.mode_state.handed_back()

@@ -52,13 +52,17 @@ class ControlPeriod:
         self._t0_ms: int | None = None  # vehicle time of the first period since control (re)started
         self._last_ms = 0.0
         self._sent: _Sent | None = None
+        self._anchor_next = True  # the reference's origin is taken from the first state of a take-over
 
-    def restart(self) -> None:
-        """Control starts again: the loop's history and the reference's clock start afresh."""
+    def restart(self, *, keep_origin: bool = False) -> None:
+        """Control starts again: the loop's history and the reference's clock start afresh, and the
+        reference's origin at the next state, unless ``keep_origin`` (control resumed after the link
+        was lost: the vehicle never left us, and a new origin would move the shape, e.g. climb again)."""
         self.controller.reset_loop()
         self.guidance.reset()
         self._t0_ms = None
         self._sent = None
+        self._anchor_next = not keep_origin
 
     def command(self, state: VehicleState, target_system: int, target_component: int) -> MavMessage | None:
         """This period's command message; None when the attitude error is over the limit (the daemon
@@ -67,7 +71,9 @@ class ControlPeriod:
         if self._t0_ms is None:
             self._t0_ms = now_ms
             self._last_ms = now_ms - self._period_s * 1000.0
-            self.guidance.anchor(state)
+            if self._anchor_next:
+                self.guidance.anchor(state)
+                self._anchor_next = False
         dt_s = (now_ms - self._last_ms) / 1000.0
         self._last_ms = now_ms
         if dt_s > _MAX_GAP_PERIODS * self._period_s:

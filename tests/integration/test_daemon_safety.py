@@ -9,9 +9,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from a2cpid_mav.daemon import Daemon, Phase, RunOptions
+from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.state_file import load_state
 
 from .daemon_harness import Flight, GroundStation, flight_config, sitl_flight
@@ -179,3 +181,25 @@ def test_sigterms_in_quick_succession_still_end_the_run_with_exit_0(tmp_path: Pa
         assert daemon.returncode == 0, err.decode()[-400:]
         assert b"handing back: daemon stopping" in err
     assert load_state(state).steps > 0
+
+
+def test_control_resumed_after_a_link_loss_keeps_the_reference_where_it_was(tmp_path: Path) -> None:
+    """The vehicle freezes (SIGSTOP) long enough for a link loss, then comes back armed in the daemon's
+    mode: control resumes on the same origin, so the hover is still 1 m over the take-off point, not
+    1 m over wherever the vehicle was when the link came back (a flapping link would staircase up)."""
+    with sitl_flight(tmp_path) as flight:
+        daemon = _flying(flight, tmp_path, min_steps=300)
+        os.kill(flight.sitl.process.pid, signal.SIGSTOP)
+        try:
+            _wait(lambda: daemon.phase is Phase.LINK_LOST, 5.0, "link loss detection")
+        finally:
+            os.kill(flight.sitl.process.pid, signal.SIGCONT)
+        steps_at_loss = daemon.summary.steps
+        _wait(lambda: daemon.summary.steps > steps_at_loss + 200, 15.0, "control to resume")
+        summary = flight.stop()
+    assert sum("taking control" in e.text for e in summary.events) == 2
+    assert summary.step_log_path is not None
+    z_ref = read_step_log(summary.step_log_path)["z_ref"]
+    assert np.ptp(z_ref) < 1e-9 and abs(z_ref[0] - 1.0) < 0.05, (
+        f"z_ref from {z_ref.min():.2f} to {z_ref.max():.2f}"
+    )
