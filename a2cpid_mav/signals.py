@@ -13,8 +13,9 @@ import stat
 import sys
 from collections.abc import Callable
 from types import FrameType
+from typing import TextIO
 
-__all__ = ["STOP_SIGNALS", "ignore_stop_signals", "on_stop_signals", "silence_if_hung_up"]
+__all__ = ["STOP_SIGNALS", "ignore_stop_signals", "on_stop_signals", "print_or_silence", "silence_if_hung_up"]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -22,8 +23,20 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 def silence_if_hung_up(signum: int) -> None:
     """After SIGHUP, point stdout and stderr at /dev/null where they are a terminal (a character
     device: a hung-up terminal may no longer answer as one), buffered text included."""
-    if signum != signal.SIGHUP:
-        return
+    if signum == signal.SIGHUP:
+        _silence_terminal()
+
+
+def print_or_silence(text: str, file: TextIO) -> None:
+    """Print ``text`` to ``file``; a terminal already gone (the write fails before SIGHUP is even
+    delivered) is no error: stdout and stderr on a terminal go to /dev/null from then on."""
+    try:
+        print(text, file=file, flush=True)
+    except OSError:
+        _silence_terminal()
+
+
+def _silence_terminal() -> None:
     try:
         null = os.open(os.devnull, os.O_WRONLY)
     except OSError:

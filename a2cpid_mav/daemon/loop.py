@@ -43,6 +43,7 @@ from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality, LinkState
 from a2cpid_mav.mavlink.messages import companion_heartbeat
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate
+from a2cpid_mav.signals import print_or_silence
 from a2cpid_mav.state_file import restore
 
 __all__ = ["Daemon"]
@@ -476,14 +477,14 @@ class Daemon:
     def _event(self, text: str, severity: str = "info") -> None:
         self.summary.events.append(DaemonEvent(self.clock(), self.summary.steps, text))
         if self.out is not None:
-            print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
+            print_or_silence(f"[{time.strftime('%H:%M:%S')}] {text}", self.out)
         if self.conn.target_system is not None:
             with contextlib.suppress(OSError):  # the link may be the very thing that is down
                 self.conn.send_text(_SEVERITY[severity], text)
 
     def _print_status(self) -> None:
         if self.out is not None:
-            print(self._status_line(), file=self.out, flush=True)
+            print_or_silence(self._status_line(), self.out)
         self._interval_latency_us.clear()
         self._interval_steps = 0
 

@@ -51,6 +51,7 @@ from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor
 from a2cpid_mav.mavlink.messages import companion_heartbeat
 from a2cpid_mav.mavlink.params import decode_param_name
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, TelemetryGate
+from a2cpid_mav.signals import print_or_silence
 from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
 from a2cpid_mav.tune_mode.restore import (
@@ -448,7 +449,7 @@ class TuneSession:
     def _event(self, text: str, severity: str = "info") -> None:
         self.summary.events.append(text)
         if self.out is not None:
-            print(f"[{time.strftime('%H:%M:%S')}] {text}", file=self.out, flush=True)
+            print_or_silence(f"[{time.strftime('%H:%M:%S')}] {text}", self.out)
         if self.conn.target_system is not None:
             with contextlib.suppress(OSError):  # the link may be the very thing that is down
                 self.conn.send_text(_SEVERITY[severity], text)

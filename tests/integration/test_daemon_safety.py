@@ -154,6 +154,7 @@ def test_an_ssh_hang_up_hands_back_and_saves_like_sigterm(tmp_path: Path) -> Non
         _wait(lambda: any((tmp_path / "logs").glob("steps-*.csv")), 20.0, "the daemon to take control")
         time.sleep(1.0)
         os.close(master)  # the terminal is gone: a write to it now fails
+        time.sleep(2.5)  # status lines are printed meanwhile, before any SIGHUP: they must not kill it
         daemon.send_signal(signal.SIGHUP)
         assert daemon.wait(timeout=20) == 0
         gcs = GroundStation(flight.gcs_port)
