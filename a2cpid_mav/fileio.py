@@ -51,8 +51,11 @@ def write_atomic(path: Path, data: bytes) -> None:
     none) plus at most a stray ``.NAME.*.tmp``; the next write of the same file removes such strays
     (a file has one writer, so any temporary of it found here belongs to a writer that died).
     A failure is the OSError of the step that failed (callers wrap it in their own typed error); one
-    before the rename leaves the previous file unchanged and removes the temporary file.
+    before the rename leaves the previous file unchanged and removes the temporary file. A ``path``
+    that is a symbolic link is written through: its target gets the new content, the link stays.
     """
+    if path.is_symlink():
+        path = path.resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
     for stray in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
         stray.unlink(missing_ok=True)

@@ -49,3 +49,20 @@ def test_a_fifo_or_a_directory_is_refused_at_once_not_read(tmp_path: Path) -> No
             pytest.fail(f"{path}: load_state blocked instead of refusing it")
     assert len(errors) == 2 and all(isinstance(e, StateFileError) for e in errors)
     assert all("not a regular file" in str(e) for e in errors)
+
+
+def test_a_state_path_that_is_a_symlink_is_saved_through_it(tmp_path: Path) -> None:
+    """learner.a2s -> states/drone7.a2s: a save updates the target and leaves the link a link."""
+    from a2cpid_mav.config import Config
+    from a2cpid_mav.control.controller import A2CPIDController
+    from a2cpid_mav.state_file import capture, save_state
+
+    (tmp_path / "states").mkdir()
+    target = tmp_path / "states" / "drone7.a2s"
+    link = tmp_path / "learner.a2s"
+    link.symlink_to(target)
+    controller = A2CPIDController(Config())
+    save_state(link, capture(controller))
+    assert link.is_symlink() and link.resolve() == target
+    assert load_state(target).steps == controller.steps
+    assert not list(tmp_path.glob(".*.tmp")) and not list((tmp_path / "states").glob(".*.tmp"))
