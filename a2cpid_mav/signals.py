@@ -7,15 +7,24 @@ or a restore short. (Pipes and files, a journal say, still take what is written.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import stat
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from types import FrameType
 from typing import TextIO
 
-__all__ = ["STOP_SIGNALS", "ignore_stop_signals", "on_stop_signals", "print_or_silence", "silence_if_hung_up"]
+__all__ = [
+    "STOP_SIGNALS",
+    "handled_by",
+    "ignore_stop_signals",
+    "on_stop_signals",
+    "print_or_silence",
+    "silence_if_hung_up",
+]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -72,3 +81,20 @@ def ignore_stop_signals() -> None:
     more. An ignored signal stays ignored through it."""
     for sig in STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def handled_by(
+    signals: Iterable[signal.Signals], handler: Callable[[int, FrameType | None], None]
+) -> Iterator[None]:
+    """Inside the block ``handler`` handles ``signals``; the handlers before are put back after. Main
+    thread only (elsewhere Python cannot install handlers): there the block runs unchanged."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
+    try:
+        yield
+    finally:
+        for sig, before in previous.items():
+            signal.signal(sig, before if before is not None else signal.SIG_DFL)

@@ -16,7 +16,6 @@ not cut the restore short and leave half the gains applied.
 from __future__ import annotations
 
 import signal
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -38,7 +37,7 @@ from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.params import ParamReader, ParamSetTransaction, ParamValue, values_match
 from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink
-from a2cpid_mav.signals import STOP_SIGNALS, silence_if_hung_up
+from a2cpid_mav.signals import STOP_SIGNALS, handled_by, silence_if_hung_up
 
 __all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes", "stop_signals_as_interrupt"]
 
@@ -130,41 +129,26 @@ def stop_signals_as_interrupt() -> Iterator[None]:
     or a closed SSH session takes the Ctrl-C path (restore what was changed) instead of ending the
     process with half the gains applied. Main thread only (elsewhere Python cannot install handlers):
     then the block runs unchanged."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
 
     def interrupt(signum: int, _frame: FrameType | None) -> None:
         silence_if_hung_up(signum)
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
-    others = [sig for sig in STOP_SIGNALS if sig != signal.SIGINT]
-    previous = {sig: signal.signal(sig, interrupt) for sig in others}
-    try:
+    with handled_by([sig for sig in STOP_SIGNALS if sig != signal.SIGINT], interrupt):
         yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 @contextmanager
 def _interrupts_deferred(log: Callable[[str], None]) -> Iterator[None]:
     """Inside the block the stop signals only log a note (main thread; elsewhere they cannot be
     caught anyway): the restore they would cut short is what puts the vehicle's gains back."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
 
     def note(signum: int, _frame: FrameType | None) -> None:
         silence_if_hung_up(signum)
         log(f"{signal.Signals(signum).name} ignored: restoring the changed parameters first")
 
-    previous = {sig: signal.signal(sig, note) for sig in STOP_SIGNALS}
-    try:
+    with handled_by(STOP_SIGNALS, note):
         yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def _rollback(

@@ -85,7 +85,7 @@ class Connection:
         self._learn_sender: Callable[[], None] | None = getattr(transport, "learn_sender", None)
         # Each datagram is parsed on its own: a torn frame in one cannot swallow the next (a stream's
         # frames may span reads, so there the parser keeps what it has).
-        self._datagrams = bool(getattr(transport, "datagrams", False))
+        self._datagrams = transport.datagrams
 
     @property
     def url(self) -> str:
