@@ -179,7 +179,7 @@ def _check_flown(
 
 
 def _fly(
-    config: Config, connection: Connection, options: RunOptions, gone: Callable[[], bool] = lambda: False
+    config: Config, connection: Connection, options: RunOptions, gone: Callable[[], bool] | None = None
 ) -> tuple[RunSummary, Path | None]:
     """Run the daemon to the end over ``connection`` (closed afterwards); the summary and the .tlog.
     Once ``gone()`` (the SITL process has exited) the daemon is asked to stop: it would wait for a
@@ -187,6 +187,8 @@ def _fly(
     tlog = connection.tlog.path if connection.tlog is not None else None
     try:
         daemon = Daemon(config, connection, options, out=None)
+        if gone is None:
+            return daemon.run(), tlog
         done = threading.Event()
 
         def watch() -> None:

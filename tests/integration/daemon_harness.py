@@ -7,6 +7,8 @@ the product's own MAVLink connection on a second SITL output, used to arm, chang
 from __future__ import annotations
 
 import dataclasses
+import signal
+import subprocess
 import threading
 import time
 from collections import Counter
@@ -182,6 +184,15 @@ class Flight:
             params_path=self.sitl.params_path,
             extra_args=["--out", f"udpin:127.0.0.1:{self.gcs_port}", *extra_args],
         )
+
+
+def sigterm_until_exit(process: subprocess.Popen[bytes], timeout_s: float) -> None:
+    """SIGTERM ``process`` every 5 ms until it exits (or ``timeout_s`` passes): a burst like ``kill``
+    twice or a service manager's, whose later signals land during the orderly stop and its exit."""
+    deadline = time.monotonic() + timeout_s
+    while process.poll() is None and time.monotonic() < deadline:
+        process.send_signal(signal.SIGTERM)
+        time.sleep(0.005)
 
 
 def _connect(config: Config, sitl: SitlProcess) -> Config:

@@ -16,7 +16,7 @@ from a2cpid_mav.daemon import Daemon, Phase, RunOptions
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.state_file import load_state
 
-from .daemon_harness import Flight, GroundStation, flight_config, sitl_flight
+from .daemon_harness import Flight, GroundStation, flight_config, sigterm_until_exit, sitl_flight
 
 pytestmark = pytest.mark.slow
 
@@ -174,10 +174,7 @@ def test_sigterms_in_quick_succession_still_end_the_run_with_exit_0(tmp_path: Pa
         daemon = _run_cli(flight.sitl.companion_url, state, tmp_path / "logs")
         _wait(lambda: any((tmp_path / "logs").glob("steps-*.csv")), 20.0, "the daemon to take control")
         time.sleep(0.5)
-        deadline = time.monotonic() + 20.0
-        while daemon.poll() is None and time.monotonic() < deadline:
-            daemon.send_signal(signal.SIGTERM)
-            time.sleep(0.005)
+        sigterm_until_exit(daemon, 20.0)
         _, err = daemon.communicate(timeout=20)
         assert daemon.returncode == 0, err.decode()[-400:]
         assert b"handing back: daemon stopping" in err

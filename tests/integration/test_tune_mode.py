@@ -31,7 +31,7 @@ from a2cpid_mav.tune_mode.pilot import ScriptedPilot
 from a2cpid_mav.tune_mode.rate_model import gain_params
 
 from ..sitl.mavproxy_session import MavProxy
-from .daemon_harness import LossyProxy
+from .daemon_harness import LossyProxy, sigterm_until_exit
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 
@@ -340,10 +340,7 @@ def test_sigterms_in_quick_succession_end_with_exit_0_after_the_restore(tmp_path
         _wait_until_tuning(pilot, tuner)
         pilot.prepare()
         pilot.fly(6.0)
-        deadline = time.monotonic() + 30.0
-        while tuner.poll() is None and time.monotonic() < deadline:
-            tuner.send_signal(signal.SIGTERM)
-            time.sleep(0.005)
+        sigterm_until_exit(tuner, 30.0)
         stdout, stderr = tuner.communicate(timeout=30)
         assert tuner.returncode == 0, (tuner.returncode, stdout.decode(), stderr.decode()[-400:])
         assert "original gains restored and verified" in stdout.decode()
