@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .airframe import missing_airframe, resolve_airframe
-from .errors import ConfigError
 from .wind import GUST_PRESETS, GustConfig
 from .yamlcheck import Section, load_mapping
 
@@ -159,7 +158,7 @@ def _mass_steps(dist: Section, key: str, raw: object, duration_s: float) -> Mass
             or float(item[0]) < 0.0
             or (times and item[0] <= times[-1])
         ):
-            raise ConfigError(f"{dist.path}: key '{dist.prefix}{key}': expected {expect}, got {item!r}")
+            raise dist.error(key, f"expected {expect}, got {item!r}")
         times.append(float(item[0]))
         factors.append(float(item[1]))
     return MassSchedule(tuple(times), tuple(factors))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Hashable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -14,9 +14,18 @@ from .errors import ConfigError
 __all__ = ["Section", "load_mapping"]
 
 
+class LineMapping(dict[Any, Any]):
+    """A mapping read from YAML that remembers the (1-based) line of each of its keys, for errors."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.lines: dict[Any, int] = {}
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's SafeLoader, except that a key given twice in one mapping is an error (PyYAML keeps the
-    last one silently). Keys brought in by a merge (``<<: *anchor``) may be overridden."""
+    last one silently), and that every mapping is a :class:`LineMapping`. Keys brought in by a merge
+    (``<<: *anchor``) may be overridden."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         first_line: dict[Any, int] = {}
@@ -36,6 +45,18 @@ class _UniqueKeyLoader(yaml.SafeLoader):
             first_line[key] = key_node.start_mark.line + 1
         return super().construct_mapping(node, deep)
 
+    def construct_line_mapping(self, node: yaml.MappingNode) -> Iterator[LineMapping]:
+        data = LineMapping()
+        yield data  # before its contents, so that an alias inside it can refer to it (as PyYAML does)
+        data.update(self.construct_mapping(node))
+        for key_node, _ in node.value:  # merges are flattened by now; a key's last writing wins
+            key = self.construct_object(key_node)
+            if isinstance(key, Hashable):
+                data.lines[key] = key_node.start_mark.line + 1
+
+
+_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:map", _UniqueKeyLoader.construct_line_mapping)
+
 
 def load_mapping(path: Path) -> dict[str, Any]:
     """Parse `path` as a YAML mapping (top level must be a mapping, UTF-8, no key given twice)."""
@@ -54,7 +75,7 @@ def load_mapping(path: Path) -> dict[str, Any]:
     except ValueError as exc:  # an integer of more digits than Python converts (4300), say
         raise ConfigError(f"{path}: a value cannot be read ({str(exc).split(';')[0]})") from None
     if data is None:
-        data = {}
+        data = LineMapping()
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
     return data
@@ -70,6 +91,7 @@ class Section:
 
     def __init__(self, data: Mapping[str, Any], path: Path, prefix: str = "") -> None:
         self.data = dict(data)
+        self.lines: Mapping[Any, int] = data.lines if isinstance(data, LineMapping) else {}
         self.path = path
         self.prefix = prefix
         self._seen: set[str] = set()
@@ -78,7 +100,8 @@ class Section:
         return f"{self.prefix}{key}"
 
     def error(self, key: str, expectation: str) -> ConfigError:
-        return ConfigError(f"{self.path}: key '{self._key(key)}': {expectation}")
+        line = f" (line {self.lines[key]})" if key in self.lines else ""
+        return ConfigError(f"{self.path}: key '{self._key(key)}': {expectation}{line}")
 
     def has(self, key: str) -> bool:
         return key in self.data

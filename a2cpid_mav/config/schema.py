@@ -23,6 +23,7 @@ from a2cpid_mav.errors import ConfigError
 
 __all__ = [
     "FieldDoc",
+    "YamlMapping",
     "as_float",
     "commented_yaml",
     "from_mapping",
@@ -30,6 +31,8 @@ __all__ = [
     "load_yaml_mapping",
     "setting",
     "to_mapping",
+    "where_key_written",
+    "where_written",
 ]
 
 T = TypeVar("T")
@@ -67,16 +70,65 @@ class FieldDoc:
     bounds: str
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """PyYAML's SafeLoader, except that a key given twice in one mapping is an error: PyYAML keeps the
-    last one silently, so a setting written twice would be decided by its position in the file.
+class YamlMapping(dict[Any, Any]):
+    """A mapping read from a YAML file that remembers where each of its keys was written, so that an
+    error about a key can name its line. ``where`` maps a key to (file, 1-based line); a mapping built
+    in code, or a key added to one, has no entry, and errors about it name no line."""
 
-    Keys brought in by a merge (``<<: *anchor``) may be overridden, as YAML means them to be.
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.where: dict[Any, tuple[str, int]] = {}
+
+
+def where_written(data: Mapping[Any, Any], key: Any, source: str = "") -> str:
+    """`` (line N)`` if ``data`` was read from YAML and knows where ``key`` was written, else ``""``.
+    The file is named too, unless ``source`` (the text the error starts with) already names it."""
+    located = data.where.get(key) if isinstance(data, YamlMapping) else None
+    if located is None:
+        return ""
+    file, line = located
+    return f" (line {line})" if file in source else f" ({file}, line {line})"
+
+
+def where_key_written(data: Mapping[Any, Any], dotted_key: str, source: str = "") -> str:
+    """:func:`where_written` for a key given by its dotted path from ``data`` (``roll.static.kp``)."""
+    *sections, key = dotted_key.split(".")
+    mapping: Any = data
+    for name in sections:
+        mapping = mapping.get(name) if isinstance(mapping, Mapping) else None
+    return where_written(mapping, key, source) if isinstance(mapping, Mapping) else ""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader, except that:
+
+    - a key given twice in one mapping is an error, not the last one winning: PyYAML keeps the last one
+      silently, so a setting written twice would be decided by its position in the file. Keys brought
+      in by a merge (``<<: *anchor``) may be overridden, as YAML means them to be;
+    - every mapping is a :class:`YamlMapping` that knows the line of each of its keys.
     """
+
+    def __init__(self, text: str, file: str) -> None:
+        super().__init__(text)
+        self.file = file
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         _refuse_duplicate_keys(self, node)
         return super().construct_mapping(node, deep)
+
+    def construct_located_mapping(self, node: yaml.MappingNode) -> Iterator[YamlMapping]:
+        data = YamlMapping()
+        yield data  # before its contents, so that an alias inside it can refer to it (as PyYAML does)
+        data.update(self.construct_mapping(node))
+        for key_node, _ in node.value:  # merges are flattened by now; a key's last writing wins, as its value
+            key = self.construct_object(key_node)
+            if isinstance(key, typing.Hashable):
+                data.where[key] = (self.file, key_node.start_mark.line + 1)
+
+
+_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:map", _UniqueKeyLoader.construct_located_mapping)
+# Loaded mappings are written back out (a scenario's copy next to its runs): as the plain mappings they are.
+yaml.SafeDumper.add_representer(YamlMapping, yaml.SafeDumper.represent_dict)
 
 
 def _refuse_duplicate_keys(loader: yaml.SafeLoader, node: yaml.MappingNode) -> None:
@@ -102,6 +154,7 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
     """Read a YAML file whose top level is a mapping (an empty file is an empty mapping).
 
     A key given twice in one mapping is an error, not the last one winning (see _UniqueKeyLoader).
+    Every mapping of the result is a :class:`YamlMapping`, so errors about its keys can name their line.
     """
     try:
         text = path.read_text(encoding="utf-8")
@@ -111,8 +164,9 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
         raise ConfigError(
             f"{path}: not UTF-8 text (byte {err.start}: {err.reason}); save it as UTF-8"
         ) from None
+    loader = _UniqueKeyLoader(text, str(path))
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
+        data = loader.get_single_data()
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
@@ -121,17 +175,20 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: nested too deeply to read (lists or mappings hundreds deep)") from None
     except ValueError as err:  # an integer of more digits than Python converts (4300), say
         raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
+    finally:
+        loader.dispose()
     if data is None:
-        return {}
+        return YamlMapping()
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: top level must be a mapping of keys, got {type(data).__name__}")
     return data
 
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str) -> T:
-    """Build ``cls`` from ``data``; missing keys keep their defaults; one ConfigError lists all faults."""
+    """Build ``cls`` from ``data``; missing keys keep their defaults; one ConfigError lists all faults,
+    each with its line where ``data`` was read from YAML (:class:`YamlMapping`)."""
     errors: list[str] = []
-    value = _build(cls, data, "", errors)
+    value = _build(cls, data, "", errors, source)
     if errors:
         raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
     return typing.cast(T, value)
@@ -172,33 +229,41 @@ def _bounds(f: dataclasses.Field[Any], hint: Any) -> str:
     return f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
 
 
-def _build(cls: type[Any], data: Any, path: str, errors: list[str]) -> Any:
-    where = path.rstrip(".") or "top level"
+def _build(cls: type[Any], data: Any, path: str, errors: list[str], source: str) -> Any:
+    """``cls`` from the mapping ``data`` at dotted ``path``; each fault is added to ``errors`` with the
+    line of its key where ``data`` knows it (``source`` is what the errors will start with)."""
     if not isinstance(data, Mapping):
-        errors.append(f"{where}: expected a mapping of keys, got {_describe(data)}")
+        errors.append(f"{path.rstrip('.') or 'top level'}: expected a mapping of keys, got {_describe(data)}")
         return cls()
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
         if key not in fields:
             known = ", ".join(fields)
-            errors.append(f"{path}{key}: unknown key (known keys here: {known})")
+            errors.append(
+                f"{path}{key}: unknown key (known keys here: {known}){where_written(data, key, source)}"
+            )
     values: dict[str, Any] = {}
     for name, f in fields.items():
         if name not in data:
             continue
         hint = hints[name]
         key = f"{path}{name}"
+        raw = data[name]
+        if _is_dataclass_type(hint) and isinstance(raw, Mapping):
+            values[name] = _build(hint, raw, key + ".", errors, source)
+            continue
+        faults: list[str] = []
         if _is_dataclass_type(hint):
-            values[name] = _build(hint, data[name], key + ".", errors)
+            faults.append(f"{key}: expected a mapping of keys, got {_describe(raw)}")
         else:
-            checked = _check_leaf(f, hint, data[name], key, errors)
+            checked = _check_leaf(f, hint, raw, key, faults)
             problem = f.metadata.get("check")
             if checked is not _INVALID and problem is not None and (what := problem(checked)) is not None:
-                errors.append(f"{key}: {checked!r}: {what}")
-                checked = _INVALID
-            if checked is not _INVALID:
+                faults.append(f"{key}: {checked!r}: {what}")
+            elif checked is not _INVALID:
                 values[name] = checked
+        errors.extend(fault + where_written(data, name, source) for fault in faults)
     return cls(**values)
 
 
@@ -334,12 +399,18 @@ def _yaml_scalar(value: Any) -> str:
     return json.dumps(value)
 
 
-def deep_merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """``base`` with ``overrides`` laid over it, mapping by mapping (plain data, e.g. from YAML)."""
-    out = dict(base)
+def deep_merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> YamlMapping:
+    """``base`` with ``overrides`` laid over it, mapping by mapping (plain data, e.g. from YAML). Where
+    either was read from YAML, each key of the result keeps the line it was written on."""
+    out = YamlMapping(base)
+    if isinstance(base, YamlMapping):
+        out.where.update(base.where)
     for key, value in overrides.items():
+        out.where.pop(key, None)  # written by the overrides now, wherever (or if ever) they say
         if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
             out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
+    if isinstance(overrides, YamlMapping):
+        out.where.update(overrides.where)
     return out

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from a2cpid_mav.config import Config, ReferenceConfig, to_mapping
-from a2cpid_mav.config.schema import as_float, deep_merge, from_mapping, load_yaml_mapping
+from a2cpid_mav.config.schema import as_float, deep_merge, from_mapping, load_yaml_mapping, where_written
 from a2cpid_mav.errors import ConfigError
 
 __all__ = [
@@ -92,9 +92,16 @@ def load_scenario(path: Path) -> Scenario:
     data = load_yaml_mapping(path)
     if not data:
         raise ConfigError(f"{path}: empty scenario file")
-    errors = [f"{path}: {key}: unknown key (known: {', '.join(_KEYS)})" for key in data if key not in _KEYS]
+    errors = [
+        f"{path}: {key}: unknown key (known: {', '.join(_KEYS)}){where_written(data, key, str(path))}"
+        for key in data
+        if key not in _KEYS
+    ]
     if errors:
         raise ConfigError("\n".join(errors))
+
+    def line_of(key: str) -> str:
+        return where_written(data, key, str(path))
 
     def number(key: str, default: float, minimum: float) -> float:
         """A finite number >= ``minimum`` (NaN compares False with everything, so it is named here)."""
@@ -102,21 +109,23 @@ def load_scenario(path: Path) -> Scenario:
         ok = isinstance(value, int | float) and not isinstance(value, bool)
         number = as_float(value) if ok else math.nan
         if not math.isfinite(number) or number < minimum:
-            raise ConfigError(f"{path}: {key}: expected a finite number >= {minimum:g}, got {value!r}")
+            raise ConfigError(
+                f"{path}: {key}: expected a finite number >= {minimum:g}, got {value!r}{line_of(key)}"
+            )
         return number
 
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"{path}: seed: expected a non-negative integer, got {seed!r}")
+        raise ConfigError(f"{path}: seed: expected a non-negative integer, got {seed!r}{line_of('seed')}")
     controller = data.get("controller", {}) or {}
     if not isinstance(controller, Mapping):
-        raise ConfigError(f"{path}: controller: expected a mapping of config sections")
+        raise ConfigError(f"{path}: controller: expected a mapping of config sections{line_of('controller')}")
     reference = from_mapping(ReferenceConfig, data.get("reference", {}) or {}, source=f"{path} (reference)")
     name = data.get("name", path.stem)
     if "name" in data and not (isinstance(name, str) and _NAME.fullmatch(name)):
         raise ConfigError(
             f"{path}: name: expected letters, digits, '_', '-' and '.', not starting with '.' (it names "
-            f"the run directories), got {name!r}"
+            f"the run directories), got {name!r}{line_of('name')}"
         )
     scenario = Scenario(
         path=path,

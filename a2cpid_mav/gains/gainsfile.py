@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from a2cpid_mav.config import AXIS_NAMES
-from a2cpid_mav.config.schema import load_yaml_mapping
+from a2cpid_mav.config.schema import load_yaml_mapping, where_key_written
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.gains.conversion import Gains
 from a2cpid_mav.gains.report import COMMAND_UNITS, GainSet
@@ -120,6 +120,7 @@ def parse_gains_mapping(data: dict[str, Any], *, source: str) -> GainSet:
         errors.append(f"mode: expected 'rates' or 'torque', got {next(iter(modes))!r}")
     if not gains and not errors:
         errors.append(f"no axis gains: expected at least one of {', '.join(AXIS_NAMES)}")
-    if errors:
-        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+    if errors:  # each fault starts with its dotted key, which names its line in the file
+        lines = (f"{source}: {e}{where_key_written(data, e.split(':', 1)[0], source)}" for e in errors)
+        raise ConfigError("\n".join(lines))
     return GainSet(next(iter(modes)), gains, full_scales, source, static)

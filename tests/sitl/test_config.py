@@ -109,6 +109,19 @@ def test_scenario_errors(tmp_path: Path, body: str, match: str) -> None:
         load_scenario(f)
 
 
+@pytest.mark.parametrize(("body", "match"), [
+    ("seed: 1\n\ncolour: red\n", r"key 'colour': unknown key \(line 3\)$"),
+    ("disturbances:\n  gusts:\n    preset: hurricane\n", r"key 'disturbances.gusts.preset': .* \(line 3\)$"),
+    ("disturbances:\n  mass_schedule: [[0, 1], [5, -2]]\n", r"mass_schedule.: .* \(line 2\)$"),
+    ("disturbances: &d {seed: 1}\nairframe: *d\n", r"key 'airframe': expected a string, .* \(line 2\)$"),
+])  # fmt: skip
+def test_a_scenario_error_names_the_line_of_its_key(tmp_path: Path, body: str, match: str) -> None:
+    f = tmp_path / "s.yaml"
+    f.write_text(body)
+    with pytest.raises(ConfigError, match=match):
+        load_scenario(f)
+
+
 def test_a_scenario_that_is_not_utf8_is_a_clear_error(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
     f.write_bytes(b"\xff\xfe")

@@ -130,3 +130,46 @@ def test_a_merged_key_may_be_overridden(tmp_path: Path) -> None:
     )
     config = load_config(path)
     assert config.axes.roll.learning_rate == 0.01 and config.axes.pitch.learning_rate == 0.02
+
+
+def test_each_fault_names_the_line_its_key_is_written_on(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(
+        "control:\n  rate_hz: fast\naxes:\n  roll:\n    static: {kp: -1}\n  pitch: 3\nnope: 1\n"
+        "link:\n\n  connect: 'udp:nothing'\n"
+    )
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    faults = {line.split(": ")[1]: line for line in str(info.value).splitlines()}
+    assert faults["nope"].endswith("(line 7)")
+    assert faults["control.rate_hz"].endswith("got str 'fast' (line 2)")
+    assert faults["axes.roll.static.kp"].endswith("(line 5)")
+    assert faults["axes.pitch"].endswith("expected a mapping of keys, got int 3 (line 6)")
+    assert faults["link.connect"].endswith("(line 10)")
+
+
+def test_a_key_brought_in_by_a_merge_names_the_line_of_its_anchor(tmp_path: Path) -> None:
+    path = tmp_path / "merge.yaml"
+    path.write_text("axes:\n  roll: &a\n    learning_rate: -1\n  pitch:\n    <<: *a\n    output_limit: 2.0\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    faults = str(info.value).splitlines()
+    assert any("axes.pitch.learning_rate" in f and f.endswith("(line 3)") for f in faults)
+    assert any("axes.roll.learning_rate" in f and f.endswith("(line 3)") for f in faults)
+
+
+def test_a_merge_of_two_files_names_the_file_each_faulty_key_came_from(tmp_path: Path) -> None:
+    import pickle
+
+    from a2cpid_mav.config.schema import deep_merge, from_mapping, load_yaml_mapping
+
+    base, over = tmp_path / "base.yaml", tmp_path / "over.yaml"
+    base.write_text("control:\n  rate_hz: -5\nlearner: {seed: 1}\n")
+    over.write_text("learner:\n\n  seed: -1\n")
+    merged = pickle.loads(pickle.dumps(deep_merge(load_yaml_mapping(base), load_yaml_mapping(over))))
+    with pytest.raises(ConfigError) as info:
+        from_mapping(Config, merged, source=str(base))
+    assert str(info.value).splitlines() == [
+        f"{base}: control.rate_hz: -5 is out of range, expected [1.0, 400.0] (Hz) (line 2)",
+        f"{base}: learner.seed: -1 is out of range, expected [0, inf] ({over}, line 3)",
+    ]

@@ -137,6 +137,30 @@ def test_a_scenario_error_of_the_sitl_names_the_file_once(
     assert str(info.value).count(str(bad)) == 1 and "disturbances.gusts.preset" in str(info.value)
 
 
+def test_a_scenario_error_names_the_line_of_its_key(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("reference: {kind: hover}\nseed: -1\n")
+    with pytest.raises(ConfigError, match=r"seed: expected a non-negative integer, got -1 \(line 2\)$"):
+        load_scenario(path)
+    path.write_text("reference: {kind: hover}\n\nwind: 3\n")
+    with pytest.raises(ConfigError, match=r"wind: unknown key .*\(line 3\)$"):
+        load_scenario(path)
+    path.write_text("reference: {kind: hover}\ncontroller:\n  axes:\n    roll:\n      static: {kp: -3}\n")
+    with pytest.raises(ConfigError, match=rf"^{path} \(controller\): axes.roll.static.kp: .* \(line 5\)$"):
+        load_scenario(path)
+
+
+def test_a_scenario_copied_next_to_its_runs_is_plain_yaml(tmp_path: Path) -> None:
+    """Loaded mappings know their lines; written back out they are the plain mappings they are."""
+    import yaml
+
+    from a2cpid_mav.config.schema import load_yaml_mapping
+
+    data = load_yaml_mapping(SCENARIO_DIR / "gusts.yaml")
+    text = yaml.safe_dump(data, sort_keys=False)
+    assert yaml.safe_load(text) == data and "!!python" not in text
+
+
 @pytest.mark.parametrize(
     ("line", "key"),
     [

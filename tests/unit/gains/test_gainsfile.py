@@ -38,3 +38,14 @@ def test_errors(tmp_path: Path, text: str, expected: str) -> None:
     with pytest.raises(ConfigError) as err:
         load_gains_file(path)
     assert str(path) in str(err.value) and expected in str(err.value)
+
+
+def test_each_fault_of_a_gains_file_names_its_line(tmp_path: Path) -> None:
+    path = tmp_path / "g.yaml"
+    path.write_text("mode: rates\nroll:\n  kp: 1\n  ki: .nan\n  kd: 0\nfull_scale: {roll_n: -1}\nbogus: 1\n")
+    with pytest.raises(ConfigError) as info:
+        load_gains_file(path)
+    faults = str(info.value).splitlines()
+    assert f"{path}: roll.ki: expected a finite number, got nan (line 4)" in faults
+    assert f"{path}: full_scale.roll_n: expected a positive number, got -1 (line 6)" in faults
+    assert any(f.startswith(f"{path}: bogus: unknown key") and f.endswith("(line 7)") for f in faults)
