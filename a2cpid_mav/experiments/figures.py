@@ -77,14 +77,20 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
         if a2c is not None:
             log = read_step_log(Path(a2c["step_log"]))
             t = log["t_s"] - log["t_s"][0]
-            # Roll and pitch tracking with the identifier's estimate and its ±3 sigma band, over the gains.
-            fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-            for row, axis in enumerate(("roll", "pitch")):
+            # Tracking with the identifier's estimate and its ±3 sigma band, over the gains: roll and
+            # pitch, or the altitude where the attitude never moved (the mass schedule's hover).
+            tracked = _tracked_axes(log)
+            fig, axes = plt.subplots(2 * len(tracked), 1, figsize=(9, 5 * len(tracked)), sharex=True)
+            for row, axis in enumerate(tracked):
                 plot_tracking(axes[2 * row], t, log, axis)
                 plot_dynamic_gains(axes[2 * row + 1], t, log, axis)
             axes[-1].set_xlabel("t [s]")
-            fig.suptitle(f"{scenario}: A2CPID roll and pitch tracking")
-            save(fig, f"{scenario}_attitude")
+            if tracked == ("z",):
+                fig.suptitle(f"{scenario}: A2CPID altitude tracking (roll and pitch stayed level)")
+                save(fig, f"{scenario}_altitude")
+            else:
+                fig.suptitle(f"{scenario}: A2CPID {' and '.join(tracked)} tracking")
+                save(fig, f"{scenario}_attitude")
             # x-y path.
             fig, ax = plt.subplots(figsize=(5.5, 5))
             ax.plot(log["x_ref_m"], log["y_ref_m"], "k--", lw=1, label="reference")
@@ -144,6 +150,19 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             save(fig, f"{scenario}_gusts")
             save(_against(plt, scenario, (a2c, "A2CPID"), (pid, "PID")), f"{scenario}_a2cpid_vs_pid")
     return written
+
+
+def _tracked_axes(log: dict[str, np.ndarray]) -> tuple[str, ...]:
+    """The attitude axes (roll, pitch) whose reference or measurement moved during the flight; the
+    altitude alone when neither did: a level hover's tracking figure would show only the estimate's
+    noise around a flat line."""
+    moved = tuple(axis for axis in ("roll", "pitch") if _moved(log[axis]) or _moved(log[f"{axis}_ref"]))
+    return moved or ("z",)
+
+
+def _moved(values: np.ndarray) -> bool:
+    finite = values[np.isfinite(values)]
+    return finite.size > 0 and float(np.ptp(finite)) > 0.0
 
 
 # Drawing order of the tracking plot, bottom to top: the measurement must never be hidden.

@@ -66,12 +66,12 @@ def test_several_seeds_print_mean_and_sample_standard_deviation(
     assert "mean ± sample standard deviation over seeds" in md and "one seed" not in md
 
 
-def _step_log(path: Path, rows: int = 50) -> Path:
+def _step_log(path: Path, rows: int = 50, moving: tuple[str, ...] = ("roll", "pitch")) -> Path:
     columns = step_log_columns()
     t = np.linspace(0.0, 0.49, rows)
     table = np.zeros((rows, len(columns)))
     table[:, columns.index("t_s")] = t
-    for axis in ("roll", "pitch"):
+    for axis in moving:
         table[:, columns.index(axis)] = 0.1 * np.sin(t)
         table[:, columns.index(f"{axis}_sm")] = 0.1 * np.sin(t) + 0.01
         table[:, columns.index(f"{axis}_sigma")] = 0.02
@@ -80,23 +80,33 @@ def _step_log(path: Path, rows: int = 50) -> Path:
     return path
 
 
-def _attitude_axes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> list[Any]:
-    """The roll and pitch tracking axes of the attitude figure make_figures draws for one a2cpid run."""
+def _drawn(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, step_log: Path) -> dict[str, list[Any]]:
+    """The axes of each figure make_figures draws for one a2cpid run, by figure name."""
     drawn: dict[str, list[Any]] = {}
 
     def keep(fig: Any, path: Any, **kwargs: Any) -> None:
         drawn[Path(path).stem] = fig.axes
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep)
-    run = {
-        "scenario": "hover",
-        "controller": "a2cpid",
-        "seed": 1,
-        "step_log": str(_step_log(tmp_path / "s.csv")),
-    }
+    run = {"scenario": "hover", "controller": "a2cpid", "seed": 1, "step_log": str(step_log)}
     make_figures(tmp_path, [run])
-    axes = drawn["hover_attitude"]
+    return drawn
+
+
+def _attitude_axes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """The roll and pitch tracking axes of the attitude figure make_figures draws for one a2cpid run."""
+    axes = _drawn(tmp_path, monkeypatch, _step_log(tmp_path / "s.csv"))["hover_attitude"]
     return [axes[0], axes[2]]
+
+
+def test_a_flight_whose_attitude_never_moved_draws_the_altitude_tracking_instead(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    drawn = _drawn(tmp_path, monkeypatch, _step_log(tmp_path / "s.csv", moving=("z",)))
+    assert "hover_attitude" not in drawn
+    tracking, gains = drawn["hover_altitude"]
+    assert tracking.get_ylabel() == "z [m]" and gains.get_ylabel() == "z K_d"
+    assert {line.get_label() for line in tracking.get_lines()} >= {"z (measured)", "s_m", "reference"}
 
 
 def test_the_attitude_figure_draws_the_measurement_on_top_of_the_estimate_and_its_band(
