@@ -14,7 +14,12 @@ from a2cpid_mav.argtypes import non_negative_float, non_negative_int, positive_f
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.gains.cli import add_gains_commands
-from a2cpid_mav.signals import ignore_stop_signals
+from a2cpid_mav.signals import (
+    ignore_stop_signals,
+    interrupt_signal,
+    print_or_silence,
+    stop_signals_as_interrupt,
+)
 
 __all__ = ["entry_point", "main"]
 
@@ -43,14 +48,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         getattr(args, "help_parser", parser).print_help()
         return 2
     try:
-        code: int = args.handler(args)
+        with stop_signals_as_interrupt():  # `run` and tune mode stop on them their own way, inside
+            code: int = args.handler(args)
         return code
     except A2cpidError as err:
         print(f"a2cpid-mav: error: {err}", file=sys.stderr)
         return err.exit_code
-    except KeyboardInterrupt:  # what was interrupted cleaned up after itself (e.g. a push rolled back)
-        print("a2cpid-mav: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as interrupt:  # what was interrupted cleaned up after itself (a SITL
+        # process stopped, a push rolled back); the exit code is a shell's for that signal
+        sig = interrupt_signal(interrupt)
+        print_or_silence(f"a2cpid-mav: interrupted ({sig.name})", sys.stderr)
+        return 128 + sig
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -21,9 +21,11 @@ __all__ = [
     "STOP_SIGNALS",
     "handled_by",
     "ignore_stop_signals",
+    "interrupt_signal",
     "on_stop_signals",
     "print_or_silence",
     "silence_if_hung_up",
+    "stop_signals_as_interrupt",
 ]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -98,3 +100,29 @@ def handled_by(
     finally:
         for sig, before in previous.items():
             signal.signal(sig, before if before is not None else signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def stop_signals_as_interrupt() -> Iterator[None]:
+    """Inside the block every stop signal raises KeyboardInterrupt, so a ``kill``, a closed SSH session
+    or a SIGINT that the shell had set to be ignored (a background job of a script) takes the Ctrl-C
+    path: the command unwinds and what it started is stopped on the way out (a SITL process, a push's
+    changes). The interrupt of SIGTERM or SIGHUP carries the signal's name (:func:`interrupt_signal`).
+    Main thread only (elsewhere Python cannot install handlers): there the block runs unchanged."""
+
+    def interrupt(signum: int, _frame: FrameType | None) -> None:
+        silence_if_hung_up(signum)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    with handled_by(STOP_SIGNALS, interrupt):
+        yield
+
+
+def interrupt_signal(interrupt: KeyboardInterrupt) -> signal.Signals:
+    """The stop signal ``interrupt`` stands for: the one :func:`stop_signals_as_interrupt` named, else
+    SIGINT (Ctrl-C)."""
+    named = interrupt.args[0] if interrupt.args else None
+    stop_signals = {sig.name: sig for sig in STOP_SIGNALS}
+    return stop_signals.get(named, signal.SIGINT) if isinstance(named, str) else signal.SIGINT

@@ -108,7 +108,10 @@ def start_sitl(
     command += ["--quiet", *extra_args]
     stderr = stderr_path.open("wb") if stderr_path is not None else subprocess.DEVNULL
     try:
-        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+        # A session of its own: a Ctrl-C or hang-up of the terminal reaches the command that started the
+        # SITL, not the SITL, which stays until that command has handed back and stops it. (Otherwise
+        # both stop at once, and the hand-back waits out its timeout on a vehicle already gone.)
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
     except BaseException:
         if temp_dir is not None:
             shutil.rmtree(temp_dir, ignore_errors=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -17,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from types import FrameType
 from typing import Any, Literal
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -287,11 +289,63 @@ def run_many(
         for i, spec in enumerate(specs):
             record(i + 1, i, functools.partial(run_one, spec))
     else:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(run_one, spec): i for i, spec in enumerate(specs)}
+        pool = ProcessPoolExecutor(
+            max_workers=jobs, mp_context=get_context("spawn"), initializer=_worker_start
+        )
+        try:
+            futures = {pool.submit(_run_in_worker, spec): i for i, spec in enumerate(specs)}
             for done, future in enumerate(as_completed(futures), start=1):
                 record(done, futures[future], future.result)
+        except BaseException:  # an interrupt (or a bug): the runs still flying stop, their SITLs too
+            _interrupt_workers(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     return [r for r in results if r is not None], failures
+
+
+class _Worker:
+    """What a run's worker process knows of itself: whether it is flying, whether the runner stopped it."""
+
+    flying = False
+    stopped = False
+
+
+def _run_in_worker(spec: RunSpec) -> dict[str, Any]:
+    if _Worker.stopped:  # a run queued to this worker before the runner stopped it is not flown
+        raise KeyboardInterrupt
+    _Worker.flying = True
+    try:
+        return run_one(spec)
+    finally:
+        _Worker.flying = False
+
+
+def _worker_start() -> None:
+    """A run's worker process is stopped by the runner, not by the terminal: Ctrl-C reaches every
+    process of the terminal's group, and a second interrupt in the middle of a run's clean-up would
+    leave its SITL running. The runner's SIGTERM (:func:`_interrupt_workers`) interrupts the run being
+    flown, once, and the run stops its SITL on its way out (a SITL has a session of its own: the
+    terminal's signals do not reach it either)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_worker)
+
+
+def _stop_worker(_signum: int, _frame: FrameType | None) -> None:
+    first = not _Worker.stopped
+    _Worker.stopped = True
+    if first and _Worker.flying:
+        raise KeyboardInterrupt
+
+
+def _interrupt_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM every worker process of ``pool`` still alive (:func:`_stop_worker` makes it an interrupt
+    of its run). The executor has no public list of its processes; ``_processes`` has been it since
+    Python 3.2."""
+    for process in list(getattr(pool, "_processes", {}).values()):
+        if process.is_alive():
+            process.terminate()
 
 
 def _usable_cores() -> int:

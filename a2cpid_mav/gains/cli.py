@@ -174,14 +174,15 @@ def _session(
     run: Any,
     reverting: Path | None = None,
 ) -> int:
-    """Connect, wait for the vehicle and ``run(link, vehicle, options)``; SIGTERM acts as Ctrl-C meanwhile
-    (a push interrupted either way restores what it changed). Refused first while ``--backup-dir`` holds
-    an unfinished backup of the vehicle, other than ``reverting`` or one named by --ignore-unfinished."""
+    """Connect, wait for the vehicle and ``run(link, vehicle, options)``; SIGTERM acts as Ctrl-C
+    (cli.main makes it so; a push interrupted either way restores what it changed). Refused first while
+    ``--backup-dir`` holds an unfinished backup of the vehicle, other than ``reverting`` or one named by
+    --ignore-unfinished."""
     from a2cpid_mav.daemon.connect import companion_codec
     from a2cpid_mav.fileio import make_output_dir
     from a2cpid_mav.gains.backup import default_backup_path
     from a2cpid_mav.gains.session import PushOptions, VehicleInfo, refuse_if_unfinished
-    from a2cpid_mav.gains.transaction import ConnectionParamLink, stop_signals_as_interrupt
+    from a2cpid_mav.gains.transaction import ConnectionParamLink
     from a2cpid_mav.mavlink.connection import Connection
     from a2cpid_mav.mavlink.messages import companion_heartbeat
     from a2cpid_mav.transport import open_transport
@@ -190,34 +191,33 @@ def _session(
     if not args.dry_run:  # an unusable directory is told before any parameter is read, not after 'y'
         make_output_dir(args.backup_dir, "--backup-dir")
     codec = companion_codec(getattr(args, "signing_key", None))
-    with stop_signals_as_interrupt():
-        connection = Connection(open_transport(args.connect, allow_remote=args.allow_remote), codec)
-        try:
-            hb = connection.wait_heartbeat(args.heartbeat_wait, hello=companion_heartbeat())
-            link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)
-            link.last_heartbeat = hb
+    connection = Connection(open_transport(args.connect, allow_remote=args.allow_remote), codec)
+    try:
+        hb = connection.wait_heartbeat(args.heartbeat_wait, hello=companion_heartbeat())
+        link = ConnectionParamLink(connection, policy, probe_timeout_s=probe_timeout_s)
+        link.last_heartbeat = hb
 
-            def armed() -> bool:
-                latest = link.refresh()
-                return bool(latest is not None and latest.armed)
+        def armed() -> bool:
+            latest = link.refresh()
+            return bool(latest is not None and latest.armed)
 
-            def armed_now() -> bool:
-                return link.fresh_heartbeat(args.heartbeat_wait).armed
+        def armed_now() -> bool:
+            return link.fresh_heartbeat(args.heartbeat_wait).armed
 
-            vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed, armed_now)
-            allowed = [*args.ignore_unfinished, *([reverting] if reverting is not None else [])]
-            refuse_if_unfinished(args.backup_dir, vehicle, allowed)
-            options = PushOptions(
-                dry_run=args.dry_run,
-                yes=args.yes,
-                allow_armed=args.allow_armed,
-                max_change_pct=max_change,
-                backup_path=lambda reason: default_backup_path(args.backup_dir, hb.sysid, reason),
-            )
-            code: int = run(link, vehicle, options)
-            return code
-        finally:
-            connection.close()
+        vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed, armed_now)
+        allowed = [*args.ignore_unfinished, *([reverting] if reverting is not None else [])]
+        refuse_if_unfinished(args.backup_dir, vehicle, allowed)
+        options = PushOptions(
+            dry_run=args.dry_run,
+            yes=args.yes,
+            allow_armed=args.allow_armed,
+            max_change_pct=max_change,
+            backup_path=lambda reason: default_backup_path(args.backup_dir, hb.sysid, reason),
+        )
+        code: int = run(link, vehicle, options)
+        return code
+    finally:
+        connection.close()
 
 
 def _refuse_log_options_without_state(args: argparse.Namespace) -> None:

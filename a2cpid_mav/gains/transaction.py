@@ -7,10 +7,11 @@ over a :class:`~a2cpid_mav.mavlink.connection.Connection`) and against an in-mem
 A parameter counts as touched from the moment its PARAM_SET is first sent: an unconfirmed set may still
 have been applied (the echo, not the set, may be what got lost), so the rollback restores it too.
 
-A Ctrl-C (KeyboardInterrupt, and SIGTERM or SIGHUP inside :func:`stop_signals_as_interrupt`) in the
-middle of the sets is a failure like any other: what was touched is restored and verified, and the
-usual typed error is raised. While restoring, the stop signals only print a note: a second Ctrl-C must
-not cut the restore short and leave half the gains applied.
+A Ctrl-C (KeyboardInterrupt; SIGTERM and SIGHUP too, which the command line turns into one with
+:func:`~a2cpid_mav.signals.stop_signals_as_interrupt`) in the middle of the sets is a failure like any
+other: what was touched is restored and verified, and the usual typed error is raised. While
+restoring, the stop signals only print a note: a second Ctrl-C must not cut the restore short and
+leave half the gains applied.
 """
 
 from __future__ import annotations
@@ -37,9 +38,9 @@ from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 from a2cpid_mav.mavlink.params import ParamReader, ParamSetTransaction, ParamValue, values_match
 from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink
-from a2cpid_mav.signals import STOP_SIGNALS, handled_by, silence_if_hung_up
+from a2cpid_mav.signals import STOP_SIGNALS, handled_by, interrupt_signal, silence_if_hung_up
 
-__all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes", "stop_signals_as_interrupt"]
+__all__ = ["ApplyReport", "ConnectionParamLink", "ParamLink", "apply_changes"]
 
 
 class ParamLink(Protocol):
@@ -119,23 +120,8 @@ def apply_changes(
 
 
 def _interrupt_name(interrupt: KeyboardInterrupt) -> str:
-    """The signal a KeyboardInterrupt stands for: the one :func:`stop_signals_as_interrupt` named."""
-    return str(interrupt.args[0]) if interrupt.args else "Ctrl-C (SIGINT)"
-
-
-@contextmanager
-def stop_signals_as_interrupt() -> Iterator[None]:
-    """Inside the block SIGTERM and SIGHUP raise KeyboardInterrupt (naming the signal), so a ``kill``
-    or a closed SSH session takes the Ctrl-C path (restore what was changed) instead of ending the
-    process with half the gains applied. Main thread only (elsewhere Python cannot install handlers):
-    then the block runs unchanged."""
-
-    def interrupt(signum: int, _frame: FrameType | None) -> None:
-        silence_if_hung_up(signum)
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    with handled_by([sig for sig in STOP_SIGNALS if sig != signal.SIGINT], interrupt):
-        yield
+    sig = interrupt_signal(interrupt)
+    return "Ctrl-C (SIGINT)" if sig == signal.SIGINT else sig.name
 
 
 @contextmanager

@@ -112,17 +112,40 @@ def test_in_memory_transport_flies_the_same_run_as_udp(tmp_path: Path) -> None:
     assert results["memory"]["steps"] == results["udp"]["steps"] > 400
 
 
-def _alive_in_group(group: int) -> list[str]:
-    """The processes of process group ``group`` that still run (a zombie runs no more), from /proc."""
-    alive = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
+def _processes() -> dict[int, tuple[int, str]]:
+    """Every live process (a zombie runs no more): pid -> (parent pid, command line), from /proc."""
+    found = {}
+    for proc in Path("/proc").glob("[0-9]*"):
         try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
+            fields = (proc / "stat").read_text().rsplit(")", 1)[1].split()
+            command = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except (OSError, IndexError):  # gone meanwhile
             continue
-        if int(fields[2]) == group and fields[0] != "Z":
-            alive.append(stat.parent.name)
-    return alive
+        if fields[0] != "Z":
+            found[int(proc.name)] = (int(fields[1]), command)
+    return found
+
+
+def _started_by(pid: int, out: Path) -> set[int]:
+    """The worker processes ``pid`` started and the SITL processes of its runs (their params in ``out``)."""
+    return {p for p, (parent, command) in _processes().items() if parent == pid or str(out) in command} - {
+        pid
+    }
+
+
+def _steps_flown(run_dir: Path) -> int:
+    """Rows in the step log of the run in ``run_dir`` so far (0 before it has one)."""
+    logs = list(run_dir.glob("steps-*.csv"))
+    return max(0, len(logs[0].read_text().splitlines()) - 2) if logs else 0
+
+
+def _hand_back_acks(tlog: Path) -> int:
+    """How many mode switches (DO_SET_MODE) the vehicle acknowledged as accepted in ``tlog``."""
+    return sum(
+        1
+        for _, msg in TlogReader(tlog)
+        if msg.get_type() == "COMMAND_ACK" and msg.command == 176 and msg.result == 0
+    )
 
 
 # a2cpid-mav as started from a terminal: Ctrl-C raises KeyboardInterrupt (a test runner started in the
@@ -133,23 +156,48 @@ _CTRL_C_TAKEN = (
 )
 
 
-def test_ctrl_c_writes_the_finished_runs_and_leaves_no_process(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("jobs", "sig", "to_group", "code"),
+    [(1, signal.SIGINT, True, 130), (2, signal.SIGTERM, False, 143)],
+    ids=["ctrl-c-of-the-terminal", "kill-of-the-runner"],
+)
+def test_an_interrupt_writes_the_finished_runs_hands_back_and_leaves_no_process(
+    tmp_path: Path, jobs: int, sig: signal.Signals, to_group: bool, code: int
+) -> None:
+    """Ctrl-C reaches the whole process group of the command; ``kill`` the runner alone. Either way
+    the runs in flight hand back to a vehicle that is still there (the SITL is stopped after its
+    daemon, not with it), the finished runs are written, and no worker or SITL is left running."""
     out, stderr_path = tmp_path / "out", tmp_path / "stderr"
     args = ["experiment", "run", "helix", "--controller", "pid", "--seeds", "3", "--duration", "20"]
     with stderr_path.open("w") as stderr:
         process = subprocess.Popen(
-            [sys.executable, "-c", _CTRL_C_TAKEN, *args, "--no-figures", "--out", str(out)],
+            [
+                sys.executable,
+                "-c",
+                _CTRL_C_TAKEN,
+                *args,
+                "--jobs",
+                str(jobs),
+                "--no-figures",
+                "--out",
+                str(out),
+            ],
             stdout=subprocess.DEVNULL,
             stderr=stderr,
             start_new_session=True,  # its own process group, as a shell's job is
         )
+    started: set[int] = set()
     try:
         deadline = time.monotonic() + 60
-        while "[1/3]" not in stderr_path.read_text():
+        while "[1/3]" not in stderr_path.read_text() or _steps_flown(out / "runs" / "helix-pid-seed2") < 100:
             assert process.poll() is None and time.monotonic() < deadline, stderr_path.read_text()
             time.sleep(0.05)
-        os.killpg(process.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole group
-        assert process.wait(timeout=30) == 130, stderr_path.read_text()
+        started = _started_by(process.pid, out)
+        if to_group:
+            os.killpg(process.pid, sig)
+        else:
+            process.send_signal(sig)
+        assert process.wait(timeout=30) == code, stderr_path.read_text()
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
@@ -157,5 +205,9 @@ def test_ctrl_c_writes_the_finished_runs_and_leaves_no_process(tmp_path: Path) -
     assert [r["seed"] for r in json.loads((out / "results.json").read_text())] == [1]
     md = (out / "results.md").read_text()
     assert "**The experiment was interrupted** after 1 of 3 runs" in md and "- helix pid seed 3" in md
-    time.sleep(0.5)  # the SITL of the interrupted run was told to stop; give it its moment
-    assert _alive_in_group(process.pid) == []
+    assert f"interrupted ({sig.name})" in stderr_path.read_text()
+    (interrupted,) = sorted((out / "runs" / "helix-pid-seed2").glob("*.tlog"))
+    assert _hand_back_acks(interrupted) == 2, "taking control, then the hand-back, both acknowledged"
+    assert len(started) >= 1 + (jobs > 1), "the SITL of the run in flight (and the workers) were seen"
+    time.sleep(0.5)  # a worker's last words after the runner's exit
+    assert started & set(_processes()) == set()

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -127,21 +130,36 @@ def test_bench_learner_help_says_the_order_the_benchmark_times(capsys: pytest.Ca
     assert "(gains and command, then learn)" in " ".join(capsys.readouterr().out.split())
 
 
-def test_ctrl_c_says_interrupted_and_exits_130(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_a_stop_signal_interrupts_any_command_with_the_shells_exit_code(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], sig: signal.Signals, code: int
 ) -> None:
+    """The command unwinds as from Ctrl-C (what it started is stopped on the way out), also when the
+    signal is a ``kill`` or SIGINT was ignored (a background job of a script)."""
+    unwound = []
+
     def interrupted(_args: object) -> int:
-        raise KeyboardInterrupt
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(5)  # the signal's handler raises in here
+            return 0
+        finally:
+            unwound.append(sig)
 
     monkeypatch.setattr("a2cpid_mav.cli._config_check", interrupted)
-    assert main(["config", "check", "configs/default.yaml"]) == 130
-    assert "a2cpid-mav: interrupted" in capsys.readouterr().err
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        assert main(["config", "check", "configs/default.yaml"]) == code
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN, "the handlers before are put back"
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert unwound == [sig]
+    assert f"a2cpid-mav: interrupted ({sig.name})" in capsys.readouterr().err
 
 
 def test_output_piped_into_a_reader_that_is_gone_ends_quietly() -> None:
     """`a2cpid-mav config doc | head -1`, the reader gone before the rest is written: no
     BrokenPipeError traceback, and the shell's status for a command ended by SIGPIPE."""
-    import os
     import subprocess
     import sys
 

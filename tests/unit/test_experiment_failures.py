@@ -154,7 +154,7 @@ def test_ctrl_c_exits_130_with_the_results_written(
     monkeypatch.setattr(runner, "run_one", _interrupted_at_seed_3)
     args = ["experiment", "run", "gusts", "--controller", "pid", "--seeds", "4", "--out", str(tmp_path)]
     assert main([*args, "--json"]) == 130
-    assert capsys.readouterr().err.endswith("a2cpid-mav: interrupted\n")
+    assert capsys.readouterr().err.endswith("a2cpid-mav: interrupted (SIGINT)\n")
     assert [r["seed"] for r in json.loads((tmp_path / "results.json").read_text())] == [1]
 
 
