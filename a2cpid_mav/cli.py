@@ -189,7 +189,12 @@ def _parser() -> argparse.ArgumentParser:
         "--duration", type=_scenario_duration, default=40.0, help="seconds per evaluation (default 40)"
     )
     tune.add_argument("--seed", type=non_negative_int, default=0, help="seed (default 0)")
-    tune.add_argument("--evaluations", type=positive_int, default=40, help="closed-loop runs (default 40)")
+    tune.add_argument(
+        "--evaluations",
+        type=positive_int,
+        default=40,
+        help="closed-loop runs: the most it flies, a point asked for twice flown once (default 40)",
+    )
     tune.add_argument("--out", type=Path, help="overlay file (default configs/tuned_pid.yaml)")
     tune.set_defaults(handler=_experiment_tune)
 

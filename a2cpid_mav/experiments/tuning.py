@@ -111,8 +111,10 @@ def tune_pid(
             return cost
 
         initial_cost = objective(start)
+        # maxfev counts Nelder-Mead's calls, and its first asks for the start again (not flown again):
+        # so N calls fly the N runs of --evaluations N.
         result = minimize(
-            objective, start, method="Nelder-Mead", options={"maxfev": max_evaluations - 1, "xatol": 0.02}
+            objective, start, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 0.02}
         )
     best_cost, best = min(history, key=lambda item: item[0])
     header = (

@@ -40,7 +40,7 @@ def test_tuning_flies_each_point_once_with_every_disturbance_taken_out(
     monkeypatch.setattr(tuning, "run_one", fake_run)
     out = tmp_path / "tuned.yaml"
     summary = tuning.tune_pid(out, scenario="mass", duration_s=1.0, max_evaluations=8, log=lambda _: None)
-    assert len(flown) == len(set(flown)) == summary["evaluations"], "no point flown twice"
+    assert len(flown) == len(set(flown)) == summary["evaluations"] == 8, "8 points, none flown twice"
     assert all(d == {"gusts": {"preset": "none"}} for d in disturbances), "no mass schedule, noise or latency"
     assert flown[0][1] == pytest.approx(0.05)
     header = out.read_text()
