@@ -77,7 +77,7 @@ class Daemon:
             state = read_state_file(options.state_path)
             if state is not None:
                 restore(self.controller, state, source=str(options.state_path))
-                self._resumed_from = f"{options.state_path} ({state.steps} learning steps)"
+                self._resumed_from = f"{options.state_path} ({state.steps} control steps flown)"
         cfg = self.config
         self.actuation = Actuation(cfg.control.mode, cfg.vehicle, FullScales.from_config(cfg.vehicle))
         self.period = ControlPeriod(cfg, self.controller, self.actuation)
@@ -251,10 +251,13 @@ class Daemon:
             if self.period.step_log is not None:
                 self.period.step_log.close()
         self.summary.total_steps = self.controller.steps
-        self._event(
-            f"a2cpid: stopped after {self.summary.steps} control steps "
-            f"({self.controller.steps} learning steps in all, with the state file's)"
-        )
+        if not self.options.learn:
+            learner = " (learning off)"
+        elif self._resumed_from is not None:
+            learner = f" ({self.controller.steps} in all, with those of the state file)"
+        else:
+            learner = ""
+        self._event(f"a2cpid: stopped after {self.summary.steps} control steps{learner}")
 
     def _check_duration(self, start_s: float) -> None:
         duration = self.options.duration_s

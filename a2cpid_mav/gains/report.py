@@ -273,7 +273,7 @@ def report_table(report: GainsReport) -> str:
         return " ".join(f"{c:>{width}}" for c in cells)
 
     lines = [
-        f"{report.source}: {report.mode} mode, {report.steps} learning steps{log}",
+        f"{report.source}: {report.mode} mode, {report.steps} control steps flown{log}",
         line("", "", [f"{t:^{group_width}}" for t in _GROUPS], "", ""),
         line("axis", "unit", [group(list(Gains._fields))] * len(_GROUPS), "sigma", "health"),
     ]

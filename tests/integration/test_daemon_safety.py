@@ -61,7 +61,7 @@ def test_sigterm_writes_state_and_the_next_run_resumes(tmp_path: Path) -> None:
         second = _run_cli(flight.sitl.companion_url, state, tmp_path / "logs", "--duration", "3")
         _, err = second.communicate(timeout=60)
         assert second.returncode == 0, err.decode()
-        assert f"learner resumed from {state} ({steps_first} learning steps)".encode() in err
+        assert f"learner resumed from {state} ({steps_first} control steps flown)".encode() in err
     resumed = load_state(state)
     assert resumed.steps >= steps_first + 250, "the step count continues from the saved state"
 

@@ -138,3 +138,19 @@ def test_with_the_link_known_lost_the_exit_skips_the_resets_at_once_with_one_war
     assert "the link is lost" in warning
     assert "GUID_OPTIONS not restored to 1" in warning and "stream rates not reset" in warning
     assert vehicle.vehicle.params["GUID_OPTIONS"] == RAW_THRUST
+
+
+@pytest.mark.parametrize(
+    ("learn", "said"), [(True, r"control steps$"), (False, r"control steps \(learning off\)$")]
+)
+def test_the_stop_says_how_many_control_steps_and_whether_it_learned(learn: bool, said: str) -> None:
+    """Without a state file there is no other count to give; with --no-learn nothing was learned."""
+    import re
+
+    with _streaming_vehicle() as vehicle:
+        options = RunOptions(learn=learn)
+        run = _Run(Daemon(_rates_config(), Connection(vehicle.near, Codec(1, 191)), options, out=None))
+        run.wait_for_link(LinkState.UP)
+        summary = run.stop()
+    (stop,) = [e.text for e in summary.events if "stopped after" in e.text]
+    assert re.search(rf"^a2cpid: stopped after \d+ {said}", stop), stop

@@ -143,7 +143,7 @@ def test_table_and_state_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     make_state(tmp_path / "s.a2s")
     assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s")]) == 0
     out = capsys.readouterr().out
-    assert "torque mode, 40 learning steps" in out and "yaw" in out
+    assert "torque mode, 40 control steps flown" in out and "yaw" in out
     (tmp_path / "bad.a2s").write_bytes(b"junk")
     assert main(["gains", "dump", "--state", str(tmp_path / "bad.a2s")]) == 3
     assert "bad magic" in capsys.readouterr().err
