@@ -92,8 +92,8 @@ def _parser() -> argparse.ArgumentParser:
             "Connect to the vehicle, wait for its heartbeat, request telemetry at the control rate and "
             "command it with A2CPID while it is armed in the configured mode (GUIDED_NOGPS by default). "
             "Hands control back when the pilot changes mode or disarms, or on an attitude error over "
-            "the limit; stops commanding on link loss and resumes when the link returns. SIGINT / SIGTERM "
-            "hand back, save the learner state and exit."
+            "the limit; stops commanding on link loss and resumes when the link returns. SIGINT, SIGTERM "
+            "and SIGHUP hand back, save the learner state (unless --no-learn) and exit."
         ),
     )
     run.add_argument(
@@ -113,7 +113,11 @@ def _parser() -> argparse.ArgumentParser:
             "--state, --no-learn, --take-control and --arm are refused"
         ),
     )
-    run.add_argument("--state", type=Path, help="learner state file: resumed from if it exists, saved to")
+    run.add_argument(
+        "--state",
+        type=Path,
+        help="learner state file: resumed from if it exists, saved to (not with --no-learn)",
+    )
     run.add_argument(
         "--duration", type=positive_float, metavar="S", help="stop after S seconds of vehicle time"
     )

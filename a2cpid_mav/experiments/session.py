@@ -105,7 +105,8 @@ def run_experiment(
     if log is not None:
         if results:
             print(_table(results), file=log)
-        print(f"wrote {md_path}, {json_path} and {len(written)} figures in {out_dir / 'figures'}", file=log)
+        drawn = f" and {len(written)} figures in {out_dir / 'figures'}" if figures else " (no figures)"
+        print(f"wrote {md_path}, {json_path}{drawn}", file=log)
     if json_out is not None:
         print(json.dumps(results), file=json_out)
     if failures:

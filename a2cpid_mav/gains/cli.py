@@ -66,9 +66,13 @@ def add_gains_commands(subparsers: Any) -> None:
     _common(push)
     push.set_defaults(handler=_push, push_parser=push)
 
-    revert = actions.add_parser("revert", help="restore a backup written by push (review, set, verify)")
+    revert = actions.add_parser(
+        "revert", help="restore a backup written by push, revert or tune mode (review, set, verify)"
+    )
     _vehicle_link_args(revert)
-    revert.add_argument("--backup", type=Path, required=True, help="backup file written by push")
+    revert.add_argument(
+        "--backup", type=Path, required=True, help="backup file written by push, revert or tune mode"
+    )
     _common(revert)
     revert.set_defaults(handler=_revert)
 

@@ -179,3 +179,15 @@ def test_hand_backs_show_on_the_progress_line_and_in_the_summary(
     header = next(line for line in lines if line.startswith("scenario"))
     row = next(line for line in lines if line.startswith("square"))
     assert header.endswith("hand-backs") and row.split()[-1] == "1"
+
+
+def test_without_figures_the_last_line_names_no_figures_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import io
+
+    monkeypatch.setattr(runner, "run_one", _fake_run)
+    log = io.StringIO()
+    run_experiment(["square"], ["a2cpid"], seeds=1, jobs=1, out_dir=tmp_path, figures=False, log=log)
+    assert log.getvalue().splitlines()[-1].endswith("results.json (no figures)")
+    assert not (tmp_path / "figures").exists()
