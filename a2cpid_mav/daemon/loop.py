@@ -423,7 +423,8 @@ class Daemon:
         try again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
         mode = self.config.flight.handback_mode
         try:
-            vehicle_setup.set_mode(self.conn, mode, self._on_message)
+            lost = self.monitor.state is LinkState.LOST
+            vehicle_setup.set_mode(self.conn, mode, self._on_message, quick=lost)
         except A2cpidError as err:
             self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
             # A heartbeat during the exchange may show the switch did happen (only its ACK was lost).

@@ -39,6 +39,7 @@ _GUID_OPTIONS = "GUID_OPTIONS"
 GUID_OPTIONS_RAW_THRUST = 8  # bit 3: SET_ATTITUDE_TARGET thrust is raw thrust, not a climb rate
 _STREAMED = (mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
 _QUICK = RetryPolicy(timeout_s=0.3, retries=2)
+_QUICK_WITHIN_S = 1.0  # a quick command (on the way out, or to a lost link) gives up after this
 _RESET_STREAMS_WITHIN_S = 1.0  # resetting the streams never holds up an exit for longer than this
 _RESTORE_PARAM_WITHIN_S = 1.0  # nor does restoring a parameter
 _NOT_RESET = "not reset to the vehicle's defaults (they stay until it reboots)"
@@ -114,14 +115,16 @@ def _reset_to_default_rate(conn: Connection, msg_id: int, deadline_s: float) -> 
     return True
 
 
-def set_mode(conn: Connection, mode: str, observer: Observer) -> None:
-    """DO_SET_MODE (176) with an ArduCopter custom mode name."""
-    _command(
-        conn,
-        mavlink2.MAV_CMD_DO_SET_MODE,
-        [float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(ARDUCOPTER_MODES[mode])],
-        observer,
-    )
+def set_mode(conn: Connection, mode: str, observer: Observer, *, quick: bool = False) -> None:
+    """DO_SET_MODE (176) with an ArduCopter custom mode name. ``quick``: a few tries within 1 s, for a
+    link known to be lost (the vehicle may still hear us; an exit must not wait out every resend)."""
+    params = [float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(ARDUCOPTER_MODES[mode])]
+    if quick:
+        conn.command(
+            mavlink2.MAV_CMD_DO_SET_MODE, params, policy=_QUICK, timeout_s=_QUICK_WITHIN_S, observer=observer
+        )
+    else:
+        _command(conn, mavlink2.MAV_CMD_DO_SET_MODE, params, observer)
 
 
 def arm(conn: Connection, observer: Observer) -> None:

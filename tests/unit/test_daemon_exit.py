@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import Daemon, RunOptions, RunSummary, vehicle_setup
+from a2cpid_mav.daemon.records import Phase
 from a2cpid_mav.errors import CommandError, ParamError
 from a2cpid_mav.mavlink.codec import Codec, MavMessage
 from a2cpid_mav.mavlink.connection import Connection
@@ -154,3 +155,24 @@ def test_the_stop_says_how_many_control_steps_and_whether_it_learned(learn: bool
         summary = run.stop()
     (stop,) = [e.text for e in summary.events if "stopped after" in e.text]
     assert re.search(rf"^a2cpid: stopped after \d+ {said}", stop), stop
+
+
+def test_a_hand_back_to_a_vehicle_whose_link_is_lost_does_not_wait_out_every_resend() -> None:
+    """A vehicle lost while flying in our mode: on the way out the hand-back mode switch is still sent
+    (the vehicle may hear us without being heard), but a few quick tries, not the 4 s of resends."""
+    with _streaming_vehicle() as vehicle:
+        run = _Run(
+            Daemon(_rates_config(arm=True), Connection(vehicle.near, Codec(1, 191)), RunOptions(), out=None)
+        )
+        run.wait_for_link(LinkState.UP)
+        deadline = time.monotonic() + 5.0
+        while run.daemon.phase is not Phase.ACTIVE:
+            assert time.monotonic() < deadline, "never took control"
+            time.sleep(0.01)
+    run.wait_for_link(LinkState.LOST)
+    started = time.monotonic()
+    summary = run.stop()
+    assert time.monotonic() - started < 1.6, "the full resends of a mode switch take 4 s"
+    said = [e.text for e in summary.events]
+    assert any(text.startswith("a2cpid: handing back: daemon stopping") for text in said), said
+    assert any(text.startswith("a2cpid: could not switch to ALT_HOLD") for text in said), said
