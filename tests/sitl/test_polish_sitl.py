@@ -114,7 +114,7 @@ def test_a_number_out_of_range_reads_without_a_stray_space(tmp_path: Path, body:
     scenario.write_text(body)
     with pytest.raises(ConfigError) as info:
         load_scenario(scenario)
-    assert str(info.value).endswith(expected)
+    assert str(info.value).endswith(f"{expected} (line 2)")
 
 
 def _sys_status() -> mavlink.MAVLink_sys_status_message:

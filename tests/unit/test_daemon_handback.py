@@ -36,7 +36,7 @@ def flying(monkeypatch: pytest.MonkeyPatch) -> Flying:
     calls: list[str] = []
     answers: list[bool] = []
 
-    def set_mode(conn: Connection, mode: str, observer: object) -> None:
+    def set_mode(conn: Connection, mode: str, observer: object, *, quick: bool = False) -> None:
         calls.append(mode)
         if not answers.pop(0):
             raise LinkError("COMMAND_ACK for 176 not received after 4 tries")
