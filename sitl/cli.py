@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import json
 import math
 import signal
@@ -259,6 +260,10 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, _stop)
         if not args.quiet:
             print(f"a2cpid-sitl: airframe {sitl.v.af.name}, {mode}, outputs {outs}", file=sys.stderr)
+        # What exists now (modules, the vehicle) lives as long as the process: frozen out of the
+        # collector, the full collections the loop's allocations trigger now and then only look at
+        # what the loop made (a lock-step run stood still about 10 ms for each one, twice a run).
+        gc.freeze()
         sitl.serve(lambda: False)  # until a signal unwinds it
     except _StopSignal:
         pass

@@ -66,9 +66,10 @@ class _QueuedLearning(NamedTuple):
 
     pending: _Pending
     measured: FloatArray
-    previous_state: FloatArray
     valid: BoolArray
-    next_command: FloatArray  # u(k+1), the command computed from ``measured``: the critic's v(k+1) input
+    # z(k+1) = [u(k+1), s(k), s(k-1)] scaled, u(k+1) the command computed from ``measured``: the critic's
+    # v(k+1) input, and the identifier input of the transition that step starts (the same array).
+    next_identifier_input: FloatArray
 
 
 class A2CPIDController:
@@ -179,14 +180,15 @@ class A2CPIDController:
         command, _, gain_slope = self.pid.output(errors, dynamic)
         if not all_valid:
             command = np.where(valid, command, last_command)
+        identifier_input = self.learner.identifier_input(command, measured, previous_state)
         if completed is not None:
-            self._queued = _QueuedLearning(completed, measured, previous_state, valid, command)
+            self._queued = _QueuedLearning(completed, measured, valid, identifier_input)
 
         self._pending = _Pending(
             trace=trace,
             errors=stacked,
             gain_slope=gain_slope,
-            identifier_input=self.learner.identifier_input(command, measured, previous_state),
+            identifier_input=identifier_input,
             command=command,
             reference=safe_reference,
             valid=valid,
@@ -216,22 +218,21 @@ class A2CPIDController:
         if pending is None:
             return
         applied = np.asarray(applied, dtype=np.float64)
-        if self._queued is not None:  # it is also the u(k+1) of the transition still to be learned
-            self._queued = self._queued._replace(next_command=applied)
         identifier_input = pending.identifier_input.copy()
         identifier_input[:, 0] = applied / self.learner.settings.command_scale
+        if self._queued is not None:  # it is also the u(k+1) of the transition still to be learned
+            self._queued = self._queued._replace(next_identifier_input=identifier_input)
         self._pending = pending._replace(command=applied, identifier_input=identifier_input)
         self._commands = (applied, self._commands[1])
 
     def _learn(self, queued: _QueuedLearning) -> LearnStats:
         pending, measured, valid = queued.pending, queued.measured, queued.valid
-        next_input = self.learner.identifier_input(queued.next_command, measured, queued.previous_state)
         transition = Transition(
             trace=pending.trace,
             errors=pending.errors,
             gain_slope=pending.gain_slope,
             identifier_input=pending.identifier_input,
-            next_identifier_input=next_input,
+            next_identifier_input=queued.next_identifier_input,
             measured=measured,
             reference=pending.reference,
             previous_estimate_error=self._previous_estimate_error,

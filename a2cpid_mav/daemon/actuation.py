@@ -70,7 +70,7 @@ class Actuation:
         time_boot_ms: int,
     ) -> MavMessage:
         """``command`` is the A2CPID output (roll, pitch, yaw, z) in the paper's frame."""
-        roll, pitch, yaw, accel = (float(c) for c in command)
+        roll, pitch, yaw, accel = command.tolist()  # Python floats, the same values
         thrust = self.thrust(accel, phi_rad, theta_rad)
         if self.mode == "torque":
             s = self.scales

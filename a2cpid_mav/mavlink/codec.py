@@ -6,7 +6,8 @@ garbage: invalid frames are dropped and counted in :class:`DecodeStats`.
 
 Decoding is a byte stream: a frame split over two calls is reassembled. A corrupted length byte makes
 the decoder wait for (and then discard) that many bytes before it resynchronises on the next start
-marker; this matches the C reference parser and pymavlink.
+marker; this matches the C reference parser and pymavlink. :meth:`Codec.decode_datagram` decodes one
+whole datagram (UDP, in-memory) with the same results, and a datagram of whole MAVLink 2 frames faster.
 
 Signing (MAVLink 2, HMAC-SHA256 truncated to 48 bits) is pymavlink's own implementation, configured
 from a :class:`SigningConfig`; the 48-bit timestamp is in units of 10 us since 2015-01-01 00:00 UTC.
@@ -27,6 +28,7 @@ __all__ = [
     "DecodeStats",
     "MavMessage",
     "SigningConfig",
+    "frame_length",
     "signing_key_from_passphrase",
     "signing_timestamp_10us",
 ]
@@ -36,6 +38,34 @@ MavMessage = Any
 
 #: Unix time of the MAVLink signing epoch, 2015-01-01 00:00:00 UTC [s].
 SIGNING_EPOCH_UNIX_S = 1_420_070_400
+
+_V2, _V1 = 0xFD, 0xFE  # start markers
+
+
+def frame_length(head: bytes) -> int | None:
+    """Total length [bytes] of the MAVLink frame starting ``head`` (at least 3 bytes); None if no frame."""
+    if len(head) < 3:
+        return None
+    if head[0] == _V2:
+        return 10 + head[1] + 2 + (13 if head[2] & 0x01 else 0)
+    if head[0] == _V1:
+        return 6 + head[1] + 2
+    return None
+
+
+def _whole_frames(data: bytes) -> list[bytes] | None:
+    """``data`` cut into its frames if it is nothing but whole MAVLink 2 frames without incompatibility
+    flags other than "signed"; None for anything else (MAVLink 1, junk, a cut frame, unknown flags)."""
+    frames = []
+    pos, end = 0, len(data)
+    while pos < end:
+        head = data[pos : pos + 3]
+        length = frame_length(head)
+        if length is None or head[0] != _V2 or head[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED or pos + length > end:
+            return None
+        frames.append(data[pos : pos + length])
+        pos += length
+    return frames
 
 
 def signing_key_from_passphrase(passphrase: str) -> bytes:
@@ -181,24 +211,60 @@ class Codec:
         self._bytes_in += len(data)
         out: list[MavMessage] = []
         chunk: bytes = data
-        signing = self._mav.signing
-        while True:
-            # pymavlink records a stream's signing timestamp before it checks the signature, so one
-            # forged frame with a far-future timestamp would make every genuine frame look replayed.
-            saved = dict(signing.stream_timestamps) if self._signing is not None else None
-            try:
-                msg = self._mav.parse_char(chunk)
-            except Exception:
-                # pymavlink is third-party: whatever it raises on hostile input must not take the link
-                # down. Count it, drop the partial frame and carry on.
-                self._malformed += 1
-                self._reset_parser()
-                return out
+        # Until the parser has no message left; once every byte is used, asking again would only say None.
+        while self._read(self._mav.parse_char, chunk, out) and self._mav.buf_len() > 0:
             chunk = b""
-            if msg is None:
-                return out
-            if not self._classify(msg, out) and saved is not None:
-                signing.stream_timestamps = saved
+        return out
+
+    def decode_datagram(self, data: bytes) -> list[MavMessage]:
+        """Decode one whole datagram: the messages and counts of :meth:`decode` and :meth:`end_datagram`.
+
+        A datagram of whole MAVLink 2 frames (what a vehicle sends) goes frame by frame to pymavlink's
+        frame decoder (header, length, CRC, signature, payload) instead of byte by byte through its
+        stream parser, which takes a fifth longer to find the same frames; anything else is left to the
+        stream parser, which counts junk and cut frames as it always has.
+        """
+        frames = _whole_frames(data) if self._mav.buf_len() == 0 else None
+        if frames is None:
+            out = self.decode(data)
+            self.end_datagram()
+            return out
+        self._bytes_in += len(data)
+        out = []
+        for frame in frames:
+            if not self._read(self._decode_frame, frame, out):
+                break  # pymavlink raised: the rest of the datagram is dropped, as in decode()
+        return out
+
+    def _read(self, parse: Callable[[bytes], MavMessage | None], data: bytes, out: list[MavMessage]) -> bool:
+        """``parse(data)`` (the parser's next message or None), counted, and appended to ``out`` if valid;
+        False when there is no message to carry on after (None, or pymavlink raised)."""
+        signing = self._mav.signing
+        # pymavlink records a stream's signing timestamp before it checks the signature, so one
+        # forged frame with a far-future timestamp would make every genuine frame look replayed.
+        saved = dict(signing.stream_timestamps) if self._signing is not None else None
+        try:
+            msg = parse(data)
+        except Exception:
+            # pymavlink is third-party: whatever it raises on hostile input must not take the link
+            # down. Count it, drop the partial frame and carry on.
+            self._malformed += 1
+            self._reset_parser()
+            return False
+        if msg is None:
+            return False
+        if not self._classify(msg, out) and saved is not None:
+            signing.stream_timestamps = saved
+        return True
+
+    def _decode_frame(self, frame: bytes) -> MavMessage:
+        """One whole MAVLink 2 frame through pymavlink's frame decoder; a frame it refuses is bad data,
+        as its stream parser (robust parsing) makes it."""
+        buf = bytearray(frame)
+        try:
+            return self._mav.decode(buf)
+        except mavlink2.MAVError as err:
+            return mavlink2.MAVLink_bad_data(buf, err.message)
 
     def reset(self) -> None:
         """Drop any partially received frame (e.g. after reopening the transport)."""

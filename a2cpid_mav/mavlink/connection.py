@@ -132,9 +132,7 @@ class Connection:
         data = self.transport.recv(timeout_s)
         chunks = 0
         while data is not None:
-            decoded = self.codec.decode(data)
-            if self._datagrams:
-                self.codec.end_datagram()
+            decoded = self.codec.decode_datagram(data) if self._datagrams else self.codec.decode(data)
             if decoded and self._learn_sender is not None and self._from_vehicle(decoded):
                 self._learn_sender()
             out.extend(decoded)

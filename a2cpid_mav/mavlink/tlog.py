@@ -13,23 +13,11 @@ from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
 
-from a2cpid_mav.mavlink.codec import Codec, MavMessage
+from a2cpid_mav.mavlink.codec import Codec, MavMessage, frame_length
 
 __all__ = ["TlogReader", "TlogWriter", "frame_length"]
 
 _STAMP = struct.Struct(">Q")
-_V2, _V1 = 0xFD, 0xFE
-
-
-def frame_length(head: bytes) -> int | None:
-    """Total length [bytes] of the MAVLink frame starting ``head`` (at least 3 bytes); None if no frame."""
-    if len(head) < 3:
-        return None
-    if head[0] == _V2:
-        return 10 + head[1] + 2 + (13 if head[2] & 0x01 else 0)
-    if head[0] == _V1:
-        return 6 + head[1] + 2
-    return None
 
 
 class TlogWriter:

@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl import messages as msgs
 from sitl.airframe import load_airframe
 from sitl.autopilot import Mode, quat_to_euler_frd
-from sitl.endpoint import Endpoint
+from sitl.endpoint import Endpoint, _new_parser, _parse_datagram
 from sitl.params import INT32, REAL32, ParamStore
 from sitl.vehicle import Vehicle
 from sitl.wire import pack_fields
@@ -171,6 +171,40 @@ def test_bad_input_counted_and_ignored() -> None:
     assert ep.count.rx_other_target == 1
     assert ep.count.rx_bad >= 2
     assert len(peer.send_raw(bytes(good))) == 1  # still answering
+
+
+def test_a_cut_frame_does_not_swallow_the_next_datagram_on_the_links_parser() -> None:
+    ep, peer = make()
+    good = bytes(peer.mav.param_request_read_encode(1, 1, b"ATC_RAT_RLL_P", -1).pack(peer.mav))
+    assert peer.send_raw(good[:-4]) == []  # the parser is left holding a frame it waits to complete
+    assert ep.count.rx_bad == 1
+    assert len(of_type(peer.send_raw(good), "PARAM_VALUE")) == 1
+    assert ep.count.rx_bad == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(range(3)), max_size=4), st.binary(max_size=40), st.booleans())
+def test_parse_datagram_gives_what_parse_buffer_gives(
+    picks: list[int], junk: bytes, junk_first: bool
+) -> None:
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    frames = [
+        bytes(mav.heartbeat_encode(6, 8, 0, 0, 0).pack(mav)),
+        bytes(mav.param_request_read_encode(1, 1, b"ATC_RAT_RLL_P", -1).pack(mav)),
+        bytes(mav.set_actuator_control_target_encode(0, 0, 1, 1, [0.1, 0, 0, 0.5, 0, 0, 0, 0]).pack(mav)),
+    ]
+    data = b"".join(frames[i] for i in picks)
+    data = junk + data if junk_first else data + junk
+
+    def parse(parse_one: Any) -> tuple[list[str], int] | str:
+        parser = _new_parser()
+        try:
+            got = parse_one(parser)
+        except Exception as exc:  # raising is part of what both must do alike
+            return type(exc).__name__
+        return [str(m) for m in got or []], parser.buf_len()
+
+    assert parse(lambda p: _parse_datagram(p, data)) == parse(lambda p: p.parse_buffer(data))
 
 
 @settings(max_examples=300, deadline=None)

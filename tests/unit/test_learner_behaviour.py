@@ -182,6 +182,22 @@ def test_the_applied_command_is_also_the_next_transitions_u_k_plus_1() -> None:
     np.testing.assert_array_equal(transition.next_identifier_input[:, 0], applied / scale)
 
 
+def test_each_transitions_z_k_plus_1_is_the_next_transitions_z_k() -> None:
+    controller = A2CPIDController(Config())
+    captured = _record_transitions(controller)
+    ref = np.array([0.1, -0.05, 0.1, 1.0])
+    states = [np.full(4, 0.01 * k) for k in range(4)]
+    commands = [controller.step(ref, s, 0.01, np.zeros(4)).command for s in states]
+    controller.learn_pending()
+    first, second = captured[0], captured[1]
+    # z(k+1) = [u(k+1), s(k), s(k-1)] of the period that computed u(k+1), bit for bit, once per period.
+    np.testing.assert_array_equal(
+        first.next_identifier_input, controller.learner.identifier_input(commands[1], states[1], states[0])
+    )
+    np.testing.assert_array_equal(first.next_identifier_input, second.identifier_input)
+    assert first.next_identifier_input is second.identifier_input
+
+
 def test_an_axis_whose_update_is_skipped_keeps_its_previous_estimate_error() -> None:
     controller = A2CPIDController(Config())
     ref = np.array([0.1, -0.05, 0.1, 1.0])
