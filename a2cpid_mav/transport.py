@@ -389,7 +389,8 @@ def open_transport(
         if not allow_remote and not _is_loopback(host):
             raise TransportError(
                 f"{url}: refusing to listen on non-loopback address {host!r}; pass --allow-remote "
-                "(link.allow_remote) to accept vehicles on other interfaces, or listen on 127.0.0.1"
+                "(in a run's config, link.allow_remote) to accept vehicles on other interfaces, or listen "
+                "on 127.0.0.1"
             )
         return _spinning(UdpInTransport(host, port, url=url), spin_s)
     if scheme == "udpout":

@@ -278,6 +278,12 @@ class Codec:
             self._reset_parser()
 
     @property
+    def signed_frames_unchecked(self) -> int:
+        """Signed frames received by a codec without a signing key (their signatures go unchecked): a
+        vehicle that signs, which will ignore whatever this codec sends it unsigned."""
+        return 0 if self._signing is not None else int(self._mav.signing.sig_count)
+
+    @property
     def stats(self) -> DecodeStats:
         """A snapshot of the decode counters."""
         return DecodeStats(

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
-from a2cpid_mav.errors import LinkError
+from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.mavlink.codec import Codec, DecodeStats, MavMessage
 from a2cpid_mav.mavlink.commands import CommandAck, CommandTransaction
 from a2cpid_mav.mavlink.exchange import Exchange, RetryPolicy
@@ -245,7 +245,15 @@ class Connection:
                     self._unread = msgs[i + 1 :]
                     break
             self.send_all(exchange.on_tick(self.clock()))
-        return exchange.result()
+        try:
+            return exchange.result()
+        except A2cpidError as error:
+            if exchange.unanswered and (signed := self.codec.signed_frames_unchecked):
+                raise type(error)(
+                    f"{error}; the vehicle signs its messages ({signed} signed frames heard) and ignores "
+                    "unsigned ones: give its key (--signing-key FILE, link.signing_key_file)"
+                ) from error
+            raise
 
     def command(
         self,

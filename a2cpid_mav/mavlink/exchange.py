@@ -53,6 +53,9 @@ class Exchange(Protocol[T_co]):
 
     def on_tick(self, now_s: float) -> list[MavMessage]: ...
 
+    @property
+    def unanswered(self) -> bool: ...
+
     def result(self) -> T_co: ...
 
 
@@ -78,6 +81,7 @@ class RetryingExchange(Generic[T]):
         self._done = False
         self._value: T | None = None
         self._error: A2cpidError | None = None
+        self._unanswered = False
 
     @property
     def done(self) -> bool:
@@ -98,6 +102,11 @@ class RetryingExchange(Generic[T]):
     def error(self) -> A2cpidError | None:
         """The failure, once failed."""
         return self._error
+
+    @property
+    def unanswered(self) -> bool:
+        """Failed because every request went unanswered (not refused)."""
+        return self._unanswered
 
     def start(self, now_s: float) -> list[MavMessage]:
         """Begin the exchange at ``now_s`` [s]; returns the first request."""
@@ -120,6 +129,7 @@ class RetryingExchange(Generic[T]):
             return self._send(now_s)
         started_s = now_s if self._started_s is None else self._started_s
         self._fail(self._timeout_error(now_s - started_s))
+        self._unanswered = True
         return []
 
     def result(self) -> T:

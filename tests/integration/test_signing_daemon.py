@@ -92,3 +92,33 @@ def test_companion_ignores_unsigned_or_wrongly_signed_telemetry(tmp_path: Path, 
         finally:
             connection.close()
     assert stats.frames_ok == 0 and stats.signature_errors > 50, "all of it arrived, none was accepted"
+
+
+@pytest.mark.slow
+def test_an_unsigned_companion_told_that_the_vehicle_signs_when_its_command_goes_unanswered(
+    tmp_path: Path,
+) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    from a2cpid_mav.errors import CommandError
+    from a2cpid_mav.mavlink.exchange import RetryPolicy
+
+    with sitl_flight(tmp_path, "--signing-key", str(_key(tmp_path))) as flight:
+        config = flight_config("rates")  # no key: it hears the vehicle, the vehicle ignores it
+        config = dataclasses.replace(
+            config, link=dataclasses.replace(config.link, connect=flight.sitl.companion_url)
+        )
+        connection = open_connection(config, None)
+        try:
+            connection.wait_heartbeat(10.0)
+            with pytest.raises(CommandError) as info:
+                connection.command(
+                    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    [float(mavlink2.MAVLINK_MSG_ID_ATTITUDE), 1e4],
+                    policy=RetryPolicy(timeout_s=0.2, retries=1),
+                )
+        finally:
+            connection.close()
+    message = str(info.value)
+    assert message.startswith("MAV_CMD_SET_MESSAGE_INTERVAL (511): no COMMAND_ACK"), message
+    assert "the vehicle signs its messages" in message and "--signing-key FILE" in message

@@ -112,8 +112,8 @@ def test_the_non_loopback_refusal_speaks_of_options_not_of_code(
     assert _run("--connect", "udpin:0.0.0.0:0") == 4
     err = capsys.readouterr().err
     assert (
-        "refusing to listen on non-loopback address '0.0.0.0'; pass --allow-remote (link.allow_remote) "
-        "to accept vehicles on other interfaces, or listen on 127.0.0.1"
+        "refusing to listen on non-loopback address '0.0.0.0'; pass --allow-remote (in a run's config, "
+        "link.allow_remote) to accept vehicles on other interfaces, or listen on 127.0.0.1"
     ) in err
     assert "allow_remote=True" not in err
 
