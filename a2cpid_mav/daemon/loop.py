@@ -18,6 +18,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TextIO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -35,7 +36,7 @@ from a2cpid_mav.daemon.status import StatusFigures, status_line
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.daemon.vehicle_mode import VehicleMode
-from a2cpid_mav.errors import A2cpidError
+from a2cpid_mav.errors import A2cpidError, ConfigError
 from a2cpid_mav.fileio import make_output_dir
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
@@ -73,6 +74,7 @@ class Daemon:
         self.controller = A2CPIDController(self.config)
         self.controller.learning = self.controller.learning and options.learn
         self._resumed_from: str | None = None  # said once the vehicle is heard
+        self._stopped_logs: set[Path] = set()  # logs whose write failed, told once each
         if options.state_path is not None:
             state = read_state_file(options.state_path)
             if state is not None:
@@ -169,6 +171,7 @@ class Daemon:
                     self._save_state()
                     next_save = now + cfg.persistence.save_interval_s
                 self._check_quality()
+                self._check_logs()
                 self._retry_mode_switch(now)
                 wait = max(
                     0.0,
@@ -198,7 +201,12 @@ class Daemon:
             return
         make_output_dir(log_dir, "log directory")
         path = new_log_path(log_dir, "steps", ".csv")
-        self.period.step_log = StepLog(path, self.controller.static_gains)
+        try:
+            self.period.step_log = StepLog(path, self.controller.static_gains)
+        except OSError as err:  # before the flight: refused like any other unusable output
+            raise ConfigError(
+                f"log directory {log_dir}: cannot write {path.name}: {err.strerror or err}"
+            ) from None
         self.summary.step_log_path = path
 
     def _set_up_vehicle(self) -> None:
@@ -250,6 +258,7 @@ class Daemon:
         finally:
             if self.period.step_log is not None:
                 self.period.step_log.close()
+        self._check_logs()  # its last rows, flushed on closing, may be what failed
         self.summary.total_steps = self.controller.steps
         if not self.options.learn:
             learner = " (learning off)"
@@ -473,6 +482,16 @@ class Daemon:
     def _save_state(self) -> None:
         self._report_save_failure(self._saver.save(self.controller).failed)
         self.summary.state_saves = self._saver.saved
+
+    def _check_logs(self) -> None:
+        """A log that could no longer be written (a full disk) is told once; the flight goes on."""
+        for log in (self.conn.tlog, self.period.step_log):
+            if log is None or log.error is None or log.path in self._stopped_logs:
+                continue
+            self._stopped_logs.add(log.path)
+            why = f"log {log.path} stopped: {log.error.strerror or log.error}"
+            self.summary.log_errors.append(why)
+            self._event(f"a2cpid: {why}; flying on without it", "warning")
 
     def _report_save_failure(self, error: A2cpidError | None) -> None:
         if error is not None:

@@ -67,5 +67,6 @@ class RunSummary:
     stale_position: int = 0  # periods not acted on: no position that fresh beside the attitude
     stale_attitude: int = 0  # attitude samples that arrived too late to act on
     state_saves: int = 0  # state-file writes that finished (a failed one is a warning event)
+    log_errors: list[str] = field(default_factory=list)  # logs that stopped (the flight went on), why
     tlog_path: Path | None = None
     step_log_path: Path | None = None

@@ -9,6 +9,7 @@ empty on steps without learning). Static gains are constant and written once, in
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from pathlib import Path
@@ -36,7 +37,11 @@ def step_log_columns() -> list[str]:
 
 
 class StepLog:
-    """Buffered CSV writer; flushes at most once per ``flush_every`` rows (and on close)."""
+    """Buffered CSV writer; flushes at most once per ``flush_every`` rows (and on close).
+
+    A write that fails (a full disk, an SD card remounted read-only) stops the log, never the flight:
+    :attr:`error` keeps the failure, later rows are dropped, and the rows written before stay readable.
+    """
 
     def __init__(self, path: Path, static_gains: np.ndarray, flush_every: int = 100) -> None:
         self.path = path
@@ -52,6 +57,7 @@ class StepLog:
         self._flush_every = flush_every
         self._per_axis = np.empty((len(AXIS_NAMES), len(_PER_AXIS)))
         self._row = ",".join(["%.6g"] * len(step_log_columns())) + "\n"  # one %-format per row: a C loop
+        self.error: OSError | None = None
 
     def write(
         self,
@@ -64,6 +70,8 @@ class StepLog:
         step: ControlStep,
         learned: LearnStats | None,
     ) -> None:
+        if self.error is not None:
+            return
         table = self._per_axis  # (axes, columns per axis), filled in place: no per-row allocation
         table[:, 0] = reference
         table[:, 1] = state
@@ -81,13 +89,25 @@ class StepLog:
         row = self._row % tuple(values)
         if not math.isfinite(sum(values)):  # a non-finite value is an empty cell ("nan" is no number's text)
             row = row.replace("-inf", "").replace("inf", "").replace("nan", "")
-        self._file.write(row)
-        self._rows += 1
-        if self._rows % self._flush_every == 0:
-            self._file.flush()
+        try:
+            self._file.write(row)
+            self._rows += 1
+            if self._rows % self._flush_every == 0:
+                self._file.flush()
+        except OSError as err:
+            self._stop(err)
 
     def close(self) -> None:
-        self._file.close()
+        if self.error is None:
+            try:
+                self._file.close()
+            except OSError as err:  # the last rows could not be flushed
+                self.error = err
+
+    def _stop(self, err: OSError) -> None:
+        self.error = err
+        with contextlib.suppress(OSError):  # what it still holds cannot be written either
+            self._file.close()
 
 
 def read_step_log(path: Path) -> dict[str, np.ndarray]:

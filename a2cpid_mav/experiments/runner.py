@@ -138,6 +138,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     wall_s = time.perf_counter() - start
     if summary.step_log_path is None:
         raise ConfigError(f"{scenario.path}: the run produced no step log")
+    if summary.log_errors:  # its metrics would be of the part that was written
+        raise ConfigError(f"{run_dir}: {'; '.join(summary.log_errors)}")
     if summary.steps == 0:
         raise LinkError(f"{run_dir}: the daemon never commanded the vehicle (see sitl.err there)")
     metrics = run_metrics(read_step_log(summary.step_log_path), scenario.metrics_from_s)

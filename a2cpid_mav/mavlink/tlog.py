@@ -7,6 +7,7 @@ much; the reader stops cleanly at a truncated last record. A file closed with no
 
 from __future__ import annotations
 
+import contextlib
 import struct
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,7 +27,8 @@ class TlogWriter:
     Records are flushed to the operating system once at least ``flush_interval_us`` of record time has
     passed since the last flush (0 = every record), so a control loop does not pay a system call per
     message; a process killed at any moment leaves a file readable up to its last flushed record (a
-    torn last record is skipped by :class:`TlogReader` and by mavlogdump).
+    torn last record is skipped by :class:`TlogReader` and by mavlogdump). A write that fails (a full
+    disk) stops the log, not its caller: :attr:`error` keeps the failure and later records are dropped.
 
     Parameters
     ----------
@@ -43,19 +45,35 @@ class TlogWriter:
         self.records = 0
         self.flush_interval_us = flush_interval_us
         self._flushed_us: int | None = None
+        self.error: OSError | None = None
 
     def write_frame(self, frame: bytes, time_us: int) -> None:
         """Write one raw MAVLink frame stamped ``time_us`` [us since the Unix epoch]."""
+        if self.error is not None:
+            return
         stamp = int(time_us)
-        self._file.write(_STAMP.pack(stamp) + bytes(frame))
-        self.records += 1
-        if self._flushed_us is None or stamp - self._flushed_us >= self.flush_interval_us:
-            self._file.flush()
-            self._flushed_us = stamp
+        try:
+            self._file.write(_STAMP.pack(stamp) + bytes(frame))
+            self.records += 1
+            if self._flushed_us is None or stamp - self._flushed_us >= self.flush_interval_us:
+                self._file.flush()
+                self._flushed_us = stamp
+        except OSError as err:
+            self._stop(err)
 
     def flush(self) -> None:
         """Hand everything written so far to the operating system."""
-        self._file.flush()
+        if self.error is not None:
+            return
+        try:
+            self._file.flush()
+        except OSError as err:
+            self._stop(err)
+
+    def _stop(self, err: OSError) -> None:
+        self.error = err
+        with contextlib.suppress(OSError):  # what it still holds cannot be written either
+            self._file.close()
 
     def write(self, msg: MavMessage, time_us: int) -> None:
         """Write an encoded or decoded pymavlink message (its ``get_msgbuf()``) at ``time_us`` [us]."""
@@ -67,7 +85,10 @@ class TlogWriter:
         if self._file.closed:
             return
         empty = self._file.tell() == 0  # in append mode: nothing before and nothing since
-        self._file.close()
+        try:
+            self._file.close()
+        except OSError as err:  # the last records could not be flushed
+            self.error = err
         if empty:
             self.path.unlink(missing_ok=True)
 
@@ -76,9 +97,12 @@ class TlogWriter:
         and one appended to is as it was)."""
         if self._file.closed:
             return
-        self._file.flush()
-        self._file.truncate(self._start)
-        self._file.seek(self._start)
+        try:
+            self._file.flush()
+            self._file.truncate(self._start)
+            self._file.seek(self._start)
+        except OSError as err:  # the file cannot be written: it is closed as it is
+            self.error = err
         self.records = 0
         self.close()
 
