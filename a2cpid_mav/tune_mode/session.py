@@ -134,6 +134,7 @@ class TuneSession:
         self._heartbeat: Heartbeat | None = None
         self._started: Heartbeat | None = None  # the vehicle's state when tuning began
         self._attitude: Attitude | None = None
+        self._tlog_stopped = False
         self._target_rp: tuple[float, float] | None = None
         self._first_ms: int | None = None
         self._stepped_ms: int | None = None
@@ -226,6 +227,17 @@ class TuneSession:
             if self._stop is None and self._started is not None and self.frame.complete:
                 self._step()
             self._check_duration()
+            self._check_tlog()
+
+    def _check_tlog(self) -> None:
+        """A .tlog that could no longer be written (a full disk) is told once; the tuning goes on."""
+        tlog = self.conn.tlog
+        if tlog is not None and tlog.error is not None and not self._tlog_stopped:
+            self._tlog_stopped = True
+            self._event(
+                f"log {tlog.path} stopped: {tlog.error.strerror or tlog.error}; tuning on without it",
+                "warning",
+            )
 
     @property
     def gate(self) -> TelemetryGate | None:

@@ -126,3 +126,23 @@ def test_an_experiment_run_whose_step_log_stopped_is_a_failed_run_not_a_result(
     monkeypatch.setattr(StepLog, "__init__", on_a_disk_that_fills)
     with pytest.raises(ConfigError, match=r"steps-.*\.csv stopped: No space left on device"):
         run_one(RunSpec(scenario, "pid", 1, tmp_path / "out", transport="memory"))
+
+
+def test_a_tune_session_tunes_on_and_restores_when_its_tlog_can_no_longer_be_written(tmp_path: Path) -> None:
+    from a2cpid_mav.tune_mode.session import TuneExit
+
+    from .tune_mode.test_tune_session import PARAMS, _rate_stream, _session
+
+    with MemoryVehicle(PARAMS, stream=lambda _vehicle, ms: _rate_stream(ms)) as vehicle:
+        vehicle.armed = True
+        session = _session(vehicle, tmp_path / "backups", guard_window_s=0.0)
+        session.conn.tlog = TlogWriter(tmp_path / "tune.tlog")
+        session.conn.tlog._file.close()
+        session.conn.tlog._file = FULL.open("wb")  # the disk filled before the first record
+        session.duration_s = 2.0
+        summary = session.run()
+        session.conn.close()
+    assert summary.reason is TuneExit.DURATION, summary.detail
+    assert summary.restored and summary.writes > 0
+    told = [e for e in summary.events if "stopped: No space left on device; tuning on without it" in e]
+    assert len(told) == 1, summary.events
