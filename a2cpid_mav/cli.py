@@ -48,8 +48,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         getattr(args, "help_parser", parser).print_help()
         return 2
     try:
-        with stop_signals_as_interrupt():  # `run` and tune mode stop on them their own way, inside
+        if getattr(args, "stops_on_signals", False):
             code: int = args.handler(args)
+        else:
+            with stop_signals_as_interrupt():
+                code = args.handler(args)
         return code
     except A2cpidError as err:
         print(f"a2cpid-mav: error: {err}", file=sys.stderr)
@@ -132,7 +135,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--allow-remote", action="store_true", help="allow udpin on a non-loopback address")
     _signing_option(run)
     run.add_argument("--quiet", action="store_true", help="no status line")
-    run.set_defaults(handler=_run)
+    # run (and tune mode) take the stop signals as a request to hand back, and keep that handler to the
+    # end: entry_point then ignores them, with no moment between in which a SIGTERM would kill it.
+    run.set_defaults(handler=_run, stops_on_signals=True)
 
     experiment = commands.add_parser("experiment", help="closed-loop experiments against the bundled SITL")
     experiment.set_defaults(help_parser=experiment)
