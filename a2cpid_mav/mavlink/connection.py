@@ -249,10 +249,10 @@ class Connection:
             return exchange.result()
         except A2cpidError as error:
             if exchange.unanswered and (signed := self.codec.signed_frames_unchecked):
-                raise type(error)(
+                error.args = (  # the same error (type, fields), saying why nothing was answered
                     f"{error}; the vehicle signs its messages ({signed} signed frames heard) and ignores "
-                    "unsigned ones: give its key (--signing-key FILE, link.signing_key_file)"
-                ) from error
+                    "unsigned ones: give its key (--signing-key FILE, link.signing_key_file)",
+                )
             raise
 
     def command(

@@ -235,7 +235,8 @@ class TuneSession:
         if tlog is not None and tlog.error is not None and not self._tlog_stopped:
             self._tlog_stopped = True
             self._event(
-                f"log {tlog.path} stopped: {tlog.error.strerror or tlog.error}; tuning on without it",
+                f"a2cpid tune: log {tlog.path} stopped: {tlog.error.strerror or tlog.error}; tuning on "
+                "without it",
                 "warning",
             )
 
