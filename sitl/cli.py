@@ -7,8 +7,10 @@ import dataclasses
 import gc
 import json
 import math
+import os
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
@@ -135,6 +137,12 @@ def run_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
     p.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop (saving the parameters) once the process that started it is gone: the companion's "
+        "commands that start a SITL pass it, so a runner killed with SIGKILL leaves no SITL behind",
+    )
+    p.add_argument(
         "--signing-key",
         type=Path,
         metavar="FILE",
@@ -235,6 +243,12 @@ def _ignore_stop_signals() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _parent_gone() -> Callable[[], bool]:
+    """True once the process that started this one has exited (this one is then another's child)."""
+    parent = os.getppid()
+    return lambda: os.getppid() != parent
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["bench"]:
@@ -264,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         # collector, the full collections the loop's allocations trigger now and then only look at
         # what the loop made (a lock-step run stood still about 10 ms for each one, twice a run).
         gc.freeze()
-        sitl.serve(lambda: False)  # until a signal unwinds it
+        sitl.serve(_parent_gone() if args.exit_with_parent else lambda: False)  # or a signal unwinds it
     except _StopSignal:
         pass
     finally:

@@ -332,6 +332,19 @@ def _worker_start() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _stop_worker)
+    threading.Thread(target=_exit_with_runner, args=(os.getppid(),), daemon=True).start()
+
+
+def _exit_with_runner(runner_pid: int) -> None:
+    """A worker whose runner is gone (killed with SIGKILL: nothing could stop the worker) would wait
+    for its next run forever: it interrupts the run in flight (which stops its SITL), then exits."""
+    while os.getppid() == runner_pid:
+        time.sleep(_WATCH_S)
+    os.kill(os.getpid(), signal.SIGTERM)  # to the main thread: :func:`_stop_worker`
+    deadline_s = time.monotonic() + 10.0
+    while _Worker.flying and time.monotonic() < deadline_s:
+        time.sleep(_WATCH_S)
+    os._exit(1)
 
 
 def _stop_worker(_signum: int, _frame: FrameType | None) -> None:

@@ -186,10 +186,12 @@ def test_an_interrupt_writes_the_finished_runs_hands_back_and_leaves_no_process(
             stderr=stderr,
             start_new_session=True,  # its own process group, as a shell's job is
         )
+    # One at a time, seed 2 flies once seed 1 is done; two at a time, seed 3 once seed 1 or 2 is.
+    in_flight = out / "runs" / f"helix-pid-seed{1 + jobs}"
     started: set[int] = set()
     try:
         deadline = time.monotonic() + 60
-        while "[1/3]" not in stderr_path.read_text() or _steps_flown(out / "runs" / "helix-pid-seed2") < 100:
+        while _steps_flown(in_flight) < 100:
             assert process.poll() is None and time.monotonic() < deadline, stderr_path.read_text()
             time.sleep(0.05)
         started = _started_by(process.pid, out)
@@ -202,12 +204,59 @@ def test_an_interrupt_writes_the_finished_runs_hands_back_and_leaves_no_process(
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
-    assert [r["seed"] for r in json.loads((out / "results.json").read_text())] == [1]
+    finished = [r["seed"] for r in json.loads((out / "results.json").read_text())]
+    if jobs == 1:
+        assert finished == [1]
+    else:  # seed 1 or 2 had finished when seed 3 flew; the other may have finished meanwhile
+        assert finished and set(finished) <= {1, 2}
     md = (out / "results.md").read_text()
-    assert "**The experiment was interrupted** after 1 of 3 runs" in md and "- helix pid seed 3" in md
+    assert f"**The experiment was interrupted** after {len(finished)} of 3 runs" in md
+    assert "- helix pid seed 3" in md
     assert f"interrupted ({sig.name})" in stderr_path.read_text()
-    (interrupted,) = sorted((out / "runs" / "helix-pid-seed2").glob("*.tlog"))
+    (interrupted,) = sorted(in_flight.glob("*.tlog"))
     assert _hand_back_acks(interrupted) == 2, "taking control, then the hand-back, both acknowledged"
     assert len(started) >= 1 + (jobs > 1), "the SITL of the run in flight (and the workers) were seen"
     time.sleep(0.5)  # a worker's last words after the runner's exit
+    assert started & set(_processes()) == set()
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_runner_killed_with_sigkill_leaves_no_worker_or_sitl_behind(tmp_path: Path, jobs: int) -> None:
+    """Nothing can be stopped on the way out of a SIGKILL: the workers and the SITLs notice that the
+    process that started them is gone (a worker interrupts its run, which stops its SITL)."""
+    out = tmp_path / "out"
+    args = ["experiment", "run", "helix", "--controller", "pid", "--seeds", "3", "--duration", "20"]
+    with (tmp_path / "stderr").open("w") as stderr:
+        process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "a2cpid_mav",
+                *args,
+                "--jobs",
+                str(jobs),
+                "--no-figures",
+                "--out",
+                str(out),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            start_new_session=True,
+        )
+    try:
+        deadline = time.monotonic() + 60
+        while _steps_flown(out / "runs" / f"helix-pid-seed{1 + jobs}") < 100:
+            assert process.poll() is None and time.monotonic() < deadline, (tmp_path / "stderr").read_text()
+            time.sleep(0.05)
+        started = _started_by(process.pid, out)
+        process.kill()
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert len(started) >= 1 + (jobs > 1), "the SITL of the run in flight (and the workers) were seen"
+    deadline = time.monotonic() + 10.0
+    while started & set(_processes()) and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert started & set(_processes()) == set()
