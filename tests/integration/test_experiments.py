@@ -148,12 +148,42 @@ def _hand_back_acks(tlog: Path) -> int:
     )
 
 
-# a2cpid-mav as started from a terminal: Ctrl-C raises KeyboardInterrupt (a test runner started in the
-# background may have SIGINT ignored, and that is inherited).
-_CTRL_C_TAKEN = (
-    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-    "from a2cpid_mav.cli import main; sys.exit(main())"
-)
+def _experiment_flying(tmp_path: Path, jobs: int) -> tuple[subprocess.Popen[bytes], Path]:
+    """``a2cpid-mav experiment run`` of three 20 s helix runs into ``tmp_path/out``, in a process group
+    of its own (as a shell's job is), returned once a run of the second wave is flying: one at a time,
+    seed 2 after seed 1; two at a time, seed 3 after seed 1 or 2. Also that run's directory. (SIGINT
+    is taken even where the test runner's was ignored, as a background job's is: the command installs
+    its own handler.)"""
+    out, stderr_path = tmp_path / "out", tmp_path / "stderr"
+    args = ["experiment", "run", "helix", "--controller", "pid", "--seeds", "3", "--duration", "20"]
+    with stderr_path.open("w") as stderr:
+        process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "a2cpid_mav",
+                *args,
+                "--jobs",
+                str(jobs),
+                "--no-figures",
+                "--out",
+                str(out),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            start_new_session=True,
+        )
+    in_flight = out / "runs" / f"helix-pid-seed{1 + jobs}"
+    try:
+        deadline = time.monotonic() + 60
+        while _steps_flown(in_flight) < 100:
+            assert process.poll() is None and time.monotonic() < deadline, stderr_path.read_text()
+            time.sleep(0.05)
+    except BaseException:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+        raise
+    return process, in_flight
 
 
 @pytest.mark.parametrize(
@@ -168,32 +198,9 @@ def test_an_interrupt_writes_the_finished_runs_hands_back_and_leaves_no_process(
     the runs in flight hand back to a vehicle that is still there (the SITL is stopped after its
     daemon, not with it), the finished runs are written, and no worker or SITL is left running."""
     out, stderr_path = tmp_path / "out", tmp_path / "stderr"
-    args = ["experiment", "run", "helix", "--controller", "pid", "--seeds", "3", "--duration", "20"]
-    with stderr_path.open("w") as stderr:
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-c",
-                _CTRL_C_TAKEN,
-                *args,
-                "--jobs",
-                str(jobs),
-                "--no-figures",
-                "--out",
-                str(out),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            start_new_session=True,  # its own process group, as a shell's job is
-        )
-    # One at a time, seed 2 flies once seed 1 is done; two at a time, seed 3 once seed 1 or 2 is.
-    in_flight = out / "runs" / f"helix-pid-seed{1 + jobs}"
+    process, in_flight = _experiment_flying(tmp_path, jobs)
     started: set[int] = set()
     try:
-        deadline = time.monotonic() + 60
-        while _steps_flown(in_flight) < 100:
-            assert process.poll() is None and time.monotonic() < deadline, stderr_path.read_text()
-            time.sleep(0.05)
         started = _started_by(process.pid, out)
         if to_group:
             os.killpg(process.pid, sig)
@@ -225,29 +232,8 @@ def test_a_runner_killed_with_sigkill_leaves_no_worker_or_sitl_behind(tmp_path: 
     """Nothing can be stopped on the way out of a SIGKILL: the workers and the SITLs notice that the
     process that started them is gone (a worker interrupts its run, which stops its SITL)."""
     out = tmp_path / "out"
-    args = ["experiment", "run", "helix", "--controller", "pid", "--seeds", "3", "--duration", "20"]
-    with (tmp_path / "stderr").open("w") as stderr:
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "a2cpid_mav",
-                *args,
-                "--jobs",
-                str(jobs),
-                "--no-figures",
-                "--out",
-                str(out),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            start_new_session=True,
-        )
+    process, _ = _experiment_flying(tmp_path, jobs)
     try:
-        deadline = time.monotonic() + 60
-        while _steps_flown(out / "runs" / f"helix-pid-seed{1 + jobs}") < 100:
-            assert process.poll() is None and time.monotonic() < deadline, (tmp_path / "stderr").read_text()
-            time.sleep(0.05)
         started = _started_by(process.pid, out)
         process.kill()
         process.wait(timeout=10)
