@@ -1,5 +1,5 @@
-"""Output directories that say why they cannot be made, and atomic file writes (a reader sees the old
-file or the new one, never a torn one)."""
+"""Output directories that say why they cannot be made, atomic file writes (a reader sees the old
+file or the new one, never a torn one), and the logs that stopped on a failed write, told once."""
 
 from __future__ import annotations
 
@@ -8,12 +8,41 @@ import errno
 import glob
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Protocol
 
 from a2cpid_mav.errors import ConfigError
 
-__all__ = ["check_writable", "make_output_dir", "removed_if_left_empty", "write_atomic"]
+__all__ = [
+    "StoppableLog",
+    "check_writable",
+    "make_output_dir",
+    "newly_stopped_logs",
+    "removed_if_left_empty",
+    "write_atomic",
+]
+
+
+class StoppableLog(Protocol):
+    """A log that stops on a failed write (the step log, the .tlog): ``error`` keeps the failure."""
+
+    @property
+    def path(self) -> Path: ...
+
+    @property
+    def error(self) -> OSError | None: ...
+
+
+def newly_stopped_logs(logs: Iterable[StoppableLog | None], told: set[Path]) -> list[str]:
+    """``log PATH stopped: WHY`` for each of ``logs`` whose writing failed and whose path is not in
+    ``told`` yet (it is added): a log that stops is told once, its flight or session goes on."""
+    stopped = []
+    for log in logs:
+        if log is not None and log.error is not None and log.path not in told:
+            told.add(log.path)
+            stopped.append(f"log {log.path} stopped: {log.error.strerror or log.error}")
+    return stopped
 
 
 def make_output_dir(path: Path, what: str) -> Path:

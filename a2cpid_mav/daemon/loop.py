@@ -37,7 +37,7 @@ from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.daemon.vehicle_mode import VehicleMode
 from a2cpid_mav.errors import A2cpidError, ConfigError
-from a2cpid_mav.fileio import make_output_dir
+from a2cpid_mav.fileio import make_output_dir, newly_stopped_logs
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.intake import TelemetryIntake
@@ -485,11 +485,7 @@ class Daemon:
 
     def _check_logs(self) -> None:
         """A log that could no longer be written (a full disk) is told once; the flight goes on."""
-        for log in (self.conn.tlog, self.period.step_log):
-            if log is None or log.error is None or log.path in self._stopped_logs:
-                continue
-            self._stopped_logs.add(log.path)
-            why = f"log {log.path} stopped: {log.error.strerror or log.error}"
+        for why in newly_stopped_logs((self.conn.tlog, self.period.step_log), self._stopped_logs):
             self.summary.log_errors.append(why)
             self._event(f"a2cpid: {why}; flying on without it", "warning")
 

@@ -33,7 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.errors import A2cpidError, ConfigError
-from a2cpid_mav.fileio import make_output_dir
+from a2cpid_mav.fileio import make_output_dir, newly_stopped_logs
 from a2cpid_mav.gains.backup import (
     TUNE_RESULT,
     BackupParam,
@@ -134,7 +134,7 @@ class TuneSession:
         self._heartbeat: Heartbeat | None = None
         self._started: Heartbeat | None = None  # the vehicle's state when tuning began
         self._attitude: Attitude | None = None
-        self._tlog_stopped = False
+        self._stopped_logs: set[Path] = set()  # logs whose write failed, told once each
         self._target_rp: tuple[float, float] | None = None
         self._first_ms: int | None = None
         self._stepped_ms: int | None = None
@@ -231,14 +231,8 @@ class TuneSession:
 
     def _check_tlog(self) -> None:
         """A .tlog that could no longer be written (a full disk) is told once; the tuning goes on."""
-        tlog = self.conn.tlog
-        if tlog is not None and tlog.error is not None and not self._tlog_stopped:
-            self._tlog_stopped = True
-            self._event(
-                f"a2cpid tune: log {tlog.path} stopped: {tlog.error.strerror or tlog.error}; tuning on "
-                "without it",
-                "warning",
-            )
+        for why in newly_stopped_logs((self.conn.tlog,), self._stopped_logs):
+            self._event(f"a2cpid tune: {why}; tuning on without it", "warning")
 
     @property
     def gate(self) -> TelemetryGate | None:
