@@ -33,6 +33,7 @@ from a2cpid_mav.mavlink.params import values_match
 
 __all__ = [
     "UnfinishedTuneError",
+    "param_backup",
     "read_originals",
     "refuse_unfinished_tune",
     "restore_originals",
@@ -67,9 +68,21 @@ def write_param_file(
     what: str = "tune.backup_dir",
 ) -> Path:
     """A backup-format file of ``params`` (``gains revert --backup`` restores a backup, ``gains push
-    --tuned`` applies a tune result); returns ``path``. A session's backup is written unfinished
-    (``finished=False``) until its restore is verified. Unwritable: ConfigError naming ``what``."""
-    backup = Backup(
+    --tuned`` applies a tune result); returns ``path``. Unwritable: ConfigError naming ``what``."""
+    write_backup(
+        path,
+        param_backup(params, sysid=sysid, compid=compid, url=url, reason=reason, finished=finished),
+        what=what,
+    )
+    return path
+
+
+def param_backup(
+    params: Sequence[BackupParam], *, sysid: int, compid: int, url: str, reason: str, finished: bool = True
+) -> Backup:
+    """The backup of ``params`` of an ArduPilot vehicle, as tune mode writes it; a session's backup is
+    written unfinished (``finished=False``) until its restore is verified."""
+    return Backup(
         params=tuple(params),
         sysid=sysid,
         compid=compid,
@@ -80,8 +93,6 @@ def write_param_file(
         created_utc=utc_now(),
         finished=finished,
     )
-    write_backup(path, backup, what=what)
-    return path
 
 
 def refuse_unfinished_tune(

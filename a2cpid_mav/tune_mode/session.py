@@ -32,15 +32,16 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
-from a2cpid_mav.errors import A2cpidError, ConfigError
+from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.fileio import make_output_dir, newly_stopped_logs
 from a2cpid_mav.gains.backup import (
     TUNE_RESULT,
+    Backup,
     BackupParam,
     default_backup_path,
     mark_finished,
     new_stamped_path,
-    read_backup,
+    write_backup,
 )
 from a2cpid_mav.gains.transaction import ConnectionParamLink
 from a2cpid_mav.mavlink.codec import MavMessage
@@ -55,6 +56,7 @@ from a2cpid_mav.signals import print_or_silence
 from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RateFrame, gain_params, rate_sample
 from a2cpid_mav.tune_mode.restore import (
+    param_backup,
     read_originals,
     refuse_unfinished_tune,
     restore_originals,
@@ -78,6 +80,7 @@ _MIN_FRAME_GAP_S = 0.5  # tuning with no complete PID_TUNING frame for this long
 _STREAMS = (mavlink2.MAVLINK_MSG_ID_PID_TUNING, mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET)
 _RC_RATE_HZ = 10.0  # RC_CHANNELS, for the abort switch: a flip acts within 0.1 s
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
+_BACKUP_DIR = "tune.backup_dir"  # the key that chose where the backups go, named when one cannot be written
 
 
 class TuneExit(enum.Enum):
@@ -135,6 +138,7 @@ class TuneSession:
         self._started: Heartbeat | None = None  # the vehicle's state when tuning began
         self._attitude: Attitude | None = None
         self._stopped_logs: set[Path] = set()  # logs whose write failed, told once each
+        self._backup: Backup | None = None  # of the originals, as written before the first change
         self._target_rp: tuple[float, float] | None = None
         self._first_ms: int | None = None
         self._stepped_ms: int | None = None
@@ -178,8 +182,7 @@ class TuneSession:
             log=lambda line: self._event(f"a2cpid tune: {line}"),
         )
         self.summary.backup_path = path = default_backup_path(directory, hb.sysid, "tune")
-        write_param_file(
-            path,
+        self._backup = param_backup(
             self._originals,
             sysid=hb.sysid,
             compid=hb.compid,
@@ -187,6 +190,7 @@ class TuneSession:
             reason="tune",
             finished=False,  # until the restore is verified
         )
+        write_backup(path, self._backup, what=_BACKUP_DIR)
         self._event(f"a2cpid tune: original gains backed up to {path}")
         try:
             self._set_up()
@@ -389,7 +393,7 @@ class TuneSession:
             return
         if self.writer is not None:
             self.summary.final_gains = dict(self.writer.current)
-        assert self.summary.backup_path is not None
+        assert self.summary.backup_path is not None and self._backup is not None
         try:
             restore_originals(
                 self.link,
@@ -400,26 +404,19 @@ class TuneSession:
             )
             self.summary.restored = True
             self._event("a2cpid tune: original gains restored and verified")
-            self._mark_backup_restored(self.summary.backup_path)
+            # The gains are back: the backup is finished (a failure is a warning: it only makes the
+            # next session or push ask for a revert).
+            mark_finished(self.summary.backup_path, self._backup, self._warn, what=_BACKUP_DIR)
         finally:  # also when the restore could not be confirmed: the streams go back all the same
             self._reset_streams()
         self._write_tuned()
 
-    def _mark_backup_restored(self, path: Path) -> None:
-        """The gains are back: the backup is finished (a failure is a warning; it only makes the next
-        session or push ask for a revert)."""
-        try:
-            backup = read_backup(path)
-        except ConfigError as err:
-            self._event(f"a2cpid tune: could not mark {path} finished: {err}", "warning")
-            return
-        mark_finished(path, backup, lambda text: self._event(f"a2cpid tune: {text}", "warning"))
+    def _warn(self, text: str) -> None:
+        self._event(f"a2cpid tune: {text}", "warning")
 
     def _reset_streams(self) -> None:
         if self._streams_hz is not None:
-            vehicle_setup.reset_streams(
-                self.conn, self._streams_hz, lambda text: self._event(f"a2cpid tune: {text}", "warning")
-            )
+            vehicle_setup.reset_streams(self.conn, self._streams_hz, self._warn)
 
     def _write_tuned(self) -> None:
         clean = self._stop in (TuneExit.DURATION, TuneExit.STOPPED)
