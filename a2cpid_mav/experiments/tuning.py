@@ -89,13 +89,13 @@ def tune_pid(
     data["disturbances"] = {"gusts": {"preset": "none"}}  # nor a mass schedule, noise or latency
     base = Config().axes
     start = np.log([base.roll.static.kp, 0.05, base.roll.static.kd, base.yaw.static.kp, base.yaw.static.kd])
-    history: list[tuple[float, np.ndarray]] = []
     with tempfile.TemporaryDirectory(prefix="a2cpid-tune-") as work_name:
         work = Path(work_name)
         tuning_scenario = work / "scenario.yaml"
         tuning_scenario.write_text(yaml.safe_dump(data, sort_keys=False))
 
-        flown: dict[tuple[float, ...], float] = {}  # Nelder-Mead asks for its start point again
+        # Cost by log gains, in the order flown; Nelder-Mead asks for its start point again.
+        flown: dict[tuple[float, ...], float] = {}
 
         def objective(log_gains: np.ndarray) -> float:
             key = tuple(float(g) for g in log_gains)
@@ -103,11 +103,10 @@ def tune_pid(
                 return flown[key]
             gains = np.exp(log_gains)
             spec = RunSpec(
-                tuning_scenario, "pid", seed, work, overrides=_overlay(gains), label=f"eval{len(history)}"
+                tuning_scenario, "pid", seed, work, overrides=_overlay(gains), label=f"eval{len(flown)}"
             )
             cost = flown[key] = _cost(run_one(spec))
-            history.append((cost, gains))
-            log(f"  eval {len(history):3d}: cost {cost:8.4f}  " + " ".join(f"{g:.4g}" for g in gains))
+            log(f"  eval {len(flown):3d}: cost {cost:8.4f}  " + " ".join(f"{g:.4g}" for g in gains))
             return cost
 
         initial_cost = objective(start)
@@ -116,11 +115,12 @@ def tune_pid(
         result = minimize(
             objective, start, method="Nelder-Mead", options={"maxfev": max_evaluations, "xatol": 0.02}
         )
-    best_cost, best = min(history, key=lambda item: item[0])
+    best_log_gains, best_cost = min(flown.items(), key=lambda item: item[1])
+    best = np.exp(best_log_gains)
     header = (
         "# tuned-pid: fixed gains optimised offline by `a2cpid-mav experiment tune` (scipy Nelder-Mead on\n"
         f"# log gains), scenario '{scenario}' for {duration_s:g} s, seed {seed}, its airframe, no\n"
-        f"# disturbance, {len(history)} evaluations. Cost = mean attitude RMSE [deg] + 10 x z RMSE [m]:\n"
+        f"# disturbance, {len(flown)} evaluations. Cost = mean attitude RMSE [deg] + 10 x z RMSE [m]:\n"
         f"# {initial_cost:.4f} at the start (the static defaults, roll/pitch K_i 0.05 for the log search),\n"
         f"# {best_cost:.4f} tuned. Laid over each scenario's config by `--controller tuned-pid`\n"
         "# (axes only).\n"
@@ -133,7 +133,7 @@ def tune_pid(
         "cost_initial": initial_cost,
         "cost_tuned": best_cost,
         "gains": dict(zip(_NAMES, (float(g) for g in best), strict=True)),
-        "evaluations": len(history),
+        "evaluations": len(flown),
         "converged": bool(result.success),
         "log10_change": [math.log10(b / math.exp(s)) for b, s in zip(best, start, strict=True)],
     }
