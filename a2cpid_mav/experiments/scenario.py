@@ -20,6 +20,7 @@ from typing import Any
 from a2cpid_mav.config import Config, ReferenceConfig, to_mapping
 from a2cpid_mav.config.schema import as_float, deep_merge, from_mapping, load_yaml_mapping, where_written
 from a2cpid_mav.errors import ConfigError
+from sitl.scenario import load_scenario as load_sitl_scenario
 
 __all__ = [
     "DURATION_EXPECTED",
@@ -29,6 +30,7 @@ __all__ = [
     "check_duration",
     "load_scenario",
     "resolve_scenario",
+    "write_scenario_copy",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
@@ -143,3 +145,19 @@ def load_scenario(path: Path) -> Scenario:
             f"{path}: controller.logging.step_log: must stay true (a run's metrics come from its step log)"
         )
     return scenario
+
+
+def write_scenario_copy(source: Path, copy: Path, *, name: str, duration_s: float, **keys: Any) -> Path:
+    """Write the scenario file ``source`` to ``copy`` (the SITL reads the copy too) with its ``name``,
+    its ``duration_s`` and any other top-level ``keys`` replaced; returns ``copy``. An airframe path,
+    which the SITL reads relative to the scenario's file, is written as the SITL's reader makes it
+    (absolute), so the copy flies the same airframe wherever it lives."""
+    import yaml
+
+    data = load_yaml_mapping(source)
+    data.update(name=name, duration_s=float(duration_s), **keys)
+    if "airframe" in data:
+        data["airframe"] = load_sitl_scenario(source).airframe
+    copy.parent.mkdir(parents=True, exist_ok=True)
+    copy.write_text(yaml.safe_dump(data, sort_keys=False))
+    return copy

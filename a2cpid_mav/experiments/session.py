@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any, TextIO, cast
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.config.schema import load_yaml_mapping
 from a2cpid_mav.errors import ConfigError, RunsFailedError
 from a2cpid_mav.experiments.figures import make_figures, remove_figures
 from a2cpid_mav.experiments.report import (
@@ -31,7 +30,13 @@ from a2cpid_mav.experiments.runner import (
     lockstep_period_ms,
     run_many,
 )
-from a2cpid_mav.experiments.scenario import Scenario, check_duration, load_scenario, resolve_scenario
+from a2cpid_mav.experiments.scenario import (
+    Scenario,
+    check_duration,
+    load_scenario,
+    resolve_scenario,
+    write_scenario_copy,
+)
 from a2cpid_mav.fileio import check_writable, make_output_dir
 from sitl.airframe import load_airframe
 from sitl.errors import SitlError
@@ -299,17 +304,7 @@ def _with_duration(scenario: Scenario, out_dir: Path, duration_s: float) -> Path
     The copy is ``OUT/scenarios/NAME.yaml``: names are unique within an experiment (see
     :func:`_load_scenarios`), so two files of the same base name (a user's ``gusts.yaml`` and the
     bundled one) never share a copy. It is given the scenario's name, in case that came from the
-    original's stem, and the airframe as the SITL reads it from the original: a path there is relative
-    to the original's directory, the SITL's reader makes it absolute.
+    original's stem (:func:`~a2cpid_mav.experiments.scenario.write_scenario_copy` keeps its airframe).
     """
-    import yaml
-
-    data = load_yaml_mapping(scenario.path)
-    data["name"] = scenario.name
-    if "airframe" in data:
-        data["airframe"] = load_sitl_scenario(scenario.path).airframe
-    data["duration_s"] = float(duration_s)
     copy = out_dir / "scenarios" / f"{scenario.name}.yaml"
-    copy.parent.mkdir(parents=True, exist_ok=True)
-    copy.write_text(yaml.safe_dump(data, sort_keys=False))
-    return copy
+    return write_scenario_copy(scenario.path, copy, name=scenario.name, duration_s=duration_s)

@@ -22,12 +22,15 @@ import numpy as np
 from scipy.optimize import minimize
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.config.schema import load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.runner import RunSpec, run_one
-from a2cpid_mav.experiments.scenario import check_duration, load_scenario, resolve_scenario
+from a2cpid_mav.experiments.scenario import (
+    check_duration,
+    load_scenario,
+    resolve_scenario,
+    write_scenario_copy,
+)
 from a2cpid_mav.fileio import check_writable
-from sitl.scenario import load_scenario as load_sitl_scenario
 
 __all__ = ["tune_pid"]
 
@@ -79,20 +82,20 @@ def tune_pid(
     import yaml
 
     path = resolve_scenario(scenario)
-    load_scenario(path)
+    name = load_scenario(path).name
     check_duration(duration_s)
     _check_out(out_path)  # now, not after the last of the evaluations
-    data = load_yaml_mapping(path)
-    data.update({"duration_s": float(duration_s), "name": f"{data.get('name', path.stem)}-tune"})
-    if "airframe" in data:  # the copy lives elsewhere: an airframe path relative to the file, made absolute
-        data["airframe"] = load_sitl_scenario(path).airframe
-    data["disturbances"] = {"gusts": {"preset": "none"}}  # nor a mass schedule, noise or latency
     base = Config().axes
     start = np.log([base.roll.static.kp, 0.05, base.roll.static.kd, base.yaw.static.kp, base.yaw.static.kd])
     with tempfile.TemporaryDirectory(prefix="a2cpid-tune-") as work_name:
         work = Path(work_name)
-        tuning_scenario = work / "scenario.yaml"
-        tuning_scenario.write_text(yaml.safe_dump(data, sort_keys=False))
+        tuning_scenario = write_scenario_copy(
+            path,
+            work / "scenario.yaml",
+            name=f"{name}-tune",
+            duration_s=duration_s,
+            disturbances={"gusts": {"preset": "none"}},  # nor a mass schedule, noise or latency
+        )
 
         # Cost by log gains, in the order flown; Nelder-Mead asks for its start point again.
         flown: dict[tuple[float, ...], float] = {}
