@@ -6,10 +6,11 @@ nothing to change is no refusal while armed (a change, dry run included, is)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 
@@ -35,22 +36,37 @@ def vehicle(monkeypatch: pytest.MonkeyPatch) -> Iterator[MemoryVehicle]:
         yield v
 
 
-@pytest.fixture
-def armed_vehicles(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[MemoryVehicle]]:
-    """A fresh vehicle, armed from its first heartbeat on, for each ``--connect`` (a command closes its
-    link); the list holds every one reached so far."""
+@contextlib.contextmanager
+def _a_vehicle_per_connect(
+    monkeypatch: pytest.MonkeyPatch, new_vehicle: Callable[[], MemoryVehicle]
+) -> Iterator[list[MemoryVehicle]]:
+    """Each ``--connect`` reaches a vehicle of its own, ``new_vehicle()`` (a command closes its link);
+    the list holds every one reached so far, all stopped at the end."""
     reached: list[MemoryVehicle] = []
 
     def open_transport(_url: str, **_kw: object) -> object:
-        v = MemoryVehicle(ANGLE_P)
-        v.armed = True
-        reached.append(v.__enter__())
-        return v.near
+        reached.append(new_vehicle().__enter__())
+        return reached[-1].near
 
     monkeypatch.setattr("a2cpid_mav.transport.open_transport", open_transport)
-    yield reached
-    for v in reached:
-        v.__exit__()
+    try:
+        yield reached
+    finally:
+        for v in reached:
+            v.__exit__()
+
+
+@pytest.fixture
+def armed_vehicles(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[MemoryVehicle]]:
+    """A fresh vehicle, armed from its first heartbeat on, for each ``--connect``."""
+
+    def armed() -> MemoryVehicle:
+        v = MemoryVehicle(ANGLE_P)
+        v.armed = True
+        return v
+
+    with _a_vehicle_per_connect(monkeypatch, armed) as reached:
+        yield reached
 
 
 @pytest.fixture
@@ -58,18 +74,14 @@ def params(monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, float]]:
     """One vehicle's params, reached by several commands in a row: each ``--connect`` gets a fresh
     in-memory link (a command closes its own) to a vehicle holding this same dict."""
     shared = dict(ANGLE_P)
-    reached: list[MemoryVehicle] = []
 
-    def open_transport(_url: str, **_kw: object) -> object:
+    def holding_shared() -> MemoryVehicle:
         v = MemoryVehicle(shared)
         v.vehicle.params = shared
-        reached.append(v.__enter__())
-        return v.near
+        return v
 
-    monkeypatch.setattr("a2cpid_mav.transport.open_transport", open_transport)
-    yield shared
-    for v in reached:
-        v.__exit__()
+    with _a_vehicle_per_connect(monkeypatch, holding_shared):
+        yield shared
 
 
 def _push(tmp_path: Path, gains: str = ROLL_PITCH, *extra: str) -> int:
