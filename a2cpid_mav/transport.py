@@ -20,6 +20,7 @@ A malformed string is a configuration error (exit 2); one that cannot be opened 
 from __future__ import annotations
 
 import collections
+import errno
 import ipaddress
 import os
 import select
@@ -47,6 +48,17 @@ __all__ = [
 
 _MAX_DATAGRAM = 65535
 _TCP_CHUNK = 4096
+# What a connected datagram socket's receive may report of an earlier send (ICMP), or of no data.
+_REPORTED_BY_THE_NETWORK = frozenset(
+    {
+        errno.EAGAIN,
+        errno.ECONNREFUSED,
+        errno.EHOSTUNREACH,
+        errno.ENETUNREACH,
+        errno.EHOSTDOWN,
+        errno.ENETDOWN,
+    }
+)
 
 
 @runtime_checkable
@@ -56,10 +68,17 @@ class Transport(Protocol):
     ``url`` names the link in error messages; ``datagrams`` is True when each ``recv`` is one whole
     datagram (UDP, in-memory), False for a byte stream (TCP, serial). A transport is a context manager
     that closes it.
+
+    A datagram the network refuses to send (no route, the interface down, a firewall) is lost as one
+    lost on the wire, not an error: ``send_failures`` counts them and ``send_error`` says why the latest
+    send failed (``None`` once one went out). A stream that fails (TCP, serial) raises
+    :class:`~a2cpid_mav.errors.TransportError`: what was sent of it is unknown.
     """
 
     url: str
     datagrams: bool
+    send_failures: int
+    send_error: str | None
 
     def send(self, data: bytes) -> None: ...
 
@@ -74,8 +93,11 @@ class Transport(Protocol):
     ) -> None: ...
 
 
-class _Closing:
-    """Context manager support for the transports."""
+class _TransportBase:
+    """Context manager support, and the record of failed sends every transport has."""
+
+    send_failures = 0
+    send_error: str | None = None
 
     def close(self) -> None:
         raise NotImplementedError
@@ -105,9 +127,10 @@ def _wait_readable(sock: socket.socket, timeout_s: float, spin_s: float = 0.0) -
     return bool(ready)
 
 
-class _SocketTransport(_Closing):
+class _SocketTransport(_TransportBase):
     """A transport over one socket: the descriptor, the local address and closing are the same for all."""
 
+    url: str
     _sock: socket.socket
     # Busy-poll for up to this long before sleeping in select [s]: a lock-step simulator replies sooner
     # than a sleeping core wakes up. 0 (sleep at once) on a vehicle, where it would only burn CPU.
@@ -126,6 +149,13 @@ class _SocketTransport(_Closing):
     def close(self) -> None:
         """Close the socket (idempotent)."""
         self._sock.close()
+
+    def _drop_failed_send(self, err: OSError) -> None:
+        """Count a datagram the network refused and keep why; a closed socket is an error."""
+        if err.errno == errno.EBADF:
+            raise TransportError(f"{self.url}: send on a closed socket") from err
+        self.send_failures += 1
+        self.send_error = str(err)
 
 
 class UdpInTransport(_SocketTransport):
@@ -160,14 +190,16 @@ class UdpInTransport(_SocketTransport):
             self.peer = self.last_sender
 
     def send(self, data: bytes) -> None:
-        """Send one datagram to the last peer (dropped if none yet)."""
+        """Send one datagram to the last peer (dropped if none yet, or if the network refuses it)."""
         if self.peer is None:
             self.dropped_no_peer += 1
             return
         try:
             self._sock.sendto(data, self.peer)
         except OSError as err:
-            raise TransportError(f"{self.url}: send to {self.peer[:2]} failed: {err}") from err
+            self._drop_failed_send(err)
+        else:
+            self.send_error = None
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram, or ``None`` after ``timeout_s`` [s]."""
@@ -185,7 +217,8 @@ class UdpOutTransport(_SocketTransport):
     """UDP socket connected to ``(host, port)``: sends there, receives only that peer's replies.
 
     "Connection refused" (nobody listening yet) is not an error on a datagram link: such sends are
-    dropped and counted in ``refused``, and recv returns ``None``.
+    dropped and counted in ``refused``, and recv returns ``None``. Other errors the network reports
+    back to a connected socket (host or network unreachable) make recv return ``None`` too.
     """
 
     datagrams = True
@@ -209,10 +242,13 @@ class UdpOutTransport(_SocketTransport):
         """Send one datagram to the peer."""
         try:
             self._sock.send(data)
-        except ConnectionRefusedError:
+        except ConnectionRefusedError:  # nobody listens there (yet): the network itself works
             self.refused += 1
+            self.send_error = None
         except OSError as err:
-            raise TransportError(f"{self.url}: send failed: {err}") from err
+            self._drop_failed_send(err)
+        else:
+            self.send_error = None
 
     def recv(self, timeout_s: float) -> bytes | None:
         """One datagram from the peer, or ``None`` after ``timeout_s`` [s]."""
@@ -220,8 +256,10 @@ class UdpOutTransport(_SocketTransport):
             return None
         try:
             return self._sock.recv(_MAX_DATAGRAM)
-        except (BlockingIOError, ConnectionRefusedError):
-            return None
+        except OSError as err:
+            if err.errno in _REPORTED_BY_THE_NETWORK:  # about an earlier send: nothing to read
+                return None
+            raise TransportError(f"{self.url}: receive failed: {err}") from err
 
 
 class TcpTransport(_SocketTransport):
@@ -260,7 +298,7 @@ class TcpTransport(_SocketTransport):
         return data
 
 
-class SerialTransport(_Closing):
+class SerialTransport(_TransportBase):
     """Serial port ``device`` at ``baud`` [bit/s] through pyserial (imported only here)."""
 
     datagrams = False
@@ -304,7 +342,7 @@ class SerialTransport(_Closing):
         self._port.close()
 
 
-class MemoryTransport(_Closing):
+class MemoryTransport(_TransportBase):
     """One end of an in-memory link; every :meth:`send` is one datagram at the other end. Thread safe."""
 
     datagrams = True

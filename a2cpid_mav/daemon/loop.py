@@ -162,7 +162,7 @@ class Daemon:
                     self.conn.send(companion_heartbeat())
                     next_heartbeat = now + 1.0
                 # Before the status line, which shows the link state as of this update.
-                for event in self.monitor.update(now):
+                for event in self.monitor.update(now, self.conn.transport.send_error):
                     self._on_link_event(event.kind, event.detail)
                 if cfg.logging.status_interval_s > 0 and now >= next_status:
                     self._print_status()
@@ -259,6 +259,11 @@ class Daemon:
             if self.period.step_log is not None:
                 self.period.step_log.close()
         self._check_logs()  # its last rows, flushed on closing, may be what failed
+        if failed := self.conn.transport.send_failures:
+            self._event(
+                f"a2cpid: {failed} sends to the vehicle failed, the last with {self.conn.last_send_error}",
+                "warning",
+            )
         self.summary.total_steps = self.controller.steps
         if not self.options.learn:
             learner = " (learning off)"

@@ -74,7 +74,8 @@ class Connection:
         self.target_system: int | None = None
         self.target_component: int | None = None
         self.messages_in = 0
-        self.messages_out = 0
+        self.messages_out = 0  # sent: a datagram the network refused is neither counted nor in the tlog
+        self.last_send_error: str | None = None  # why the latest failed send failed, kept after it
         # Messages received in the same poll as the one a wait stopped at: the next poll returns them
         # first, so nothing that arrived with a heartbeat or an acknowledgement is lost (an exchange
         # started meanwhile shows them to its observer, never takes one as its reply).
@@ -98,11 +99,16 @@ class Connection:
         return self.codec.stats
 
     def send(self, msg: MavMessage) -> None:
-        """Encode and send one message (recorded to the tlog if any)."""
+        """Encode and send one message (recorded to the tlog if any); one the network refused is lost
+        as on the wire (see :class:`~a2cpid_mav.transport.Transport`)."""
         if self.codec.signing is not None:
             self.codec.advance_signing_time(self.wall_clock())
         frame = self.codec.encode(msg)
-        self.transport.send(frame)
+        transport = self.transport
+        transport.send(frame)
+        if transport.send_error is not None:
+            self.last_send_error = transport.send_error
+            return
         self.messages_out += 1
         if self.tlog is not None:
             self.tlog.write_frame(frame, self._time_us())
@@ -176,6 +182,7 @@ class Connection:
         """
         deadline = self.clock() + timeout_s
         next_hello_s = self.clock()
+        failures_before = self.transport.send_failures
         while True:
             if stop is not None and stop():
                 raise StopRequestedError(f"stopped while waiting for a heartbeat on {self.url}")
@@ -188,6 +195,7 @@ class Connection:
                 raise LinkError(
                     f"no autopilot heartbeat on {self.url} within {timeout_s:g} s "
                     f"({s.bytes_in} bytes, {s.frames_ok} valid frames, {s.bad_frames} bad frames received)"
+                    + self._failed_sends_since(failures_before)
                 )
             wait_s = remaining if stop is None else min(remaining, _STOP_CHECK_S)
             if hello is not None:
@@ -220,6 +228,7 @@ class Connection:
         unread when the exchange starts go to ``observer`` only: they came before its request.
         """
         start = self.clock()
+        failures_before = self.transport.send_failures
         if self._unread:  # they arrived before this exchange began, so none is a reply to it
             early, self._unread = self._unread, []
             if observer is not None:
@@ -248,12 +257,25 @@ class Connection:
         try:
             return exchange.result()
         except A2cpidError as error:
-            if exchange.unanswered and (signed := self.codec.signed_frames_unchecked):
-                error.args = (  # the same error (type, fields), saying why nothing was answered
-                    f"{error}; the vehicle signs its messages ({signed} signed frames heard) and ignores "
-                    "unsigned ones: give its key (--signing-key FILE, link.signing_key_file)",
-                )
+            if exchange.unanswered:  # the same error (type, fields), saying why nothing was answered
+                error.args = (f"{error}{self._why_unanswered(failures_before)}",)
             raise
+
+    def _why_unanswered(self, failures_before: int) -> str:
+        """What may explain the silence of the vehicle: our sends failed, or it ignores unsigned frames."""
+        why = self._failed_sends_since(failures_before)
+        if signed := self.codec.signed_frames_unchecked:
+            why += (
+                f"; the vehicle signs its messages ({signed} signed frames heard) and ignores unsigned "
+                "ones: give its key (--signing-key FILE, link.signing_key_file)"
+            )
+        return why
+
+    def _failed_sends_since(self, failures_before: int) -> str:
+        failed = self.transport.send_failures - failures_before
+        if failed == 0:
+            return ""
+        return f"; {failed} of our sends failed, the last with {self.last_send_error}"
 
     def command(
         self,

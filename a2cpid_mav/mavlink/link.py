@@ -1,7 +1,8 @@
 """Link health from heartbeat and telemetry freshness, with transition events; no I/O, no clock.
 
 States: ``CONNECTING`` (nothing fresh yet), ``UP`` (a heartbeat within ``heartbeat_timeout_s`` *and*
-telemetry within ``telemetry_timeout_s``), ``LOST`` (was up, now one of them is stale). Events:
+telemetry within ``telemetry_timeout_s``, and our sends not failing for longer than
+``telemetry_timeout_s``), ``LOST`` (was up, now one of them is not). Events:
 
 * ``UP`` / ``LOST`` on the transitions;
 * ``HEARTBEAT_RESUMED`` when a heartbeat arrives while ``LOST``: the vehicle is back (or restarted) and
@@ -88,6 +89,8 @@ class LinkMonitor:
         self._last_hb_s: float | None = None
         self._last_tel_s: float | None = None
         self._max_boot_ms: int | None = None
+        self._sends_failing_since_s: float | None = None
+        self._lost_by_sends = False  # the last loss was (also) our sends failing
         self._pending: list[LinkEvent] = []
         self.restarts = 0
         self.losses = 0
@@ -145,15 +148,28 @@ class LinkMonitor:
         if usable:
             self._last_tel_s = now_s
 
-    def update(self, now_s: float) -> list[LinkEvent]:
-        """Re-evaluate at ``now_s`` [s]; returns the events since the last call, oldest first."""
+    def update(self, now_s: float, send_error: str | None = None) -> list[LinkEvent]:
+        """Re-evaluate at ``now_s`` [s]; returns the events since the last call, oldest first.
+
+        ``send_error`` is why our latest send to the vehicle failed (``None``: it went out): the vehicle
+        hears nothing of a link whose sends keep failing, however well we hear it.
+        """
+        if send_error is None:
+            self._sends_failing_since_s = None
+        elif self._sends_failing_since_s is None:
+            self._sends_failing_since_s = now_s
         hb_fresh = self.heartbeat_age_s(now_s) <= self.heartbeat_timeout_s
         tel_fresh = self.telemetry_age_s(now_s) <= self.telemetry_timeout_s
+        failing_s = 0.0 if self._sends_failing_since_s is None else now_s - self._sends_failing_since_s
+        sends_ok = failing_s <= self.telemetry_timeout_s
         events, self._pending = self._pending, []
-        if hb_fresh and tel_fresh:
+        if hb_fresh and tel_fresh and sends_ok:
             if self._state is not LinkState.UP:
                 self._state = LinkState.UP
-                events.append(LinkEvent(LinkEventKind.UP, now_s, "heartbeat and telemetry fresh"))
+                detail = "heartbeat and telemetry fresh"
+                if self._lost_by_sends:
+                    detail += ", our sends going out"
+                events.append(LinkEvent(LinkEventKind.UP, now_s, detail))
         elif self._state is LinkState.UP:
             self._state = LinkState.LOST
             self.losses += 1
@@ -162,6 +178,9 @@ class LinkMonitor:
                 stale.append(f"no heartbeat for {self.heartbeat_age_s(now_s):.2f} s")
             if not tel_fresh:
                 stale.append(f"no usable telemetry for {self.telemetry_age_s(now_s):.2f} s")
+            self._lost_by_sends = not sends_ok
+            if not sends_ok:
+                stale.append(f"our sends failing for {failing_s:.2f} s: {send_error}")
             events.append(LinkEvent(LinkEventKind.LOST, now_s, ", ".join(stale)))
         return events
 

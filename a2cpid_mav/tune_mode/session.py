@@ -223,7 +223,7 @@ class TuneSession:
             if now >= next_heartbeat:
                 self.conn.send(companion_heartbeat())
                 next_heartbeat = now + 1.0
-            for event in self.monitor.update(now):
+            for event in self.monitor.update(now, self.conn.transport.send_error):
                 if event.kind is LinkEventKind.LOST:
                     self._abort(TuneExit.LINK_LOST, event.detail)
             for msg in self.conn.poll(0.02):

@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import signal
+import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from a2cpid_mav.daemon import Daemon, Phase, RunOptions
+from a2cpid_mav.daemon import Daemon, DaemonExit, Phase, RunOptions
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.state_file import load_state
+from a2cpid_mav.transport import UdpInTransport
 
 from .daemon_harness import Flight, GroundStation, flight_config, sigterm_until_exit, sitl_flight
 
@@ -200,4 +205,57 @@ def test_control_resumed_after_a_link_loss_keeps_the_reference_where_it_was(tmp_
     z_ref = read_step_log(summary.step_log_path)["z_ref"]
     assert np.ptp(z_ref) < 1e-9 and abs(z_ref[0] - 1.0) < 0.05, (
         f"z_ref from {z_ref.min():.2f} to {z_ref.max():.2f}"
+    )
+
+
+class _RefusingNetwork:
+    """The daemon's UDP socket, with its sends refused while ``refusing`` (as a kernel refuses them when
+    the Wi-Fi or Ethernet drops out: no route to the vehicle); receiving is untouched."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self._sock = sock
+        self.refusing = True
+        self.refused = 0
+
+    def sendto(self, data: bytes, address: tuple[str, int]) -> int:
+        if self.refusing:
+            self.refused += 1
+            raise OSError(errno.ENETUNREACH, os.strerror(errno.ENETUNREACH))
+        return self._sock.sendto(data, address)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sock, name)
+
+
+def test_a_network_drop_out_of_our_sends_is_a_lost_link_and_control_resumes(tmp_path: Path) -> None:
+    """The vehicle is heard all along, but none of our sends goes out for a while: no exit 4 (as
+    before), a lost link after link.telemetry_timeout_s, and control again once sends go out."""
+    with sitl_flight(tmp_path) as flight:
+        daemon = _flying(flight, tmp_path, min_steps=150)
+        transport = daemon.conn.transport
+        assert isinstance(transport, UdpInTransport)
+        network = _RefusingNetwork(transport._sock)
+        transport._sock = network  # type: ignore[assignment]
+        lost_s = _wait(lambda: daemon.phase is Phase.LINK_LOST, 5.0, "the lost link")
+        assert lost_s < 1.5
+        steps_at_loss = daemon.summary.steps
+        time.sleep(1.0)
+        assert daemon.summary.steps == steps_at_loss, "no command while the link is down"
+        network.refusing = False
+        _wait(lambda: daemon.summary.steps > steps_at_loss + 50, 10.0, "control to resume")
+        summary = flight.stop()
+    assert summary.reason is DaemonExit.STOPPED
+    texts = [e.text for e in summary.events]
+    (lost,) = [t for t in texts if t.startswith("a2cpid: link lost")]
+    assert re.fullmatch(
+        r"a2cpid: link lost \(our sends failing for \d\.\d\d s: \[Errno 101\] Network is unreachable\); "
+        "not commanding",
+        lost,
+    ), lost
+    back = "a2cpid: link back (heartbeat and telemetry fresh, our sends going out); re-requesting streams"
+    assert back in texts
+    assert sum("taking control" in t for t in texts) == 2
+    assert (
+        f"a2cpid: {network.refused} sends to the vehicle failed, the last with "
+        "[Errno 101] Network is unreachable" in texts
     )

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import errno
 import importlib.util
 import math
+import os
 import socket
 import sys
 import threading
@@ -15,7 +17,7 @@ from typing import ClassVar
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from a2cpid_mav.errors import ConfigError, TransportError
+from a2cpid_mav.errors import CommandError, ConfigError, LinkError, TransportError
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.exchange import RetryPolicy
@@ -158,6 +160,83 @@ def test_udpout_without_listener_does_not_raise() -> None:
         client.send(b"x")
         assert client.recv(0.05) is None
         client.send(b"y")  # the ICMP refusal of the first send is swallowed
+
+
+def _refused_by_the_kernel(server: UdpInTransport) -> tuple[str, int]:
+    """Point ``server``'s replies at the broadcast address, which a socket without SO_BROADCAST may
+    not send to (EACCES): a real send error from the kernel. Returns the real peer."""
+    assert server.peer is not None
+    real_peer = server.peer
+    server.peer = ("255.255.255.255", real_peer[1])
+    return real_peer
+
+
+def test_a_datagram_the_network_refuses_is_dropped_counted_and_said_why() -> None:
+    with _udpin() as server:
+        with open_transport(f"udpout:127.0.0.1:{server.local_address[1]}") as client:
+            client.send(b"ping")
+            assert server.recv(RECV_S) == b"ping"
+            server.learn_sender()
+            real_peer = _refused_by_the_kernel(server)
+            server.send(b"lost")
+            server.send(b"lost too")
+            assert server.send_failures == 2
+            assert server.send_error == "[Errno 13] Permission denied"
+            server.peer = real_peer  # the network is back
+            server.send(b"pong")
+            assert server.send_error is None and server.send_failures == 2
+            assert client.recv(RECV_S) == b"pong" and client.recv(0.0) is None
+        server.close()
+        with pytest.raises(TransportError, match="send on a closed socket"):
+            server.send(b"after close")  # our own mistake, not the network's
+
+
+def test_an_exchange_or_a_wait_whose_sends_failed_says_so() -> None:
+    with _udpin() as server, open_transport(f"udpout:127.0.0.1:{server.local_address[1]}") as client:
+        client.send(b"ping")
+        server.recv(RECV_S)
+        server.learn_sender()
+        _refused_by_the_kernel(server)
+        conn = Connection(server, Codec(1, 191))
+        conn.target_system, conn.target_component = 1, 1
+        with pytest.raises(CommandError) as refused:
+            conn.command(mavlink2.MAV_CMD_DO_SET_MODE, [1.0, 4.0], policy=RetryPolicy(0.05, 2))
+        assert str(refused.value).endswith(
+            "; 3 of our sends failed, the last with [Errno 13] Permission denied"
+        )
+        assert conn.messages_out == 0, "what never went out is not counted as sent"
+        hello = mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 0, 3)
+        with pytest.raises(LinkError, match=r"received\); 1 of our sends failed, the last with \[Errno 13"):
+            conn.wait_heartbeat(0.3, hello=hello)
+
+
+class _NetworkReports:
+    """A connected socket's stand-in whose receive reports an earlier send's ICMP error."""
+
+    def __init__(self, readable: socket.socket, errno_code: int) -> None:
+        self._readable, self._errno = readable, errno_code
+
+    def fileno(self) -> int:
+        return self._readable.fileno()
+
+    def recv(self, size: int) -> bytes:
+        raise OSError(self._errno, os.strerror(self._errno))
+
+
+@pytest.mark.parametrize("errno_code", [errno.EHOSTUNREACH, errno.ENETUNREACH])
+def test_udpout_takes_an_unreachable_report_as_nothing_to_read(errno_code: int) -> None:
+    with _udpin() as server, open_transport(f"udpout:127.0.0.1:{server.local_address[1]}") as client:
+        assert isinstance(client, UdpOutTransport)
+        readable = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        readable.bind(("127.0.0.1", 0))
+        readable.sendto(b"wake", readable.getsockname())
+        real = client._sock
+        client._sock = _NetworkReports(readable, errno_code)  # type: ignore[assignment]
+        try:
+            assert client.recv(RECV_S) is None
+        finally:
+            client._sock = real
+            readable.close()
 
 
 def test_serial_without_pyserial_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -37,6 +37,8 @@ class VehicleTransport:
 
     url = "memory:vehicle"
     datagrams = True
+    send_failures = 0
+    send_error = None
 
     def __init__(self, clock: FakeClock, vehicle: FakeVehicle, drop: Callable[[MavMessage], bool]) -> None:
         self.clock = clock
@@ -255,6 +257,8 @@ class _StreamTransport:
 
     url = "tcp:fake:1"
     datagrams = False
+    send_failures = 0
+    send_error = None
 
     def __init__(self, chunks: list[bytes]) -> None:
         self.chunks = chunks

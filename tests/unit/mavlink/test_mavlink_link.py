@@ -40,6 +40,35 @@ def test_telemetry_silence_loses_the_link_and_return_restores_it() -> None:
     assert _kinds(mon.update(0.6)) == [LinkEventKind.UP]
 
 
+def test_sends_failing_longer_than_the_telemetry_timeout_lose_the_link_until_one_goes_out() -> None:
+    mon = LinkMonitor(heartbeat_timeout_s=1.5, telemetry_timeout_s=0.5)
+    unreachable = "[Errno 101] Network is unreachable"
+
+    def fresh(now_s: float) -> None:  # the vehicle is heard all along: only our direction fails
+        mon.on_heartbeat(now_s)
+        mon.on_telemetry(int(now_s * 1000), now_s)
+
+    fresh(0.0)
+    mon.update(0.0)
+    for now_s in (0.1, 0.3, 0.55):  # a short blip: 0.45 s of failed sends, then one goes out
+        fresh(now_s)
+        assert mon.update(now_s, unreachable) == []
+    fresh(0.6)
+    assert mon.update(0.6) == [] and mon.state is LinkState.UP
+    for now_s in (1.0, 1.5):
+        fresh(now_s)
+        assert mon.update(now_s, unreachable) == []  # failing since 1.0: exactly the timeout at 1.5
+    fresh(1.51)
+    (lost,) = mon.update(1.51, unreachable)
+    assert lost.kind is LinkEventKind.LOST and mon.state is LinkState.LOST
+    assert lost.detail == f"our sends failing for 0.51 s: {unreachable}"
+    fresh(3.0)
+    assert mon.update(3.0, unreachable) == [], "still failing: still lost, however fresh the vehicle"
+    fresh(3.1)
+    (up,) = mon.update(3.1)
+    assert up.kind is LinkEventKind.UP and up.detail == "heartbeat and telemetry fresh, our sends going out"
+
+
 def test_heartbeat_after_loss_is_reported() -> None:
     mon = LinkMonitor(heartbeat_timeout_s=1.0, telemetry_timeout_s=0.5)
     mon.on_heartbeat(0.0)
