@@ -142,7 +142,7 @@ class TuneSession:
         self._target_rp: tuple[float, float] | None = None
         self._first_ms: int | None = None
         self._stepped_ms: int | None = None
-        self._frame_ms: int | None = None  # vehicle time of the last complete frame (or of tuning start)
+        self._frame_ms: int | None = None  # vehicle time of the last complete frame seen (or of tuning start)
         self._originals: list[BackupParam] = []
         self._streams_hz: dict[int, float] | None = None  # the stream rates asked for, reset at the end
 
@@ -274,6 +274,10 @@ class TuneSession:
                 self.summary.rejected_pid_tuning += 1
             else:
                 self.frame.offer(rate)
+                if self._started is not None and self.frame.complete and self._attitude is not None:
+                    # Seen, if not yet stepped on: a write awaiting its echo holds the steps up, not the
+                    # frames, and a lost echo or two must not read as PID_TUNING gone.
+                    self._frame_ms = self._attitude.time_boot_ms
         elif msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_PARAM_VALUE:
             self._check_param_value(msg)
 

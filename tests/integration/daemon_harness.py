@@ -7,7 +7,10 @@ the product's own MAVLink connection on a second SITL output, used to arm, chang
 from __future__ import annotations
 
 import dataclasses
+import errno
+import os
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -29,7 +32,7 @@ from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.telemetry import Heartbeat, from_mavlink
 from a2cpid_mav.sitl_process import SitlProcess, free_udp_port, start_sitl
-from a2cpid_mav.transport import open_transport
+from a2cpid_mav.transport import UdpInTransport, open_transport
 
 
 def flight_config(
@@ -297,3 +300,31 @@ def read_param(gcs: GroundStation, name: str, timeout_s: float = 5.0) -> float:
         pass  # PARAM_VALUE echoes of earlier sets are queued here too: an old one would answer the read
     reader = ParamReader(gcs.conn.target_system, gcs.conn.target_component, name, RetryPolicy(0.3, 5))
     return float(gcs.conn.run(reader, timeout_s).value)
+
+
+class RefusingNetwork:
+    """A companion's UDP socket, with its sends refused while ``refusing`` (as a kernel refuses them when
+    the Wi-Fi or Ethernet drops out: no route to the vehicle); receiving is untouched."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self._sock = sock
+        self.refusing = True
+        self.refused = 0
+
+    def sendto(self, data: bytes, address: tuple[str, int]) -> int:
+        if self.refusing:
+            self.refused += 1
+            raise OSError(errno.ENETUNREACH, os.strerror(errno.ENETUNREACH))
+        return self._sock.sendto(data, address)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sock, name)
+
+
+def refuse_sends(conn: Connection) -> RefusingNetwork:
+    """From now on ``conn``'s UDP listener has every send refused, until ``refusing`` is cleared."""
+    transport = conn.transport
+    assert isinstance(transport, UdpInTransport)
+    network = RefusingNetwork(transport._sock)
+    transport._sock = network  # type: ignore[assignment]
+    return network

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import errno
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -19,9 +16,15 @@ import pytest
 from a2cpid_mav.daemon import Daemon, DaemonExit, Phase, RunOptions
 from a2cpid_mav.daemon.steplog import read_step_log
 from a2cpid_mav.state_file import load_state
-from a2cpid_mav.transport import UdpInTransport
 
-from .daemon_harness import Flight, GroundStation, flight_config, sigterm_until_exit, sitl_flight
+from .daemon_harness import (
+    Flight,
+    GroundStation,
+    flight_config,
+    refuse_sends,
+    sigterm_until_exit,
+    sitl_flight,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -208,34 +211,12 @@ def test_control_resumed_after_a_link_loss_keeps_the_reference_where_it_was(tmp_
     )
 
 
-class _RefusingNetwork:
-    """The daemon's UDP socket, with its sends refused while ``refusing`` (as a kernel refuses them when
-    the Wi-Fi or Ethernet drops out: no route to the vehicle); receiving is untouched."""
-
-    def __init__(self, sock: socket.socket) -> None:
-        self._sock = sock
-        self.refusing = True
-        self.refused = 0
-
-    def sendto(self, data: bytes, address: tuple[str, int]) -> int:
-        if self.refusing:
-            self.refused += 1
-            raise OSError(errno.ENETUNREACH, os.strerror(errno.ENETUNREACH))
-        return self._sock.sendto(data, address)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._sock, name)
-
-
 def test_a_network_drop_out_of_our_sends_is_a_lost_link_and_control_resumes(tmp_path: Path) -> None:
     """The vehicle is heard all along, but none of our sends goes out for a while: no exit 4 (as
     before), a lost link after link.telemetry_timeout_s, and control again once sends go out."""
     with sitl_flight(tmp_path) as flight:
         daemon = _flying(flight, tmp_path, min_steps=150)
-        transport = daemon.conn.transport
-        assert isinstance(transport, UdpInTransport)
-        network = _RefusingNetwork(transport._sock)
-        transport._sock = network  # type: ignore[assignment]
+        network = refuse_sends(daemon.conn)
         lost_s = _wait(lambda: daemon.phase is Phase.LINK_LOST, 5.0, "the lost link")
         assert lost_s < 1.5
         steps_at_loss = daemon.summary.steps

@@ -31,7 +31,7 @@ from a2cpid_mav.tune_mode.pilot import ScriptedPilot
 from a2cpid_mav.tune_mode.rate_model import gain_params
 
 from ..sitl.mavproxy_session import MavProxy
-from .daemon_harness import LossyProxy, sigterm_until_exit
+from .daemon_harness import LossyProxy, refuse_sends, sigterm_until_exit
 
 MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 
@@ -181,6 +181,22 @@ def test_link_loss_restores_as_soon_as_the_link_is_back(tmp_path: Path) -> None:
         assert summary.reason is TuneExit.LINK_LOST
         _assert_restored(run, summary)
         assert summary.tuned_path is None, "no tuned-gains file after an abort"
+
+
+def test_a_network_drop_out_of_our_sends_aborts_and_restores_once_they_go_out(tmp_path: Path) -> None:
+    with _tune_flight(tmp_path, UNGUARDED) as run:
+        run.pilot.fly(8.0)
+        network = refuse_sends(run.session.conn)  # the vehicle is heard, but hears nothing of the tuner
+        run.pilot.fly(3.0)
+        assert run.thread.is_alive(), (run.errors, run.session.summary)
+        network.refusing = False
+        run.pilot.fly(2.0)
+        summary = run.summary()
+        # Whichever comes first: the lost link, or a write of the tuner's that nothing confirmed.
+        assert summary.reason in (TuneExit.LINK_LOST, TuneExit.ABNORMAL), summary.detail
+        assert "Network is unreachable" in summary.detail, summary.detail
+        _assert_restored(run, summary)
+    assert network.refused > 0
 
 
 def test_pilot_mode_change_aborts_and_restores(tmp_path: Path) -> None:

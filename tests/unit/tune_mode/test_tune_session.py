@@ -122,6 +122,28 @@ def test_pid_tuning_that_stops_or_turns_nan_ends_tuning_and_restores(tmp_path: P
     assert all(vehicle.vehicle.params[name] == value for name, value in PARAMS.items())
 
 
+def test_a_write_whose_echo_is_lost_twice_is_no_pid_tuning_gap(tmp_path: Path) -> None:
+    # The write waits 0.3 s per lost echo, and no step runs meanwhile: the frames that keep coming
+    # are what the PID_TUNING check watches, not the steps (0.6 s of lost echoes read as a 0.6 s gap).
+    lost: list[str] = []
+
+    def lose_two_echoes(_vehicle: MemoryVehicle, name: str, _value: float) -> bool:
+        if name in gain_params() and len(lost) < 2:
+            lost.append(name)
+            return False
+        return True
+
+    with MemoryVehicle(PARAMS, on_set=lose_two_echoes, stream=lambda _v, ms: _rate_stream(ms)) as vehicle:
+        vehicle.armed = True
+        session = _session(vehicle, tmp_path, guard_window_s=0.0)
+        session.duration_s = 3.0
+        summary = session.run()
+        session.conn.close()
+    assert len(lost) == 2 and lost[0] == lost[1], "the first tuning write lost its first two echoes"
+    assert summary.reason is TuneExit.DURATION, summary.detail
+    assert summary.writes > 0 and summary.restored
+
+
 def test_the_streams_go_back_to_the_defaults_also_when_the_restore_fails(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
