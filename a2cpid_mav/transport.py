@@ -299,7 +299,11 @@ class TcpTransport(_SocketTransport):
 
 
 class SerialTransport(_TransportBase):
-    """Serial port ``device`` at ``baud`` [bit/s] through pyserial (imported only here)."""
+    """Serial port ``device`` at ``baud`` [bit/s] through pyserial (imported only here).
+
+    The port is locked while open (``flock``, as pyserial's ``exclusive``): a second run on the same port
+    would read every other chunk of the stream and send commands of its own, so it is refused.
+    """
 
     datagrams = False
 
@@ -310,8 +314,13 @@ class SerialTransport(_TransportBase):
         except ImportError as err:
             raise TransportError(f"{self.url}: serial links need pyserial (pip install pyserial)") from err
         try:
-            self._port: Any = serial.Serial(device, baud, timeout=0, write_timeout=1.0)
+            self._port: Any = serial.Serial(device, baud, timeout=0, write_timeout=1.0, exclusive=True)
         except (OSError, ValueError, serial.SerialException) as err:
+            if getattr(err, "errno", None) == errno.EAGAIN:  # the lock is held
+                raise TransportError(
+                    f"{self.url}: serial port in use: another program has it open and locked (another "
+                    "a2cpid-mav run or gains command?)"
+                ) from err
             raise TransportError(f"{self.url}: cannot open serial port: {err}") from err
 
     def fileno(self) -> int:

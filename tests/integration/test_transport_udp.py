@@ -327,7 +327,8 @@ def test_param_set_over_real_udp_with_a_lost_echo(udp_vehicle: tuple[Connection,
 class _FakeSerialPort:
     opened: ClassVar[list[tuple[str, int]]] = []
 
-    def __init__(self, device: str, baud: int, timeout: float, write_timeout: float) -> None:
+    def __init__(self, device: str, baud: int, timeout: float, write_timeout: float, exclusive: bool) -> None:
+        assert exclusive, "always locked"
         self.opened.append((device, baud))
         self.timeout = timeout
         self.buffer = b""
@@ -361,3 +362,27 @@ def test_serial_urls_and_loopback_read_with_a_fake_pyserial(monkeypatch: pytest.
     assert port.recv(0.0) is None
     port.send(b"abc")  # the fake port loops writes back
     assert port.recv(0.0) == b"abc"
+
+
+@pytest.mark.skipif(importlib.util.find_spec("serial") is None, reason="pyserial is not installed")
+def test_a_serial_link_on_a_real_tty_carries_mavlink_and_a_second_run_is_refused() -> None:
+    # A pseudo-terminal stands for the flight controller's UART: the vehicle writes on its master side.
+    master, slave = os.openpty()
+    device = os.ttyname(slave)
+    try:
+        in_use = f"{device},57600: serial port in use: another program"
+        with open_transport(f"{device},921600"), pytest.raises(TransportError, match=in_use):
+            open_transport(f"{device},57600")
+        with open_transport(f"serial:{device}:921600") as port:  # free again once closed
+            conn = Connection(port, Codec(1, 191))
+            heartbeat = Codec(1, 1).encode(mavlink2.MAVLink_heartbeat_message(2, 3, 1, 0, 3, 3))
+            os.write(master, heartbeat[:7])  # a frame may arrive in pieces on a stream
+            os.write(master, heartbeat[7:])
+            hb = conn.wait_heartbeat(RECV_S)
+            assert (hb.sysid, hb.compid) == (1, 1)
+            conn.send(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+            (echoed,) = Codec(1, 1).decode(os.read(master, 280))
+            assert echoed.get_type() == "HEARTBEAT" and echoed.get_srcComponent() == 191
+    finally:
+        os.close(master)
+        os.close(slave)
