@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -354,25 +355,31 @@ def _run(args: argparse.Namespace) -> int:
 def _fly(config: Config, args: argparse.Namespace) -> int:
     from a2cpid_mav.daemon import Daemon, DaemonExit, RunOptions
     from a2cpid_mav.daemon.connect import open_connection
-    from a2cpid_mav.daemon.persistence import read_state_file
+    from a2cpid_mav.daemon.persistence import StateFileLock, read_state_file
     from a2cpid_mav.signals import on_stop_signals
 
-    if args.state is not None:
-        # A bad one is refused before any socket or log is opened (checked as the daemon will load it).
-        read_state_file(args.state, config.for_mode())
-    connection = open_connection(config, args.log_dir)
-    try:
-        daemon = Daemon(
-            config,
-            connection,
-            RunOptions(
-                state_path=args.state, duration_s=args.duration, learn=not args.no_learn, log_dir=args.log_dir
-            ),
-        )
-        on_stop_signals(daemon.request_stop)
-        summary = daemon.run()
-    finally:
-        connection.close()
+    # A state file in use by another run, or a bad one, is refused before any socket or log is opened
+    # (checked as the daemon will load it); the lock is held to the end of the run.
+    state_lock = StateFileLock(args.state) if args.state is not None else contextlib.nullcontext()
+    with state_lock:
+        if args.state is not None:
+            read_state_file(args.state, config.for_mode())
+        connection = open_connection(config, args.log_dir)
+        try:
+            daemon = Daemon(
+                config,
+                connection,
+                RunOptions(
+                    state_path=args.state,
+                    duration_s=args.duration,
+                    learn=not args.no_learn,
+                    log_dir=args.log_dir,
+                ),
+            )
+            on_stop_signals(daemon.request_stop)
+            summary = daemon.run()
+        finally:
+            connection.close()
     if summary.reason is DaemonExit.VEHICLE_LOST:
         print(f"a2cpid-mav: error: {summary.reason.value}; {summary.steps} control steps", file=sys.stderr)
         return LinkError.exit_code

@@ -1,10 +1,15 @@
-"""The learner's state file, written in the background while control goes on."""
+"""The learner's state file: locked to one run, read at start-up, written in the background while
+control goes on."""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Self
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
@@ -18,7 +23,7 @@ from a2cpid_mav.state_file import (
     save_state,
 )
 
-__all__ = ["SaveReport", "StateSaver", "read_state_file"]
+__all__ = ["SaveReport", "StateFileLock", "StateSaver", "read_state_file"]
 
 
 def read_state_file(path: Path, config: Config | None = None) -> LearnerState | None:
@@ -33,6 +38,51 @@ def read_state_file(path: Path, config: Config | None = None) -> LearnerState | 
     if config is not None:
         check_fingerprint(config, state, str(path))
     return state
+
+
+class StateFileLock:
+    """``PATH.lock`` held locked (flock) while a run uses the state file at ``PATH``, with that run's pid
+    in it. A second run on the same state file would learn beside the first and overwrite what it
+    saves: it is refused with a StateFileError naming the path and the pid that holds the lock. The
+    lock goes with the process, also one killed; :meth:`release` (or the end of a ``with``) also
+    removes the file.
+    """
+
+    def __init__(self, state_path: Path) -> None:
+        check_state_path(state_path)  # its directory exists and can be written
+        self.path = Path(f"{state_path}.lock")
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise StateFileError(f"{state_path}: cannot lock it: {self.path}: {err.strerror}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode("ascii", "replace").strip()
+            os.close(fd)
+            pid = f" (pid {holder})" if holder.isdigit() else ""
+            raise StateFileError(
+                f"{state_path}: in use by another run{pid}; give each run a state file of its own"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+        self._fd: int | None = fd
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.release()
+
+    def release(self) -> None:
+        """Remove the lock file and unlock (idempotent); removed while still held, so no other run
+        can have locked the file that goes."""
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        os.close(self._fd)
+        self._fd = None
 
 
 @dataclass(frozen=True)

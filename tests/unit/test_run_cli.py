@@ -5,7 +5,10 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +16,8 @@ import pytest
 from a2cpid_mav.cli import main
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.daemon.persistence import StateFileLock
+from a2cpid_mav.errors import StateFileError
 from a2cpid_mav.state_file import capture, save_state
 
 QUICK_CONFIG = "link:\n  heartbeat_wait_s: 0.2\n"  # a run without a vehicle gives up at once
@@ -184,3 +189,46 @@ def test_a_failed_run_removes_the_state_directory_it_made(
     assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1", "--state", "new/dir/learner.a2s") == 5
     assert "no autopilot heartbeat" in capsys.readouterr().err
     assert list(workdir.iterdir()) == [workdir / "quick.yaml"]
+
+
+def _holding_the_lock(state: Path) -> subprocess.Popen[str]:
+    """Another process (as another `a2cpid-mav run` would) that holds ``state``'s lock until killed."""
+    code = (
+        "import sys, time\n"
+        "from pathlib import Path\n"
+        "from a2cpid_mav.daemon.persistence import StateFileLock\n"
+        "lock = StateFileLock(Path(sys.argv[1]))\n"
+        "print('locked', flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code, str(state)], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout is not None and holder.stdout.readline() == "locked\n"
+    return holder
+
+
+def test_a_state_file_in_use_by_another_run_is_refused_until_that_run_is_gone(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    holder = _holding_the_lock(workdir / "learner.a2s")
+    try:
+        assert _run("--connect", "udpin:127.0.0.1:0", "--state", "learner.a2s") == 3
+        err = capsys.readouterr().err
+        assert f"learner.a2s: in use by another run (pid {holder.pid}); give each run a state file" in err
+        assert not (workdir / "logs").exists(), "refused before any socket or log"
+    finally:
+        holder.kill()  # SIGKILL: nothing of the holder's own runs on the way out
+        holder.wait()
+    assert (workdir / "learner.a2s.lock").exists(), "a killed run leaves its lock file, not its lock"
+    assert _run("--connect", "udpin:127.0.0.1:0", "--duration", "1", "--state", "learner.a2s") == 5
+    assert "no autopilot heartbeat" in capsys.readouterr().err  # taken: then no vehicle
+    assert not (workdir / "learner.a2s.lock").exists(), "the run that took the lock removed its file"
+
+
+def test_one_process_cannot_hold_a_state_file_twice(tmp_path: Path) -> None:
+    state = tmp_path / "learner.a2s"
+    with StateFileLock(state) as lock:
+        assert lock.path.read_text() == f"{os.getpid()}\n"
+        with pytest.raises(StateFileError, match=rf"in use by another run \(pid {os.getpid()}\)"):
+            StateFileLock(state)
+    assert not lock.path.exists()
+    StateFileLock(state).release()
