@@ -47,11 +47,16 @@ def newly_stopped_logs(logs: Iterable[StoppableLog | None], told: set[Path]) -> 
 
 def make_output_dir(path: Path, what: str) -> Path:
     """Create ``path`` (and its parents) if needed; a ConfigError naming ``what`` (the option or key,
-    e.g. ``--out``) if it cannot be made or is not a directory."""
+    e.g. ``--out``) if it cannot be made, is not a directory, or no file can be written in it (read-only,
+    no permission, a full disk): told before the work whose output it is, not after."""
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ConfigError(f"{what} {path}: cannot create the directory: {err.strerror or err}") from None
+    try:
+        check_writable(path / "output")
+    except OSError as err:
+        raise ConfigError(f"{what} {path}: cannot write in it: {err.strerror or err}") from None
     return path
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import types
 import typing
 from collections.abc import Callable, Iterator, Mapping
@@ -27,6 +28,7 @@ __all__ = [
     "as_float",
     "commented_yaml",
     "from_mapping",
+    "is_finite_number",
     "iter_field_docs",
     "load_yaml_mapping",
     "setting",
@@ -127,6 +129,13 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 _UniqueKeyLoader.add_constructor("tag:yaml.org,2002:map", _UniqueKeyLoader.construct_located_mapping)
+# Numbers as YAML 1.2 and JSON write them are floats: 1e-05, 1.0e2, -.5 (JSON writers and people write
+# them so). PyYAML follows YAML 1.1, which wants a dot and a signed exponent, and would read them as text.
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$"),
+    list("-+.0123456789"),
+)
 # Loaded mappings are written back out (a scenario's copy next to its runs): as the plain mappings they are.
 yaml.SafeDumper.add_representer(YamlMapping, yaml.SafeDumper.represent_dict)
 
@@ -164,9 +173,17 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
         raise ConfigError(
             f"{path}: not UTF-8 text (byte {err.start}: {err.reason}); save it as UTF-8"
         ) from None
-    loader = _UniqueKeyLoader(text, str(path))
+    loader: _UniqueKeyLoader | None = None
     try:
+        loader = _UniqueKeyLoader(text, str(path))  # checks every character first: NUL and the like
         data = loader.get_single_data()
+    except yaml.reader.ReaderError as err:
+        line = text.count("\n", 0, err.position) + 1
+        column = err.position - (text.rfind("\n", 0, err.position) + 1) + 1
+        raise ConfigError(
+            f"{path}: not valid YAML (line {line}, column {column}): character #x{err.character:04x} "
+            "is not allowed (the file may be damaged)"
+        ) from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
@@ -176,7 +193,8 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
     except ValueError as err:  # an integer of more digits than Python converts (4300), say
         raise ConfigError(f"{path}: a value cannot be read ({str(err).split(';')[0]})") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     if data is None:
         return YamlMapping()
     if not isinstance(data, dict):
@@ -229,12 +247,15 @@ def _bounds(f: dataclasses.Field[Any], hint: Any) -> str:
     return f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
 
 
-def _build(cls: type[Any], data: Any, path: str, errors: list[str], source: str) -> Any:
-    """``cls`` from the mapping ``data`` at dotted ``path``; each fault is added to ``errors`` with the
-    line of its key where ``data`` knows it (``source`` is what the errors will start with)."""
+def _build(cls: type[Any], data: Any, path: str, errors: list[str], source: str, base: Any = None) -> Any:
+    """``base`` (by default ``cls()``) with the keys of the mapping ``data`` at dotted ``path`` set; each
+    fault is added to ``errors`` with the line of its key where ``data`` knows it (``source`` is what
+    the errors will start with). A nested section starts from its field's default in ``base``, not from
+    its class's: ``axes.z`` keeps z's own gains when only its learning rate is given."""
+    base = cls() if base is None else base
     if not isinstance(data, Mapping):
         errors.append(f"{path.rstrip('.') or 'top level'}: expected a mapping of keys, got {_describe(data)}")
-        return cls()
+        return base
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
@@ -251,7 +272,7 @@ def _build(cls: type[Any], data: Any, path: str, errors: list[str], source: str)
         key = f"{path}{name}"
         raw = data[name]
         if _is_dataclass_type(hint) and isinstance(raw, Mapping):
-            values[name] = _build(hint, raw, key + ".", errors, source)
+            values[name] = _build(hint, raw, key + ".", errors, source, getattr(base, name))
             continue
         faults: list[str] = []
         if _is_dataclass_type(hint):
@@ -264,7 +285,7 @@ def _build(cls: type[Any], data: Any, path: str, errors: list[str], source: str)
             elif checked is not _INVALID:
                 values[name] = checked
         errors.extend(fault + where_written(data, name, source) for fault in faults)
-    return cls(**values)
+    return dataclasses.replace(base, **values)
 
 
 _INVALID = object()
@@ -307,6 +328,11 @@ def as_float(value: float) -> float:
         return math.inf if value > 0 else -math.inf
 
 
+def is_finite_number(raw: Any) -> bool:
+    """An int or float (not a bool) that is finite: also an integer too large for a float is not."""
+    return isinstance(raw, int | float) and not isinstance(raw, bool) and math.isfinite(as_float(raw))
+
+
 def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, errors: list[str]) -> Any:
     unit = f.metadata.get("unit", "")
     unit_text = "" if unit in ("", "1") else f" ({unit})"
@@ -332,25 +358,15 @@ def _check_number(f: dataclasses.Field[Any], hint: type, raw: Any, key: str, err
 
 
 def _float_advice(text: str) -> str:
-    """Why YAML gave ``text`` (which Python reads as a finite number) as a string, and how to write it.
-
-    PyYAML follows YAML 1.1: a float needs a dot, with a digit before it when signed (``-0.5``, not
-    ``-.5``), and an exponent needs its sign (``1.0e+2`` and ``1.0e-3``, not ``1e-3`` or ``1.0e2``).
-    Anything else that Python reads as a number but YAML does not was quoted.
-    """
+    """Why YAML gave ``text`` (which Python reads as a finite number) as a string: it was quoted (every
+    unquoted way of writing a number is read as one, see the loader's float resolver)."""
     try:
         finite = math.isfinite(float(text))
     except ValueError:
         return ""
     if not finite:
         return ""
-    if "e" in text.lower():
-        hint = "write it as 1.0e+2 or 1.0e-3: a dot and a signed exponent"
-    elif text.lstrip("+-").startswith("."):
-        hint = "write a digit before the dot, e.g. -0.5"
-    else:
-        hint = "write the number without quotes"
-    return f" (YAML reads {text} as text: {hint})"
+    return f" (YAML reads {text} as text: write the number without quotes)"
 
 
 def _describe(raw: Any) -> str:

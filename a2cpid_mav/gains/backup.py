@@ -6,6 +6,7 @@ YAML, human readable, written atomically (temporary file, fsync, rename)::
     version: 1
     created_utc: '2025-01-01T12:00:00Z'
     reason: push                      # or revert (tune, tune-result: tune mode's files)
+    restores: /path/to/backup.yaml    # a revert's only: the backup it restores
     profile: ardupilot                # profile the push used (informative)
     vehicle: {sysid: 1, compid: 1, autopilot: 3, url: 'udpin:127.0.0.1:14540'}
     finished: true                    # false while the push runs: see below
@@ -20,12 +21,15 @@ once every set is confirmed or the rollback is verified; a push killed in betwee
 loss) leaves ``false``, and :func:`find_unfinished` finds it, so the next push does not take the
 half-applied values for the originals. ``finished`` and ``count`` are new top-level keys of version 1:
 older readers ignore them; a file without ``count`` is read, with :attr:`Backup.count_checked` False.
+
+A revert's own backup holds the values it found, which after a push cut short are half-applied:
+``restores`` names the backup the revert restores, which holds the originals. A revert cut short in
+turn is finished by reverting that one again, not by restoring its own backup.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import shlex
 import time
 from collections.abc import Callable
@@ -35,7 +39,7 @@ from typing import Any
 
 import yaml
 
-from a2cpid_mav.config.schema import load_yaml_mapping
+from a2cpid_mav.config.schema import is_finite_number, load_yaml_mapping
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.fileio import write_atomic
 
@@ -50,6 +54,7 @@ __all__ = [
     "new_stamped_path",
     "read_backup",
     "revert_command",
+    "unfinished_reverts_of",
     "write_backup",
 ]
 
@@ -70,7 +75,8 @@ class BackupParam:
 @dataclass(frozen=True)
 class Backup:
     """A backup (or tune result); ``finished`` False: the push that wrote it has not (yet) completed;
-    ``count_checked`` False: read from an old file without ``count``, its completeness unknown."""
+    ``count_checked`` False: read from an old file without ``count``, its completeness unknown;
+    ``restores``: a revert's backup only, the absolute path of the backup that revert restores."""
 
     params: tuple[BackupParam, ...]
     sysid: int
@@ -82,6 +88,7 @@ class Backup:
     created_utc: str
     finished: bool = True
     count_checked: bool = True
+    restores: str = ""
 
     def to_mapping(self) -> dict[str, Any]:
         return {
@@ -89,6 +96,7 @@ class Backup:
             "version": _VERSION,
             "created_utc": self.created_utc,
             "reason": self.reason,
+            **({"restores": self.restores} if self.restores else {}),
             "profile": self.profile,
             "vehicle": {
                 "sysid": self.sysid,
@@ -134,12 +142,19 @@ def _header(path: Path, backup: Backup) -> str:
             "# a2cpid-mav tune result (new rate gains): review and apply with\n"
             f"#   a2cpid-mav gains push --connect URL --tuned {shlex.quote(str(path))}\n"
         )
-    status = (
-        ""
-        if backup.finished
-        else "# UNFINISHED: the push that wrote it has not completed (or was killed): the vehicle may\n"
-        "# hold half-applied values; these are the originals.\n"
-    )
+    if backup.finished:
+        status = ""
+    elif backup.restores:
+        status = (
+            "# UNFINISHED: the revert that wrote it has not completed (or was killed): the vehicle may\n"
+            "# hold half-restored values. Finish the revert (the originals) with\n"
+            f"#   {revert_command(backup.restores)}\n# or go back to these values:\n"
+        )
+    else:
+        status = (
+            "# UNFINISHED: the push that wrote it has not completed (or was killed): the vehicle may\n"
+            "# hold half-applied values; these are the originals.\n"
+        )
     return f"{status}# a2cpid-mav gains backup: restore with\n#   {revert_command(path)}\n"
 
 
@@ -186,6 +201,13 @@ def find_unfinished(directory: Path, sysid: int) -> list[Path]:
     return sorted(found, key=lambda p: p.stat().st_mtime_ns, reverse=True)
 
 
+def unfinished_reverts_of(directory: Path, sysid: int, restored: Path) -> list[Path]:
+    """The unfinished backups in ``directory`` of reverts of ``restored`` that were cut short (their
+    ``restores`` names it): a revert of ``restored`` that completes settles them too."""
+    target = restored.resolve()
+    return [p for p in find_unfinished(directory, sysid) if Path(read_backup(p).restores or "/") == target]
+
+
 def _check_count(data: dict[str, Any], listed: int, errors: list[str]) -> bool:
     """Whether the file has a ``count`` (old files have none); a wrong one is an error."""
     if "count" not in data:
@@ -220,6 +242,9 @@ def read_backup(path: Path) -> Backup:
     finished = data.get("finished", True)  # files written before the key: their push completed
     if not isinstance(finished, bool):
         errors.append(f"finished: expected true or false, got {finished!r}")
+    restores = data.get("restores", "")
+    if not isinstance(restores, str):
+        errors.append(f"restores: expected the path of a backup, got {restores!r}")
     raw_params = data.get("params")
     params: list[BackupParam] = []
     if not isinstance(raw_params, list) or not raw_params:
@@ -239,7 +264,7 @@ def read_backup(path: Path) -> Backup:
         if name in seen:
             errors.append(f"{key}.name: {name} appears twice")
         seen.add(name)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        if not is_finite_number(value):
             errors.append(f"{key}.value: expected a finite number, got {value!r}")
             continue
         if isinstance(ptype, bool) or not isinstance(ptype, int) or not 1 <= ptype <= 10:
@@ -259,4 +284,5 @@ def read_backup(path: Path) -> Backup:
         created_utc=str(data.get("created_utc", "")),
         finished=bool(finished),
         count_checked=count_checked,
+        restores=str(restores),
     )

@@ -209,8 +209,7 @@ def _session(
             return link.fresh_heartbeat(args.heartbeat_wait).armed
 
         vehicle = VehicleInfo(hb.sysid, hb.compid, hb.autopilot, args.connect, armed, armed_now)
-        allowed = [*args.ignore_unfinished, *([reverting] if reverting is not None else [])]
-        refuse_if_unfinished(args.backup_dir, vehicle, allowed)
+        refuse_if_unfinished(args.backup_dir, vehicle, args.ignore_unfinished, reverting)
         options = PushOptions(
             dry_run=args.dry_run,
             yes=args.yes,
@@ -273,16 +272,21 @@ def _push(args: argparse.Namespace) -> int:
 
 
 def _revert(args: argparse.Namespace) -> int:
-    from a2cpid_mav.gains.backup import mark_finished
+    from a2cpid_mav.gains.backup import mark_finished, read_backup, unfinished_reverts_of
     from a2cpid_mav.gains.profile import ParamIO
     from a2cpid_mav.gains.session import execute, plan_revert
 
     backup = _read_file(args.backup)
     io = ParamIO()
 
-    def done() -> None:  # the vehicle holds the backup's values again: its push is settled
+    def done(sysid: int) -> None:
+        """The vehicle holds the backup's values again: its push is settled, and so is every earlier
+        revert of it that was cut short."""
         if not backup.finished and mark_finished(args.backup, backup, print, what="--backup"):
             print(f"{args.backup}: marked finished (the vehicle holds its values again)")
+        for path in unfinished_reverts_of(args.backup_dir, sysid, args.backup):
+            if mark_finished(path, read_backup(path), print):
+                print(f"{path}: marked finished (the revert it backed up is now complete)")
 
     def run(link: Any, vehicle: Any, options: Any) -> int:
         plan = plan_revert(link, vehicle, backup, options)
@@ -295,7 +299,8 @@ def _revert(args: argparse.Namespace) -> int:
             profile_name=backup.profile,
             confirm=_confirm,
             out=print,
-            on_done=done,
+            on_done=lambda: done(vehicle.sysid),
+            restores=args.backup,
         )
 
     policy = RetryPolicy(io.timeout_s, io.retries)

@@ -18,12 +18,11 @@ Axes may be left out (nothing is pushed for them). Every fault is one ConfigErro
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 from a2cpid_mav.config import AXIS_NAMES
-from a2cpid_mav.config.schema import load_yaml_mapping, where_key_written
+from a2cpid_mav.config.schema import is_finite_number, load_yaml_mapping, where_key_written
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.gains.conversion import Gains
 from a2cpid_mav.gains.report import COMMAND_UNITS, GainSet
@@ -39,7 +38,7 @@ def load_gains_file(path: Path) -> GainSet:
 
 
 def _number(raw: Any, key: str, errors: list[str], *, positive: bool = False) -> float | None:
-    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
+    if not is_finite_number(raw):
         errors.append(f"{key}: expected a finite number, got {raw!r}")
         return None
     if positive and raw <= 0:

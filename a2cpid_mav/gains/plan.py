@@ -115,9 +115,9 @@ def build_plan(
     static = static or {}
     for t in targets:
         cur = current[t.param]
-        new = _as_sent(t.value)
+        new = _as_sent(t.value)  # beyond float32's range: an infinity, outside every bound
         problems: list[str] = []
-        if not math.isfinite(new):
+        if not math.isfinite(t.value):
             problems.append(f"non-finite value {new!r} (from {t.conversion})")
         elif not t.min <= new <= t.max:
             problems.append(f"outside the profile bounds [{t.min:g}, {t.max:g}]")
@@ -143,7 +143,7 @@ def build_plan(
 
 def _as_sent(value: float) -> float:
     """``value`` as the vehicle would store it (float32); a non-finite one as it is (it is refused)."""
-    return to_float32(value) if math.isfinite(value) else value
+    return to_float32(value)
 
 
 def _num(v: float) -> str:

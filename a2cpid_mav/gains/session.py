@@ -29,7 +29,9 @@ from a2cpid_mav.gains.backup import (
     BackupParam,
     find_unfinished,
     mark_finished,
+    read_backup,
     revert_command,
+    unfinished_reverts_of,
     utc_now,
     write_backup,
 )
@@ -210,16 +212,34 @@ def _plan_file(
     )
 
 
-def refuse_if_unfinished(directory: Path, vehicle: VehicleInfo, allowed: Sequence[Path] = ()) -> None:
+def refuse_if_unfinished(
+    directory: Path, vehicle: VehicleInfo, allowed: Sequence[Path] = (), reverting: Path | None = None
+) -> None:
     """Refuse (before anything is read) while ``directory`` holds an unfinished backup of this vehicle,
-    other than those ``allowed`` (the backup being reverted, ``--ignore-unfinished``): a push killed
-    half-way left the vehicle with some new values, which a new backup would take for the originals."""
+    other than those ``allowed`` (``--ignore-unfinished``), the backup being ``reverting`` and the
+    backups of earlier reverts of it that were cut short (this revert finishes them): a push killed
+    half-way left the vehicle with some new values, which a new backup would take for the originals.
+
+    The command told for an unfinished revert's backup is the revert of the backup it restores: its
+    own values are the half-applied ones it found."""
     ok = {p.resolve() for p in allowed}
-    unfinished = [p for p in find_unfinished(directory, vehicle.sysid) if p.resolve() not in ok]
+    if reverting is not None:
+        earlier = unfinished_reverts_of(directory, vehicle.sysid, reverting)
+        ok |= {reverting.resolve(), *(p.resolve() for p in earlier)}
+    unfinished: list[Path] = []
+    restore: list[Path] = []  # what to revert, newest first, each once
+    for path in find_unfinished(directory, vehicle.sysid):
+        if path.resolve() in ok:
+            continue
+        restores = read_backup(path).restores
+        unfinished.append(path)
+        target = Path(restores) if restores else path
+        if target not in restore:
+            restore.append(target)
     if not unfinished:
         return
-    commands = "\n".join(f"  {revert_command(p, vehicle.url)}" for p in unfinished)
-    order = " (newest first)" if len(unfinished) > 1 else ""
+    commands = "\n".join(f"  {revert_command(p, vehicle.url)}" for p in restore)
+    order = " (newest first)" if len(restore) > 1 else ""
     raise GainsRefusedError(
         f"unfinished backup(s) of system {vehicle.sysid} in {directory}: "
         f"{', '.join(str(p) for p in unfinished)}: a push or revert was cut short (killed?) after writing "
@@ -252,11 +272,13 @@ def execute(
     confirm: Callable[[str], bool],
     out: Callable[[str], None],
     on_done: Callable[[], None] = lambda: None,
+    restores: Path | None = None,
 ) -> int:
     """Review, refuse or confirm, back up, apply with rollback. Returns 0 or raises the typed error.
 
     ``on_done()`` runs once the vehicle is known to hold the plan's values (all set, or nothing to
-    change): a revert marks the backup it restored finished."""
+    change): a revert marks the backup it restored finished. ``restores``: a revert's, the backup it
+    restores, named in the backup this one writes."""
     out(review_table(plan))
     if plan.refused:
         raise GainsRefusedError(f"{reason} refused, nothing changed: " + "; ".join(plan.refusals))
@@ -291,6 +313,7 @@ def execute(
         reason=reason,
         created_utc=utc_now(),
         finished=False,
+        restores="" if restores is None else str(restores.resolve()),
     )
     write_backup(path, backup, what="--backup-dir")
     out(f"backup of the old values: {path}")

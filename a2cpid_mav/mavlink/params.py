@@ -74,8 +74,12 @@ def decode_param_name(raw: bytes | str) -> str:
 
 
 def to_float32(value: float) -> float:
-    """``value`` rounded to the nearest float32, as it travels on the wire."""
-    return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    """``value`` rounded to the nearest float32, as it travels on the wire; beyond float32's range, an
+    infinity of its sign (which callers refuse as non-finite)."""
+    try:
+        return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    except OverflowError:
+        return math.copysign(math.inf, value)
 
 
 def values_match(requested: float, echoed: float) -> bool:

@@ -101,6 +101,8 @@ def test_example_scenario_and_presets() -> None:
     ("disturbances: {sensor_noise: {attitude_deg: 1}}\n", "key 'disturbances.sensor_noise.attitude_deg'"),
     ("disturbances: {telemetry_latency_periods: 2.5}\n", "key 'disturbances.telemetry_latency_periods'"),
     ("- a\n- b\n", "expected a mapping"),
+    ("seed: 1\n\x00\n", r"s\.yaml: not valid YAML \(line 2\): character #x0000 is not allowed$"),
+    ("disturbances: {gusts: {rho: -1e1}}\n", r"key 'disturbances.gusts.rho'.*-10"),  # 1e1 is a number
 ])  # fmt: skip
 def test_scenario_errors(tmp_path: Path, body: str, match: str) -> None:
     f = tmp_path / "s.yaml"

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import yaml
 
-from a2cpid_mav.config import Config, default_yaml, field_docs, load_config
+from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -48,10 +50,8 @@ def test_partial_file_keeps_other_defaults(tmp_path: Path) -> None:
         ("axes:\n  yaw: 3\n", "axes.yaw: expected a mapping of keys, got int 3"),
         ("learner:\n  seed: 1.5\n", "learner.seed: expected an integer, got float 1.5"),
         ("learner:\n  learn: 'yes'\n", "learner.learn: expected true or false, got str 'yes'"),
-        ("learner:\n  adam_epsilon: 1e-8\n", "write it as 1.0e+2 or 1.0e-3: a dot and a signed exponent"),
-        ("control:\n  rate_hz: 1.0e2\n", "YAML reads 1.0e2 as text: write it as 1.0e+2 or 1.0e-3"),
-        ("reference:\n  center_x_m: -.5\n", "YAML reads -.5 as text: write a digit before the dot"),
         ("control:\n  rate_hz: '100'\n", "YAML reads 100 as text: write the number without quotes"),
+        ("learner:\n  adam_epsilon: '1e-8'\n", "YAML reads 1e-8 as text: write the number without quotes"),
         ("learner:\n  adam_epsilon: 0.0\n", "learner.adam_epsilon: 0.0 is out of range, expected (0.0, inf]"),
         ("- 1\n- 2\n", "top level must be a mapping of keys, got list"),
         ("control: [1\n", "not valid YAML (line 2"),
@@ -83,13 +83,34 @@ def test_missing_file(tmp_path: Path) -> None:
         load_config(tmp_path / "absent.yaml")
 
 
-@pytest.mark.parametrize(("text", "value"), [("1.0e+2", 100.0), ("1.e+2", 100.0), ("1.0E-3", 0.001)])
-def test_the_exponent_spellings_the_advice_gives_are_read_as_numbers(
-    tmp_path: Path, text: str, value: float
-) -> None:
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [
+        ("1.0e+2", 100.0),  # YAML 1.1's own spellings
+        ("1.e+2", 100.0),
+        ("1.0E-3", 0.001),
+        ("1e-3", 0.001),  # and YAML 1.2's and JSON's, which YAML 1.1 reads as text
+        ("1.0e2", 100.0),
+        ("2E+3", 2000.0),
+        (".5", 0.5),
+        ("-.5", -0.5),
+    ],
+)
+def test_every_way_of_writing_a_number_is_read_as_one(tmp_path: Path, text: str, value: float) -> None:
     path = tmp_path / "c.yaml"
-    path.write_text(f"learner:\n  adam_epsilon: {text}\n")
-    assert load_config(path).learner.adam_epsilon == value
+    path.write_text(f"reference:\n  center_x_m: {text}\n")
+    assert load_config(path).reference.center_x_m == value
+
+
+def test_a_damaged_file_is_one_clear_error_naming_where(tmp_path: Path) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_bytes(b"control:\n  rate_hz: 1\x000\n")  # a NUL byte, as a bad SD card leaves
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert str(info.value) == (
+        f"{path}: not valid YAML (line 2, column 13): character #x0000 is not allowed "
+        "(the file may be damaged)"
+    )
 
 
 def test_a_file_that_is_not_utf8_is_one_clear_error(tmp_path: Path) -> None:
@@ -173,3 +194,26 @@ def test_a_merge_of_two_files_names_the_file_each_faulty_key_came_from(tmp_path:
         f"{base}: control.rate_hz: -5 is out of range, expected [1.0, 400.0] (Hz) (line 2)",
         f"{base}: learner.seed: -1 is out of range, expected [0, inf] ({over}, line 3)",
     ]
+
+
+def _leaves(
+    mapping: dict[str, object], prefix: tuple[str, ...] = ()
+) -> Iterator[tuple[tuple[str, ...], object]]:
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            yield from _leaves(value, (*prefix, key))
+        else:
+            yield (*prefix, key), value
+
+
+def test_a_file_that_restates_one_default_is_the_defaults(tmp_path: Path) -> None:
+    # "A file needs only the keys it changes": a key given alone must leave its section's other keys at
+    # their defaults, the section's own (axes.z's gains are not roll's), not its class's.
+    defaults = Config()
+    path = tmp_path / "one.yaml"
+    for keys, value in _leaves(to_mapping(defaults)):
+        nested: object = value
+        for key in reversed(keys):
+            nested = {key: nested}
+        path.write_text(yaml.safe_dump(nested))
+        assert load_config(path) == defaults, ".".join(keys)

@@ -59,6 +59,12 @@ def test_round_trip_is_exact(tmp_path: Path) -> None:
             "params: [{name: A, value: 1.0, type: 9}]\n",
             "vehicle.sysid",
         ),
+        (
+            "format: a2cpid-gains-backup\nversion: 1\nvehicle: {sysid: 1, compid: 1, autopilot: 3}\n"
+            f"params: [{{name: A, value: {'9' * 400}, type: 9}}]\n",
+            "params[0].value: expected a finite number",  # too large for a float: no OverflowError
+        ),
+        ("\x00" * 512, "not valid YAML (line 1, column 1): character #x0000 is not allowed"),  # a bad SD card
     ],
 )
 def test_bad_backup_files(tmp_path: Path, text: str, key: str) -> None:
@@ -111,5 +117,6 @@ def test_an_unfinished_backup_round_trips_and_is_found_for_its_system_only(tmp_p
     write_backup(default_backup_path(tmp_path, 1, "revert"), GOOD)  # finished: not found
     write_backup(default_backup_path(tmp_path, 2, "push"), dataclasses.replace(unfinished, sysid=2))
     (tmp_path / "gains-backup-sys1-push-junk.yaml").write_text("not: a backup\n")
+    (tmp_path / "gains-backup-sys1-push-zeros.yaml").write_bytes(b"\x00" * 512)  # power lost mid-write
     assert find_unfinished(tmp_path, 1) == [path]
     assert find_unfinished(tmp_path / "missing", 1) == []

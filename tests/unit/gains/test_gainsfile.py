@@ -30,6 +30,7 @@ def test_simple_mapping(tmp_path: Path) -> None:
         ("mode: rates\nrol: {kp: 1, ki: 0, kd: 0}\n", "rol: unknown key"),
         ("mode: rates\n", "no axis gains"),
         ("mode: torque\nroll: {kp: 1, ki: 0, kd: 1}\nfull_scale: {roll_n: -1}\n", "full_scale.roll_n"),
+        (f"mode: rates\nroll: {{kp: {'9' * 400}, ki: 0, kd: 0}}\n", "roll.kp: expected a finite number"),
     ],
 )
 def test_errors(tmp_path: Path, text: str, expected: str) -> None:
@@ -38,6 +39,17 @@ def test_errors(tmp_path: Path, text: str, expected: str) -> None:
     with pytest.raises(ConfigError) as err:
         load_gains_file(path)
     assert str(path) in str(err.value) and expected in str(err.value)
+
+
+def test_numbers_as_json_writes_them_are_numbers(tmp_path: Path) -> None:
+    # json.dumps writes 1e-05 (no dot): YAML 1.1 would read it as a string, YAML 1.2 and JSON as a number.
+    path = tmp_path / "g.json"
+    path.write_text(
+        '{"mode": "rates", "roll": {"kp": 2e-1, "ki": 1e-05, "kd": -0E+0}, "pitch": '
+        '{"kp": 1E2, "ki": 0, "kd": 5e0}}'
+    )
+    gains = load_gains_file(path).gains
+    assert gains == {"roll": Gains(0.2, 1e-05, 0.0), "pitch": Gains(100.0, 0.0, 5.0)}
 
 
 def test_each_fault_of_a_gains_file_names_its_line(tmp_path: Path) -> None:

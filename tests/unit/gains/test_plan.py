@@ -36,6 +36,7 @@ def test_a_change_within_limits_is_accepted() -> None:
         (math.inf, 4.5, {}, "non-finite"),
         (0.3, 0.4, {}, "outside the profile bounds"),
         (41.0, 40.0, {}, "outside the profile bounds"),
+        (5e299, 4.5, {}, "outside the profile bounds"),  # beyond float32: no OverflowError from packing
         (7.0, 4.5, {}, "above the maximum step 50"),
         (2.0, 4.5, {}, "above the maximum step 50"),
         (5.0, 4.5, {"armed": True}, "armed"),

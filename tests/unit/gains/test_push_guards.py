@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import os
 import signal
 import time
@@ -186,6 +187,19 @@ def test_an_unusable_backup_dir_is_an_option_error_before_anything_is_read(
     assert vehicle.vehicle.received == []
 
 
+@pytest.mark.skipif(not Path("/sys").is_dir(), reason="needs /sys, a directory nobody can create files in")
+def test_a_backup_dir_that_cannot_be_written_is_refused_before_anything_is_read(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # It exists, so nothing had to be made: the question is whether a file can be written there
+    # (read-only, no permission, a full disk), asked before the review and its prompt, not after 'y'.
+    (tmp_path / "gains.yaml").write_text(ROLL_PITCH)
+    argv = ["gains", "push", "--connect", "udpin:127.0.0.1:14540", "--profile", "ardupilot", "--yes"]
+    assert main([*argv, "--from", str(tmp_path / "gains.yaml"), "--backup-dir", "/sys"]) == 2
+    assert "--backup-dir /sys: cannot write in it: " in capsys.readouterr().err
+    assert vehicle.vehicle.received == []
+
+
 def test_a_backup_that_cannot_be_written_names_the_option(tmp_path: Path) -> None:
     (tmp_path / "notadir").write_text("")
     path = tmp_path / "notadir" / "b.yaml"
@@ -337,3 +351,34 @@ def test_a_backup_without_count_is_restored_with_a_warning(
     assert _revert(tmp_path, old, "--yes") == 0
     assert f"warning: {old} has no 'count'" in capsys.readouterr().err
     assert params["ATC_ANG_RLL_P"] == 4.0
+
+
+def test_a_revert_cut_short_after_a_push_cut_short_is_finished_by_reverting_the_push(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A push killed half-way left its backup P (the originals) unfinished; the revert of P was killed
+    # half-way too, leaving its own backup R (the half-applied values it found) unfinished. Reverting P
+    # must be allowed and settle both; R is never offered as "the originals".
+    backups = tmp_path / "backups"
+    originals = (BackupParam("ATC_ANG_RLL_P", 4.5, 9), BackupParam("ATC_ANG_PIT_P", 4.5, 9))
+    push = Backup(originals, 1, 1, 3, "x", "ardupilot", "push", "2025-01-01T00:00:00Z", finished=False)
+    pushed = default_backup_path(backups, 1, "push")
+    write_backup(pushed, push)
+    found = (BackupParam("ATC_ANG_RLL_P", 5.0, 9), BackupParam("ATC_ANG_PIT_P", 4.5, 9))
+    revert = dataclasses.replace(push, params=found, reason="revert", restores=str(pushed.resolve()))
+    reverted = default_backup_path(backups, 1, "revert")
+    write_backup(reverted, revert)
+    assert "Finish the revert (the originals) with" in reverted.read_text()
+    half_applied = {**ANGLE_P, "ATC_ANG_RLL_P": 5.0}  # the one set the push got through
+
+    with _a_vehicle_per_connect(monkeypatch, lambda: MemoryVehicle(half_applied)) as reached:
+        (tmp_path / "gains.yaml").write_text(ROLL_PITCH)
+        argv = ["gains", "push", "--connect", "udpin:127.0.0.1:14540", "--profile", "ardupilot", "--yes"]
+        assert main([*argv, "--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(backups)]) == 7
+        refused = capsys.readouterr().err
+        assert f"--backup {pushed}" in refused and f"--backup {reverted}" not in refused
+        assert _revert(tmp_path, pushed, "--yes") == 0
+        assert reached[-1].vehicle.params == ANGLE_P
+    assert read_backup(pushed).finished and read_backup(reverted).finished
+    this_revert = [p for p in backups.glob("*-revert-*") if p != reverted]
+    assert [read_backup(p).restores for p in this_revert] == [str(pushed.resolve())]
