@@ -10,8 +10,8 @@ learner:  # A2CPID networks and optimiser
   dynamic_gains: true  # [1] false gives the static-only PID baseline (K_d = 0, nothing learned)
   learn: true  # [1] false keeps the current networks frozen (no updates)
   seed: 0  # [1] [0, inf] seed of weight initialisation and identifier sampling
-  tuner_hidden: 5  # [units] [1, inf] width of each of the two self-tuning hidden layers
-  identifier_hidden: 5  # [units] [1, inf] width of each of the two actor and critic hidden layers
+  tuner_hidden: 5  # [units] [1, 256] width of each of the two self-tuning hidden layers
+  identifier_hidden: 5  # [units] [1, 256] width of each of the two actor and critic hidden layers
   init_range: 0.001  # [1] [0.0, inf] weights and biases start uniform in [-init_range, init_range]
   adam_beta1: 0.9  # [1] [0.0, 0.999999] Adam first-moment decay
   adam_beta2: 0.999  # [1] [0.0, 0.999999] Adam second-moment decay

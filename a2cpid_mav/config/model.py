@@ -248,11 +248,13 @@ class LearnerConfig:
     )
     learn: bool = setting(True, unit="1", doc="false keeps the current networks frozen (no updates)")
     seed: int = setting(0, unit="1", doc="seed of weight initialisation and identifier sampling", min=0)
+    # At most 256 units: the learner is sized for a small computer (the paper's nets have 5), and a
+    # width of 100000 passed the check only to fail allocating 75 GB.
     tuner_hidden: int = setting(
-        5, unit="units", doc="width of each of the two self-tuning hidden layers", min=1
+        5, unit="units", doc="width of each of the two self-tuning hidden layers", min=1, max=256
     )
     identifier_hidden: int = setting(
-        5, unit="units", doc="width of each of the two actor and critic hidden layers", min=1
+        5, unit="units", doc="width of each of the two actor and critic hidden layers", min=1, max=256
     )
     init_range: float = setting(
         1e-3, unit="1", doc="weights and biases start uniform in [-init_range, init_range]", min=0.0
@@ -681,6 +683,18 @@ class Config:
     persistence: PersistenceConfig = section(PersistenceConfig, doc="learner state saving")
     logging: LoggingConfig = section(LoggingConfig, doc="logs and status line")
     tune: TuneConfig = section(TuneConfig, doc="tune mode: in-flight tuning of the autopilot's rate PIDs")
+
+    def cross_field_problems(self) -> list[str]:
+        """What is wrong with keys that are each within their range but not together."""
+        problems = []
+        timeout_s = self.link.telemetry_timeout_s
+        for key, rate_hz in (("control.rate_hz", self.control.rate_hz), ("tune.rate_hz", self.tune.rate_hz)):
+            if timeout_s < 2.0 / rate_hz:
+                problems.append(
+                    f"link.telemetry_timeout_s: {timeout_s:g} s is less than two periods of {key} "
+                    f"{rate_hz:g} Hz ({2.0 / rate_hz:g} s): the link would be lost between two samples"
+                )
+        return problems
 
     def for_mode(self) -> Config:
         """This config with ``axes`` set to the axes flown in ``control.mode`` (rates mode: ``rate_axes``)."""

@@ -204,9 +204,12 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str) -> T:
     """Build ``cls`` from ``data``; missing keys keep their defaults; one ConfigError lists all faults,
-    each with its line where ``data`` was read from YAML (:class:`YamlMapping`)."""
+    each with its line where ``data`` was read from YAML (:class:`YamlMapping`), then those of the
+    result's ``cross_field_problems()`` if it has one."""
     errors: list[str] = []
     value = _build(cls, data, "", errors, source)
+    if not errors and (cross_checks := getattr(value, "cross_field_problems", None)) is not None:
+        errors = cross_checks()  # keys each fine alone, wrong together
     if errors:
         raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
     return typing.cast(T, value)

@@ -29,7 +29,7 @@ from a2cpid_mav.daemon import vehicle_setup
 from a2cpid_mav.daemon.actuation import Actuation, FullScales
 from a2cpid_mav.daemon.connect import new_log_path
 from a2cpid_mav.daemon.frames import YawUnwrapper, vehicle_state
-from a2cpid_mav.daemon.period import ControlPeriod
+from a2cpid_mav.daemon.period import SLOW_TELEMETRY_GAPS, ControlPeriod
 from a2cpid_mav.daemon.persistence import StateSaver, read_state_file
 from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions, RunSummary
 from a2cpid_mav.daemon.status import StatusFigures, status_line
@@ -91,6 +91,8 @@ class Daemon:
         self._unwrap = YawUnwrapper()
         self._attitude_age = TelemetryAge()
         self._last_command: MavMessage | None = None
+        self._last_command_s = 0.0  # when it was sent, on our clock
+        self._late_since_s: float | None = None  # arrival of the first of the late samples in a row
         self._attitude: Attitude | None = None
         self._attitude_arrival_s = 0.0
         self._stepped_ms: int | None = None
@@ -105,6 +107,7 @@ class Daemon:
         self._saver = StateSaver(options.state_path)
         self._interval_latency_us: list[float] = []
         self._interval_steps = 0
+        self._interval_start_s = 0.0  # of the status line's interval (a stall of ours lengthens it)
 
     # -- public ----------------------------------------------------------------------------------
 
@@ -147,6 +150,7 @@ class Daemon:
         next_heartbeat = self.clock()
         # The first status line comes one interval in: its rate is then measured over a whole interval.
         next_status = next_heartbeat + cfg.logging.status_interval_s
+        self._interval_start_s = next_heartbeat
         next_save = self.clock() + cfg.persistence.save_interval_s
         # Collections run between control steps, never inside one: everything made before the loop is
         # frozen out of the collector (not collected first: a full collection of a process that has
@@ -265,7 +269,7 @@ class Daemon:
                 "warning",
             )
         self.summary.total_steps = self.controller.steps
-        if not self.options.learn:
+        if not self.controller.learning:  # --no-learn, learner.learn or learner.dynamic_gains off
             learner = " (learning off)"
         elif self._resumed_from is not None:
             learner = f" ({self.controller.steps} in all, with those of the state file)"
@@ -308,8 +312,9 @@ class Daemon:
         elif isinstance(accepted, Attitude):
             age_s = 0.0 if self.options.lockstep else self._attitude_age.age_s(accepted.time_boot_ms, now)
             if age_s > self.config.safety.max_telemetry_age_s:
-                self._on_late_attitude()
+                self._on_late_attitude(now, age_s)
                 return
+            self._late_since_s = None
             self._attitude = accepted
             self._attitude_arrival_s = now
             if self._first_telemetry_ms is None:
@@ -317,17 +322,33 @@ class Daemon:
         elif isinstance(accepted, LocalPositionNed):
             self._position = accepted
 
-    def _on_late_attitude(self) -> None:
-        """A sample that arrived late is never acted on: the last command is held for this period
-        (a lock-step vehicle waits for a command to advance at all) and ages count from the next one,
-        so one hiccup costs one period, not every period until the clocks drift back."""
+    def _on_late_attitude(self, now_s: float, age_s: float) -> None:
+        """A sample that arrived late is never acted on, nor is any of a backlog that arrives with it:
+        the last command is held for this period (a lock-step vehicle waits for a command to advance
+        at all). Late samples that keep arriving for longer than ``link.telemetry_timeout_s`` with no
+        sample on time among them (a link that now delays everything; a backlog arrives at once and
+        ends with fresh ones) leave no usable telemetry: control is handed back, as the vehicle can
+        still be told."""
         self.summary.stale_attitude += 1
-        self._attitude_age.reset()
+        if self._late_since_s is None:
+            self._late_since_s = now_s
+        late_for_s = now_s - self._late_since_s
+        if self.phase is Phase.ACTIVE and late_for_s > self.config.link.telemetry_timeout_s:
+            self._hand_back(
+                f"telemetry late for {late_for_s:.1f} s (the last {age_s * 1000:.0f} ms behind, limit "
+                f"safety.max_telemetry_age_s {self.config.safety.max_telemetry_age_s * 1000:.0f} ms)",
+                switch_mode=True,
+            )
+            return
         self._hold_last_command()
 
     def _hold_last_command(self) -> None:
-        """This period is not acted on: the last command goes out again, if there is one."""
-        if self.phase is Phase.ACTIVE and self._last_command is not None:
+        """This period is not acted on: the last command goes out again, if there is one that is not
+        stale itself (after a stall of ours, nothing is better than a command from before it)."""
+        if self.phase is not Phase.ACTIVE or self._last_command is None:
+            return
+        period_s = 1.0 / self.config.control.rate_hz
+        if self.clock() - self._last_command_s <= self.config.safety.max_telemetry_age_s + period_s:
             self.conn.send(self._last_command)
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
@@ -471,7 +492,15 @@ class Daemon:
             self._hand_back(f"attitude error {error_deg:.0f} deg over the limit", switch_mode=True)
             return
         self.conn.send(msg)
-        self._last_command = msg
+        self._last_command, self._last_command_s = msg, self.clock()
+        if self.period.gaps_in_a_row == SLOW_TELEMETRY_GAPS:
+            rate_hz = self.config.control.rate_hz
+            self._event(
+                f"a2cpid: attitude comes every {self.period.last_gap_s * 1000:.0f} ms, too slow for "
+                f"control.rate_hz {rate_hz:g} Hz: each step restarts the loop (no integral, nothing "
+                "learned); set control.rate_hz to the vehicle's stream rate",
+                "warning",
+            )
         latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
         self.period.finish()  # learning and the step log, off the latency path: the command is on its way
         self.summary.latency_us.append(latency_us)
@@ -511,13 +540,14 @@ class Daemon:
             print_or_silence(self._status_line(), self.out)
         self._interval_latency_us.clear()
         self._interval_steps = 0
+        self._interval_start_s = self.clock()
 
     def _status_line(self) -> str:
         return status_line(
             StatusFigures(
                 phase=self.phase.value,
                 link_state=self.monitor.state.value,
-                rate_hz=self._interval_steps / self.config.logging.status_interval_s,
+                rate_hz=self._interval_steps / max(self.clock() - self._interval_start_s, 1e-9),
                 latency_us=self._interval_latency_us,
                 dynamic_gains=self.controller.last_dynamic_gains,
                 steps=self.controller.steps,

@@ -26,6 +26,7 @@ __all__ = ["ControlPeriod"]
 FloatArray = NDArray[np.float64]
 
 _MAX_GAP_PERIODS = 5.0  # a longer gap between samples restarts the loop's history
+SLOW_TELEMETRY_GAPS = 10  # so many in a row: the stream is slower than control.rate_hz, not interrupted
 
 
 class _Sent(NamedTuple):
@@ -53,6 +54,8 @@ class ControlPeriod:
         self._last_ms = 0.0
         self._sent: _Sent | None = None
         self._anchor_next = True  # the reference's origin is taken from the first state of a take-over
+        self.gaps_in_a_row = 0  # periods in a row that came after a gap (telemetry slower than the rate?)
+        self.last_gap_s = 0.0
 
     def restart(self, *, keep_origin: bool = False) -> None:
         """Control starts again: the loop's history and the reference's clock start afresh, and the
@@ -79,7 +82,11 @@ class ControlPeriod:
         if dt_s > _MAX_GAP_PERIODS * self._period_s:
             self.controller.reset_loop()
             self.guidance.reset()
+            self.gaps_in_a_row += 1
+            self.last_gap_s = dt_s
             dt_s = self._period_s
+        else:
+            self.gaps_in_a_row = 0
         t_s = (now_ms - self._t0_ms) / 1000.0
         reference, reference_rate, setpoint_xy = self.guidance.attitude_reference(state, t_s, dt_s)
         self.attitude_error_rad = max(abs(reference[0] - state.phi_rad), abs(reference[1] - state.theta_rad))

@@ -34,6 +34,6 @@ def status_line(f: StatusFigures) -> str:
         f"{f.phase:11s} link {f.link_state:10s} {f.rate_hz:6.1f} Hz"
         f"  latency med {np.median(lat):6.0f} us p99 {np.percentile(lat, 99):6.0f} us"
         f"  Kd_p roll {kd[0, 0]:+.3f} pitch {kd[1, 0]:+.3f} yaw {kd[2, 0]:+.3f} z {kd[3, 0]:+.3f}"
-        f"  learned steps {f.steps}  bad frames {f.bad_frames}  rejected {f.rejected}"
+        f"  control steps {f.steps}  bad frames {f.bad_frames}  rejected {f.rejected}"
         f"  late {f.late}  loss {f.loss_fraction:.0%}"
     )

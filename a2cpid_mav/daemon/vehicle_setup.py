@@ -132,7 +132,9 @@ def arm(conn: Connection, observer: Observer) -> None:
     _command(conn, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], observer)
 
 
-def read_param(conn: Connection, name: str, observer: Observer, policy: RetryPolicy | None = None) -> float:
+def read_param(
+    conn: Connection, name: str, observer: Observer | None, policy: RetryPolicy | None = None
+) -> float:
     assert conn.target_system is not None and conn.target_component is not None
     reader = ParamReader(conn.target_system, conn.target_component, name, policy=policy)
     return conn.run(reader, timeout_s=10.0, observer=observer).value
@@ -178,8 +180,8 @@ def undo_set_up(
     *,
     link_lost: bool,
 ) -> None:
-    """On the way out, best effort: GUID_OPTIONS back to ``guid_options_before`` (None: this run did
-    not change it, see :func:`set_raw_thrust`), then the streams back to the defaults
+    """On the way out, best effort: GUID_OPTIONS's raw-thrust bit cleared again (None: this run did not
+    set it, see :func:`set_raw_thrust`; other bits as they are now), then the streams back to the defaults
     (:func:`reset_streams`), each within 1 s; what could not be undone is told to ``warn``, never raised.
     With ``link_lost`` (known already) nothing is tried, so a dead link does not hold up the exit: one
     warning says what stays changed."""
@@ -190,8 +192,20 @@ def undo_set_up(
         warn(f"the link is lost: {'; '.join(left)}")
         return
     if guid_options_before is not None:
-        restore_param(conn, _GUID_OPTIONS, guid_options_before, mavlink2.MAV_PARAM_TYPE_INT32, warn)
+        back = _guid_options_back(conn, guid_options_before)
+        restore_param(conn, _GUID_OPTIONS, back, mavlink2.MAV_PARAM_TYPE_INT32, warn)
     reset_streams(conn, other_rates_hz, warn)
+
+
+def _guid_options_back(conn: Connection, before: float) -> float:
+    """GUID_OPTIONS as it is now with the raw-thrust bit cleared again: a ground station may have
+    changed other bits meanwhile, which stay. ``before`` (the value at start-up, bit 3 clear) when the
+    present value cannot be read."""
+    try:
+        now = read_param(conn, _GUID_OPTIONS, None, _QUICK)
+    except (A2cpidError, OSError):
+        return before
+    return float(int(now) & ~GUID_OPTIONS_RAW_THRUST)
 
 
 def restore_param(

@@ -215,7 +215,8 @@ class TelemetryGate:
             msg.get_srcComponent(),
         )
         if not src_ok:
-            self._reject(RejectReason.WRONG_SOURCE)
+            if not isinstance(sample, Heartbeat):  # a ground station's heartbeat is no telemetry refused
+                self._reject(RejectReason.WRONG_SOURCE)
             return None
         if isinstance(sample, Heartbeat):
             self._accepted += 1

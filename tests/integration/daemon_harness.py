@@ -302,6 +302,25 @@ def read_param(gcs: GroundStation, name: str, timeout_s: float = 5.0) -> float:
     return float(gcs.conn.run(reader, timeout_s).value)
 
 
+def set_param(gcs: GroundStation, name: str, value: float, timeout_s: float = 5.0) -> None:
+    """Set an INT32 parameter as the ground station (its own link), confirmed by the echo."""
+    from a2cpid_mav.mavlink.exchange import RetryPolicy
+    from a2cpid_mav.mavlink.params import ParamSetTransaction
+
+    assert gcs.conn.target_system is not None and gcs.conn.target_component is not None
+    while gcs.conn.poll(0.0):
+        pass  # an echo of an earlier set (the daemon's, routed here too) would answer this one
+    txn = ParamSetTransaction(
+        gcs.conn.target_system,
+        gcs.conn.target_component,
+        name,
+        value,
+        param_type=mavlink2.MAV_PARAM_TYPE_INT32,
+        policy=RetryPolicy(0.3, 5),
+    )
+    gcs.conn.run(txn, timeout_s)
+
+
 class RefusingNetwork:
     """A companion's UDP socket, with its sends refused while ``refusing`` (as a kernel refuses them when
     the Wi-Fi or Ethernet drops out: no route to the vehicle); receiving is untouched."""

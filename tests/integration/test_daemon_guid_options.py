@@ -11,7 +11,7 @@ import pytest
 
 from a2cpid_mav.daemon import RunOptions
 
-from .daemon_harness import GroundStation, flight_config, read_param, sitl_flight
+from .daemon_harness import Flight, GroundStation, flight_config, read_param, set_param, sitl_flight
 
 pytestmark = pytest.mark.slow
 
@@ -26,6 +26,16 @@ def _saved_value(params_file: Path, name: str) -> float:
     raise AssertionError(f"{name} not in {params_file}")
 
 
+def _fly_100_steps(flight: Flight) -> None:
+    flight.start(flight_config("rates"), RunOptions())
+    daemon = flight.daemon
+    assert daemon is not None
+    deadline = time.monotonic() + 15.0
+    while daemon.summary.steps < 100:
+        assert time.monotonic() < deadline, "the daemon did not fly"
+        time.sleep(0.01)
+
+
 def test_guid_options_is_restored_after_the_daemon_stops(tmp_path: Path) -> None:
     params_file = tmp_path / "eeprom.params"
     params_file.write_text(f"GUID_OPTIONS {ORIGINAL}\n", encoding="utf-8")
@@ -34,13 +44,7 @@ def test_guid_options_is_restored_after_the_daemon_stops(tmp_path: Path) -> None
         try:
             gcs.hello()
             assert read_param(gcs, "GUID_OPTIONS") == ORIGINAL
-            flight.start(flight_config("rates"), RunOptions())
-            daemon = flight.daemon
-            assert daemon is not None
-            deadline = time.monotonic() + 15.0
-            while daemon.summary.steps < 100:
-                assert time.monotonic() < deadline, "the daemon did not fly"
-                time.sleep(0.01)
+            _fly_100_steps(flight)
             assert read_param(gcs, "GUID_OPTIONS") == ORIGINAL + 8, "raw thrust while it flies"
             summary = flight.stop()
             texts = [e.text for e in summary.events]
@@ -49,3 +53,21 @@ def test_guid_options_is_restored_after_the_daemon_stops(tmp_path: Path) -> None
         finally:
             gcs.close()
     assert _saved_value(params_file, "GUID_OPTIONS") == ORIGINAL
+
+
+def test_a_ground_stations_change_of_guid_options_in_flight_stays_after_the_stop(tmp_path: Path) -> None:
+    # Only the raw-thrust bit the daemon set is cleared on the way out: bit 1 (set by the ground station
+    # while it flew) stays, where writing back the value read at start-up would have lost it.
+    params_file = tmp_path / "eeprom.params"
+    params_file.write_text(f"GUID_OPTIONS {ORIGINAL}\n", encoding="utf-8")
+    with sitl_flight(tmp_path) as flight:
+        gcs = GroundStation(flight.gcs_port)
+        try:
+            gcs.hello()
+            _fly_100_steps(flight)
+            set_param(gcs, "GUID_OPTIONS", ORIGINAL + 8 + 2)
+            flight.stop()
+            assert read_param(gcs, "GUID_OPTIONS") == ORIGINAL + 2
+        finally:
+            gcs.close()
+    assert _saved_value(params_file, "GUID_OPTIONS") == ORIGINAL + 2

@@ -55,6 +55,14 @@ def test_partial_file_keeps_other_defaults(tmp_path: Path) -> None:
         ("learner:\n  adam_epsilon: 0.0\n", "learner.adam_epsilon: 0.0 is out of range, expected (0.0, inf]"),
         ("- 1\n- 2\n", "top level must be a mapping of keys, got list"),
         ("control: [1\n", "not valid YAML (line 2"),
+        (
+            "control:\n  rate_hz: 1\n",
+            "link.telemetry_timeout_s: 0.5 s is less than two periods of control.rate_hz 1 Hz (2 s)",
+        ),
+        (
+            "learner:\n  tuner_hidden: 100000\n",
+            "learner.tuner_hidden: 100000 is out of range, expected [1, 256]",
+        ),
     ],
 )
 def test_invalid_file_is_one_clear_error_naming_file_key_and_expectation(

@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 from mav_peers import wire
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.telemetry import (
     Attitude,
     Heartbeat,
@@ -75,6 +76,10 @@ def test_gate_rejects_non_finite_absurd_and_foreign_samples() -> None:
     }
     # A rejected sample does not advance the stream clock.
     assert gate.offer(_att(3)) is not None
+    # A ground station's heartbeat is not the vehicle's, and not telemetry refused either.
+    gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    (heartbeat,) = Codec(1, 191).decode(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(gcs))
+    assert gate.offer(heartbeat) is None and gate.rejects[RejectReason.WRONG_SOURCE] == 2
 
 
 def test_gate_component_zero_accepts_any_component_and_heartbeats_pass() -> None:
