@@ -13,7 +13,7 @@ from pathlib import Path
 from a2cpid_mav import __version__
 from a2cpid_mav.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
-from a2cpid_mav.errors import A2cpidError, LinkError
+from a2cpid_mav.errors import A2cpidError, LinkError, ProtocolError
 from a2cpid_mav.gains.cli import add_gains_commands
 from a2cpid_mav.signals import (
     ignore_stop_signals,
@@ -380,9 +380,10 @@ def _fly(config: Config, args: argparse.Namespace) -> int:
             summary = daemon.run()
         finally:
             connection.close()
-    if summary.reason is DaemonExit.VEHICLE_LOST:
+    failed = {DaemonExit.VEHICLE_LOST: LinkError.exit_code, DaemonExit.TWO_VEHICLES: ProtocolError.exit_code}
+    if summary.reason in failed:
         print(f"a2cpid-mav: error: {summary.reason.value}; {summary.steps} control steps", file=sys.stderr)
-        return LinkError.exit_code
+        return failed[summary.reason]
     print(
         f"a2cpid-mav: {summary.reason.value if summary.reason else 'stopped'}; {summary.steps} control steps"
     )

@@ -52,6 +52,7 @@ __all__ = ["Daemon"]
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
 _MODE_RETRY_S = 1.0  # a failed hand-back mode switch is tried again this often while it still matters
+_MIN_REBOOT_S = 2.0  # two restarts closer than this are two vehicles, not a reboot
 
 
 class Daemon:
@@ -93,6 +94,7 @@ class Daemon:
         self._last_command: MavMessage | None = None
         self._last_command_s = 0.0  # when it was sent, on our clock
         self._late_since_s: float | None = None  # arrival of the first of the late samples in a row
+        self._last_restart_s: float | None = None  # when the vehicle last restarted, on our clock
         self._attitude: Attitude | None = None
         self._attitude_arrival_s = 0.0
         self._stepped_ms: int | None = None
@@ -381,6 +383,8 @@ class Daemon:
                 self._lost_while_flying = True  # still ours: when the link is back, the same origin
         elif kind in (LinkEventKind.RESTART, LinkEventKind.HEARTBEAT_RESUMED, LinkEventKind.UP):
             if kind is LinkEventKind.RESTART:
+                if self._two_vehicles(detail):
+                    return
                 # A new boot: nothing of the old one's arming counts (its next heartbeat says), and its
                 # clock starts again (--duration keeps the time flown before).
                 self._earlier_boots_s += self._this_boot_s()
@@ -405,6 +409,22 @@ class Daemon:
                 except A2cpidError as err:
                     self._event(f"a2cpid: stream request failed: {err}", "warning")
                 self._update_phase()
+
+    def _two_vehicles(self, detail: str) -> bool:
+        """A restart soon after the last one is no reboot (a vehicle takes seconds to boot) but a second
+        vehicle with the same ids whose clock is heard between the first's: nothing it says can be
+        told from the other's. Control is handed back and the run ends."""
+        now = self.clock()
+        previous, self._last_restart_s = self._last_restart_s, now
+        if previous is None or now - previous > _MIN_REBOOT_S:
+            return False
+        self._event(f"a2cpid: {detail}, {now - previous:.2f} s after the last restart", "warning")
+        # The one flown may still sit in our mode, whatever the other's heartbeats said (a disarmed one
+        # reads as the pilot's hand-back, and each "restart" forgets the mode): it is switched out.
+        if self.summary.steps > 0 or self._holds_vehicle():
+            self._hand_back("two vehicles with the same ids", switch_mode=True)
+        self._stop = DaemonExit.TWO_VEHICLES
+        return True
 
     def _check_quality(self) -> None:
         change = self.quality.update()

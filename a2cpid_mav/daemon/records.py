@@ -35,6 +35,10 @@ class DaemonExit(enum.Enum):
     STOPPED = "stop requested"
     HANDED_BACK = "control handed back"
     VEHICLE_LOST = "the vehicle was lost before the run's duration: not heard again, or its clock stopped"
+    TWO_VEHICLES = (
+        "two vehicles answer with the same system and component ids (restarts seconds apart): give each "
+        "its own SYSID_THISMAV, or sign the link (docs/hardening.md)"
+    )
 
 
 @dataclass(frozen=True)

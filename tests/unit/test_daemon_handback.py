@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.daemon import Daemon, Phase, RunOptions, vehicle_setup
+from a2cpid_mav.daemon import Daemon, DaemonExit, Phase, RunOptions, vehicle_setup
 from a2cpid_mav.errors import LinkError
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
@@ -176,3 +176,25 @@ def test_no_control_is_taken_while_the_link_is_degraded(flying: Flying) -> None:
     daemon.quality.degraded = False
     daemon._update_phase()  # what _check_quality does once the link is restored
     assert daemon.phase is Phase.ACTIVE
+
+
+def test_restarts_seconds_apart_are_a_reboot_each_and_control_goes_on(flying: Flying) -> None:
+    daemon, now, calls, _ = flying
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 9000 to 5")
+    now[0] += 5.0
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 5000 to 5")
+    assert daemon._stop is None and calls == []
+
+
+def test_restarts_milliseconds_apart_are_two_vehicles_and_end_the_run(flying: Flying) -> None:
+    # A second vehicle with the same ids on the link: its clock and the first's take turns, each a
+    # "restart" of the other; its heartbeats (disarmed, another mode) can not be told from the first's.
+    daemon, now, calls, answers = flying
+    daemon.summary.steps = 100  # it flew one of them: that one may still sit in the companion's mode
+    answers.append(True)
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 9000 to 5")
+    now[0] += 0.02
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 60 to 9010")
+    assert daemon._stop is DaemonExit.TWO_VEHICLES
+    assert daemon.phase is Phase.HANDED_BACK and calls == ["ALT_HOLD"]
+    assert any("0.02 s after the last restart" in e.text for e in daemon.summary.events)
