@@ -40,6 +40,7 @@ from a2cpid_mav.gains.plan import CurrentValue, Plan, build_plan, review_table
 from a2cpid_mav.gains.profile import Profile
 from a2cpid_mav.gains.report import GainSet
 from a2cpid_mav.gains.transaction import ParamLink, apply_changes
+from a2cpid_mav.mavlink.telemetry import autopilot_name
 
 __all__ = [
     "TUNE_RESULT",
@@ -193,6 +194,11 @@ def _plan_file(
     if file.sysid != vehicle.sysid:
         raise GainsRefusedError(
             f"the {what} is of system {file.sysid}, this vehicle is system {vehicle.sysid}: refusing"
+        )
+    if file.autopilot != vehicle.autopilot:  # its parameters are another firmware's
+        raise GainsRefusedError(
+            f"the {what} is of a {autopilot_name(file.autopilot)} vehicle, this one's heartbeat says "
+            f"{autopilot_name(vehicle.autopilot)}: refusing, nothing changed"
         )
     targets = [Target("", "", p.name, what, p.value, *bounds[p.name]) for p in file.params]
     current = _read_current(link, [p.name for p in file.params])

@@ -30,6 +30,7 @@ __all__ = [
     "Telemetry",
     "TelemetryGate",
     "TelemetryLimits",
+    "autopilot_name",
     "from_mavlink",
     "is_autopilot_heartbeat",
     "is_finite_sample",
@@ -129,6 +130,14 @@ def is_autopilot_heartbeat(hb: Heartbeat) -> bool:
         MAV_TYPE_GCS,
         MAV_TYPE_ONBOARD_CONTROLLER,
     )
+
+
+def autopilot_name(autopilot: int) -> str:
+    """A heartbeat's autopilot type as MAVLink names it, with its number: ``MAV_AUTOPILOT_PX4 (12)``."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    entry = mavlink2.enums["MAV_AUTOPILOT"].get(autopilot)
+    return f"{entry.name} ({autopilot})" if entry is not None else f"autopilot type {autopilot}"
 
 
 @dataclass(frozen=True)

@@ -382,3 +382,16 @@ def test_a_revert_cut_short_after_a_push_cut_short_is_finished_by_reverting_the_
     assert read_backup(pushed).finished and read_backup(reverted).finished
     this_revert = [p for p in backups.glob("*-revert-*") if p != reverted]
     assert [read_backup(p).restores for p in this_revert] == [str(pushed.resolve())]
+
+
+def test_a_backup_of_another_autopilot_is_refused_before_anything_is_read(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    px4 = Backup((BackupParam("MC_ROLL_P", 6.5, 9),), 1, 1, 12, "x", "px4", "push", "2025-01-01T00:00:00Z")
+    write_backup(tmp_path / "px4.yaml", px4)
+    assert _revert(tmp_path, tmp_path / "px4.yaml", "--yes") == 7
+    assert (
+        "the backup is of a MAV_AUTOPILOT_PX4 (12) vehicle, this one's heartbeat says "
+        "MAV_AUTOPILOT_ARDUPILOTMEGA (3): refusing, nothing changed" in capsys.readouterr().err
+    )
+    assert [m for m in vehicle.vehicle.received if m.get_type().startswith("PARAM")] == []
