@@ -65,8 +65,9 @@ def bench_learner(
             acceleration = _PLANT_GAIN * step.command
             rate = rate + acceleration * dt_s
             position = position + rate * dt_s
-            if progress is not None and k % 1000 == 0:
-                progress(k)
+            measured = k - warmup + 1
+            if progress is not None and measured > 0 and (measured % 1000 == 0 or measured == steps):
+                progress(measured)
     finally:
         if gc_was_enabled:
             gc.enable()

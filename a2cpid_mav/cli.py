@@ -150,7 +150,7 @@ def _parser() -> argparse.ArgumentParser:
             "Each run starts the SITL in lock-step with the scenario and flies the daemon against it over "
             "MAVLink: on UDP, the SITL its own process (default), or with --transport memory in this process "
             "over an in-memory link. Scenarios are names in configs/scenarios (square, helix, mass, gusts) "
-            "or files."
+            "or files (./NAME for a file named like a bundled scenario)."
         ),
     )
     exp_run.add_argument("scenarios", nargs="+", metavar="SCENARIO_OR_FILE")
@@ -434,7 +434,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     print(
         "a2cpid-mav demo: the bundled SITL flies the gusts scenario (100 s, lock-step, MAVLink over UDP) "
-        f"with A2CPID and with the static PID, {args.seeds} seeds each",
+        f"with A2CPID and with the static PID, {args.seeds} seed{'s' if args.seeds != 1 else ''} each",
         flush=True,
     )
     jobs = min(2, len(os.sched_getaffinity(0))) if hasattr(os, "sched_getaffinity") else 2

@@ -96,8 +96,11 @@ def _read(path: Path) -> dict[str, np.ndarray]:
     missing = [c for c in step_log_columns() if c not in log]
     if missing:
         raise ConfigError(f"{path}: not a step log of a2cpid-mav run (no column {missing[0]!r})")
-    if len(log["t_s"]) == 0 or not np.isfinite(log["t_s"]).all():
+    if len(log["t_s"]) == 0:
         raise ConfigError(f"{path}: step log has no rows (the run stopped before its first control step)")
+    if not np.isfinite(log["t_s"]).all():
+        row = int(np.flatnonzero(~np.isfinite(log["t_s"]))[0]) + 1
+        raise ConfigError(f"{path}: step log row {row} has no time (t_s): damaged or edited")
     return log
 
 

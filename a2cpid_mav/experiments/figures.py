@@ -33,9 +33,20 @@ def _truth(tlog: Path) -> dict[str, np.ndarray]:
     }
 
 
-def _first(results: list[dict[str, Any]], scenario: str, controller: str) -> dict[str, Any] | None:
-    runs = [r for r in results if r["scenario"] == scenario and r["controller"] == controller]
-    return min(runs, key=lambda r: r["seed"]) if runs else None
+def _pair(
+    results: list[dict[str, Any]], scenario: str, first: str, second: str
+) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """The runs of two controllers to draw together: those of the lowest seed both flew (the same gusts
+    and masses); where they share none (a run failed), ``first``'s lowest seed and no ``second``."""
+
+    def by_seed(controller: str) -> dict[int, dict[str, Any]]:
+        return {r["seed"]: r for r in results if r["scenario"] == scenario and r["controller"] == controller}
+
+    a, b = by_seed(first), by_seed(second)
+    common = sorted(a.keys() & b.keys())
+    if common:
+        return a[common[0]], b[common[0]]
+    return (a[min(a)] if a else None), None
 
 
 def _has_gusts(truth: dict[str, np.ndarray] | None) -> bool:
@@ -72,8 +83,7 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
         written.append(path)
 
     for scenario in sorted({r["scenario"] for r in results}):
-        a2c = _first(results, scenario, "a2cpid")
-        pid = _first(results, scenario, "pid")
+        a2c, pid = _pair(results, scenario, "a2cpid", "pid")
         if a2c is not None:
             log = read_step_log(Path(a2c["step_log"]))
             t = log["t_s"] - log["t_s"][0]
@@ -114,8 +124,7 @@ def make_figures(out_dir: Path, results: list[dict[str, Any]]) -> list[Path]:
             ax.legend(fontsize=8)
             ax.set_title(f"{scenario}: rewards during learning")
             save(fig, f"{scenario}_rewards")
-        tuned_a2c = _first(results, scenario, "tuned-a2cpid")
-        tuned_pid = _first(results, scenario, "tuned-pid")
+        tuned_a2c, tuned_pid = _pair(results, scenario, "tuned-a2cpid", "tuned-pid")
         # The SITL's truth (gusts, mass) is the scenario's: read it once, from one learning run's tlog.
         truth_run = a2c if a2c is not None else tuned_a2c
         truth = _truth(Path(truth_run["tlog"])) if truth_run is not None and truth_run.get("tlog") else None
@@ -216,5 +225,5 @@ def _against(
         ax.set_ylabel(f"{axis} [deg]")
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle(f"{scenario}: {lname} against {bname}")
+    fig.suptitle(f"{scenario}, seed {lrun['seed']}: {lname} against {bname}")
     return fig

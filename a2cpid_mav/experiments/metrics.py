@@ -17,13 +17,12 @@ _ATTITUDE = ("roll", "pitch", "yaw")
 def run_metrics(log: dict[str, np.ndarray], from_s: float) -> dict[str, Any]:
     """RMSE and max error per axis (degrees for roll, pitch, yaw; metres for z) and RMS command per axis.
 
-    Only steps at or after ``from_s`` of vehicle time since the first step count; a run that ended
-    before ``from_s`` (handed back during the take-off) is measured over every step it flew.
+    Only steps at or after ``from_s`` of vehicle time since the first step count; a run no longer than
+    ``from_s`` (handed back during the take-off, or a --duration that short) is measured over every step
+    it flew, not over its last step alone.
     """
     t = log["t_s"] - log["t_s"][0]
-    keep = t >= from_s
-    if not np.any(keep):
-        keep = np.ones_like(t, dtype=bool)
+    keep = t >= from_s if t[-1] > from_s else np.ones_like(t, dtype=bool)
     rmse: dict[str, float] = {}
     worst: dict[str, float] = {}
     for axis in AXIS_NAMES:

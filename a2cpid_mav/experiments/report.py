@@ -110,11 +110,17 @@ def write_results_md(
 ) -> Path:
     """Write results.md: the summary table, the paper's, the runs that failed, the figures.
 
-    ``not_flown``: the runs an interrupt left unflown (None: the experiment was not interrupted).
+    ``not_flown``: the runs an interrupt left unflown (None: the experiment was not interrupted; empty:
+    it was, while the figures were drawn).
     """
     rows = summarise(results)
     lines = ["# Results", ""]
-    if not_flown is not None:
+    if not_flown is not None and not not_flown:
+        lines += [
+            "**The experiment was interrupted** while its figures were drawn: every run flew; no figures.",
+            "",
+        ]
+    elif not_flown is not None:
         finished = len(results) + len(failed)
         lines += [
             f"**The experiment was interrupted** after {finished} of {finished + len(not_flown)} runs; "

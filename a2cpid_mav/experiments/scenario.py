@@ -20,6 +20,8 @@ from typing import Any
 from a2cpid_mav.config import Config, ReferenceConfig, to_mapping
 from a2cpid_mav.config.schema import as_float, deep_merge, from_mapping, load_yaml_mapping, where_written
 from a2cpid_mav.errors import ConfigError
+from sitl.airframe import load_airframe
+from sitl.errors import SitlError
 from sitl.scenario import load_scenario as load_sitl_scenario
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "SCENARIO_DIR",
     "Scenario",
     "check_duration",
+    "check_sitl_side",
     "load_scenario",
     "resolve_scenario",
     "write_scenario_copy",
@@ -35,8 +38,10 @@ __all__ = [
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 MIN_DURATION_S = 0.1  # the shortest scenario duration, here and in the SITL [s]
+MAX_DURATION_S = 1e6  # the longest, which the SITL allows [s]
 DURATION_EXPECTED = (
-    f"expected a finite number of seconds >= {MIN_DURATION_S:g} (the shortest scenario duration)"
+    f"expected a finite number of seconds >= {MIN_DURATION_S:g} and <= {MAX_DURATION_S:g} (the shortest "
+    "and the longest scenario duration)"
 )
 # A name is part of the run directories' names (runs/NAME-CONTROLLER-seedN): nothing that leaves --out.
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
@@ -73,19 +78,21 @@ class Scenario:
 
 def check_duration(duration_s: float) -> float:
     """``--duration``: a finite number of seconds, at least a scenario's shortest duration."""
-    if not (math.isfinite(duration_s) and duration_s >= MIN_DURATION_S):
+    if not (math.isfinite(duration_s) and MIN_DURATION_S <= duration_s <= MAX_DURATION_S):
         raise ConfigError(f"--duration {duration_s:g}: {DURATION_EXPECTED}")
     return duration_s
 
 
 def resolve_scenario(name_or_path: str) -> Path:
-    """A scenario name in configs/scenarios (``gusts``) or a path to a YAML file."""
+    """A scenario name in configs/scenarios (``gusts``) or a path to a YAML file. A bare name of a
+    bundled scenario is that scenario, whatever the current directory holds (an --out directory
+    named ``gusts``, say); a file of that name is given as ``./gusts``."""
     path = Path(name_or_path)
+    candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if "/" not in name_or_path and path.suffix not in (".yaml", ".yml") and candidate.exists():
+        return candidate
     if path.suffix in (".yaml", ".yml") or path.exists():
         return path
-    candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
-    if candidate.exists():
-        return candidate
     known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml")))
     raise ConfigError(f"scenario {name_or_path!r}: no such file, and not one of: {known}")
 
@@ -161,3 +168,13 @@ def write_scenario_copy(source: Path, copy: Path, *, name: str, duration_s: floa
     copy.parent.mkdir(parents=True, exist_ok=True)
     copy.write_text(yaml.safe_dump(data, sort_keys=False))
     return copy
+
+
+def check_sitl_side(path: Path) -> None:
+    """The SITL's part of the scenario (airframe, disturbances) is read before any run, so that a bad
+    file fails at once rather than after each run's wait for a vehicle that refused it."""
+    try:
+        load_airframe(load_sitl_scenario(path).airframe)
+    except SitlError as err:
+        message = str(err)  # the scenario's own errors name it already; the airframe's name theirs
+        raise ConfigError(message if message.startswith(f"{path}:") else f"{path}: {message}") from None

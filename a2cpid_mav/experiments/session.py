@@ -33,14 +33,12 @@ from a2cpid_mav.experiments.runner import (
 from a2cpid_mav.experiments.scenario import (
     Scenario,
     check_duration,
+    check_sitl_side,
     load_scenario,
     resolve_scenario,
     write_scenario_copy,
 )
 from a2cpid_mav.fileio import check_writable, make_output_dir
-from sitl.airframe import load_airframe
-from sitl.errors import SitlError
-from sitl.scenario import load_scenario as load_sitl_scenario
 
 __all__ = ["run_experiment"]
 
@@ -106,7 +104,14 @@ def run_experiment(
             print(f"interrupted: wrote the runs that finished to {md_path} and {json_path}", file=log)
         raise
     failed_runs = failed(failures)
-    json_path, md_path, written = _write_outputs(out_dir, results, failed_runs, figures=figures)
+    try:
+        json_path, md_path, written = _write_outputs(out_dir, results, failed_runs, figures=figures)
+    except KeyboardInterrupt:
+        if log is not None:
+            print(
+                f"interrupted while drawing the figures: wrote every run to {out_dir} (no figures)", file=log
+            )
+        raise
     if log is not None:
         if results:
             print(_table(results), file=log)
@@ -194,12 +199,18 @@ def _write_outputs(
         write_results_json(out_dir, results)
     kept = f" (the results are in {json_path})"
     written: list[Path] = []
+    md_path = out_dir / "results.md"
     with _naming_the_file(out_dir / "figures", kept):
         if figures:
-            written = make_figures(out_dir, results)
+            try:
+                written = make_figures(out_dir, results)
+            except KeyboardInterrupt:  # every run flew: their table goes out all the same, figures none
+                remove_figures(out_dir)
+                with _naming_the_file(md_path, kept):
+                    write_results_md(out_dir, results, [], failed, not_flown=[])
+                raise
         else:
             remove_figures(out_dir)
-    md_path = out_dir / "results.md"
     with _naming_the_file(md_path, kept):
         write_results_md(out_dir, results, written, failed, not_flown)
     return json_path, md_path, written
@@ -252,7 +263,7 @@ def _load_scenarios(names: Sequence[str]) -> list[Scenario]:
     for name in names:
         path = resolve_scenario(name)
         scenario = load_scenario(path)
-        _check_sitl_side(path)
+        check_sitl_side(path)
         lockstep_period_ms(scenario.config(Config()), path)  # a control rate the SITL cannot step to
         other = by_name.get(scenario.name)
         if other is not None:
@@ -264,16 +275,6 @@ def _load_scenarios(names: Sequence[str]) -> list[Scenario]:
             )
         by_name[scenario.name] = scenario
     return list(by_name.values())
-
-
-def _check_sitl_side(path: Path) -> None:
-    """The SITL's part of the scenario (airframe, disturbances) is read before any run, so that a bad
-    file fails at once rather than after each run's wait for a vehicle that refused it."""
-    try:
-        load_airframe(load_sitl_scenario(path).airframe)
-    except SitlError as err:
-        message = str(err)  # the scenario's own errors name it already; the airframe's name theirs
-        raise ConfigError(message if message.startswith(f"{path}:") else f"{path}: {message}") from None
 
 
 _CONTROLLER_WIDTH = max(len("controller"), *(len(c) for c in CONTROLLERS))

@@ -26,6 +26,7 @@ from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.runner import RunSpec, run_one
 from a2cpid_mav.experiments.scenario import (
     check_duration,
+    check_sitl_side,
     load_scenario,
     resolve_scenario,
     write_scenario_copy,
@@ -83,6 +84,7 @@ def tune_pid(
 
     path = resolve_scenario(scenario)
     name = load_scenario(path).name
+    check_sitl_side(path)
     check_duration(duration_s)
     _check_out(out_path)  # now, not after the last of the evaluations
     base = Config().axes

@@ -106,7 +106,7 @@ def test_an_experiment_duration_is_checked_before_the_runs_and_the_error_says_wh
         main(["experiment", *command, "--duration", value])
     assert info.value.code == 2
     err = capsys.readouterr().err
-    assert "argument --duration: expected a finite number of seconds >= 0.1 (the shortest scenario" in err
+    assert "argument --duration: expected a finite number of seconds >= 0.1 and <= 1e+06 (the shortest" in err
 
 
 def test_a_rate_out_of_the_configs_bounds_is_refused_naming_the_option(

@@ -34,3 +34,13 @@ def test_a_run_that_ended_during_the_take_off_is_measured_over_all_it_flew() -> 
     metrics = run_metrics(_log(t, error), from_s=3.0)
     assert metrics["rmse_deg"]["roll"] == pytest.approx(math.degrees(0.2))
     assert all(math.isfinite(v) for v in metrics["rmse_deg"].values())
+
+
+def test_a_run_that_ends_exactly_at_metrics_from_s_is_measured_over_all_it_flew() -> None:
+    # --duration 3 with metrics_from_s 3: the last step is at 3.0 s. Its one sample is no measure, and
+    # the warning the experiment prints says every step counts.
+    t = np.round(np.arange(0.0, 3.001, 0.01), 2)
+    error = np.where(t < 3.0, 0.1, 0.3)
+    metrics = run_metrics(_log(t, error), from_s=3.0)
+    assert metrics["max_error_deg"]["roll"] == pytest.approx(math.degrees(0.3))
+    assert metrics["rmse_deg"]["roll"] < 0.5 * math.degrees(0.3)

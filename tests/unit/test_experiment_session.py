@@ -12,9 +12,9 @@ from typing import Any
 import pytest
 
 from a2cpid_mav.errors import ConfigError
-from a2cpid_mav.experiments import runner
+from a2cpid_mav.experiments import runner, session
 from a2cpid_mav.experiments.runner import RunSpec
-from a2cpid_mav.experiments.scenario import SCENARIO_DIR, load_scenario
+from a2cpid_mav.experiments.scenario import SCENARIO_DIR, load_scenario, resolve_scenario
 from a2cpid_mav.experiments.session import run_experiment
 
 GUSTS = SCENARIO_DIR / "gusts.yaml"
@@ -105,7 +105,7 @@ def _summary(out: Path) -> list[dict[str, Any]]:
     return summarise(json.loads((out / "results.json").read_text()))
 
 
-@pytest.mark.parametrize("duration", [math.nan, math.inf, 0.0, -1.0, 0.05])
+@pytest.mark.parametrize("duration", [math.nan, math.inf, 0.0, -1.0, 0.05, 2e6])
 def test_a_duration_that_no_scenario_could_have_names_the_option(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, duration: float
 ) -> None:
@@ -258,3 +258,40 @@ def test_a_duration_within_the_take_off_warns_once_per_scenario(
     log = io.StringIO()
     run_experiment(["gusts"], ["pid"], seeds=1, jobs=1, out_dir=tmp_path, duration_s=30.0, log=log)
     assert "warning" not in log.getvalue()
+
+
+def test_an_interrupt_while_the_figures_are_drawn_leaves_this_experiments_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # --out held an older experiment: its results.md must not be left beside this one's results.json.
+    monkeypatch.setattr(runner, "run_one", _fake_run)
+    out = tmp_path / "out"
+    (out / "figures").mkdir(parents=True)
+    (out / "figures" / "helix_xy.png").write_bytes(b"an older experiment's figure")
+    (out / "results.md").write_text("# Results\n\nthe older experiment's table (helix)\n")
+
+    def interrupted(*_: object) -> list[Path]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(session, "make_figures", interrupted)
+    log = io.StringIO()
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(["gusts"], ["pid"], seeds=1, jobs=1, out_dir=out, duration_s=1.0, log=log)
+    md = (out / "results.md").read_text()
+    assert "**The experiment was interrupted** while its figures were drawn: every run flew" in md
+    assert "| gusts | pid |" in md and "helix" not in md
+    assert list((out / "figures").glob("*.png")) == []
+    assert json.loads((out / "results.json").read_text())[0]["scenario"] == "gusts"
+    assert "interrupted while drawing the figures" in log.getvalue()
+
+
+def test_a_bundled_name_is_the_bundled_scenario_whatever_the_current_directory_holds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # An earlier `--out gusts` left a directory of that name here; an empty file is named helix.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "gusts").mkdir()
+    (tmp_path / "helix").write_text("")
+    assert resolve_scenario("gusts") == GUSTS
+    assert resolve_scenario("helix") == SCENARIO_DIR / "helix.yaml"
+    assert resolve_scenario("./helix") == Path("./helix"), "a file of that name, asked for as one"

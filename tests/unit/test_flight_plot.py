@@ -130,3 +130,15 @@ def test_a_start_past_the_end_of_the_flight_is_said_and_everything_measured(
     _fly(tmp_path / "steps.csv", steps=100)
     assert main(["plot", str(tmp_path / "steps.csv"), "--from", "50"]) == 0
     assert "--from 50 s is past the end of the flight: measured over all of it" in capsys.readouterr().out
+
+
+def test_a_row_without_its_time_is_named_not_called_no_rows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fly(tmp_path / "steps.csv", steps=50)
+    lines = (tmp_path / "steps.csv").read_text().splitlines(keepends=True)
+    header = next(i for i, line in enumerate(lines) if line.startswith("t_s,"))
+    lines[header + 10] = "," + lines[header + 10].split(",", 1)[1]  # row 10's t_s blanked
+    (tmp_path / "steps.csv").write_text("".join(lines))
+    assert main(["plot", str(tmp_path / "steps.csv")]) == 2
+    assert "step log row 10 has no time (t_s): damaged or edited" in capsys.readouterr().err

@@ -76,3 +76,16 @@ def test_tune_removes_the_runs_of_its_evaluations_and_keeps_the_overlay(
     summary = tuning.tune_pid(out, duration_s=1.0, max_evaluations=3, log=lambda _: None)
     assert summary["evaluations"] >= 1 and work and all(w.parent == temp for w in work)
     assert list(temp.iterdir()) == [] and "axes:" in out.read_text()
+
+
+def test_tune_refuses_a_scenario_whose_sitl_part_is_bad_before_the_first_evaluation(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def must_not_fly(*_: object) -> dict[str, object]:
+        raise AssertionError("an evaluation was flown")
+
+    monkeypatch.setattr(tuning, "run_one", must_not_fly)
+    scenario = tmp_path / "bad.yaml"
+    scenario.write_text("name: bad\nairframe: no_such_frame.yaml\n")
+    with pytest.raises(ConfigError, match=rf"^{scenario}: key 'airframe': no airframe file"):
+        tuning.tune_pid(tmp_path / "tuned.yaml", scenario=str(scenario), log=lambda _: None)
