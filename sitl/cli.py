@@ -195,9 +195,10 @@ def build_sitl(args: argparse.Namespace, transport: SitlTransport | None = None)
         raise SitlError(f"--physics-hz {args.physics_hz}: must divide 1000000")
     step_us = 1_000_000 // args.physics_hz
     period_us = args.lockstep_period_ms * 1000
-    if period_us <= 0 or period_us % step_us:
+    if args.lockstep and (period_us <= 0 or period_us % step_us):
         raise SitlError(
-            f"--lockstep-period-ms {args.lockstep_period_ms}: must be a positive multiple of the step"
+            f"--lockstep-period-ms {args.lockstep_period_ms}: must be a positive multiple of the physics "
+            f"step ({step_us} us at --physics-hz {args.physics_hz})"
         )
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise SitlError(f"--speedup {args.speedup}: must be a positive finite number")

@@ -7,8 +7,10 @@ ArduPilot). Read-only parameters (the SIM_ACT_* full scales) are set by the vehi
 
 from __future__ import annotations
 
+import errno
 import math
 import os
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -228,14 +230,22 @@ class ParamStore:
         self.version += 1
 
     def save(self) -> None:
-        """Write all writable params atomically (tmp + rename), so a crash never leaves half a file."""
+        """Write all writable params atomically (tmp + rename), so a crash never leaves half a file:
+        through a symbolic link to the file it names, keeping that file's permissions. A file whose
+        permissions allow no writing (also for root) is not replaced: PermissionError."""
         if self.path is None:
             return
+        target = self.path.resolve()
+        mode = stat.S_IMODE(target.stat().st_mode) if target.exists() else None
+        if mode is not None and not mode & 0o222:
+            raise PermissionError(errno.EACCES, "the parameter file is read-only", str(target))
         lines = ["# a2cpid-sitl parameters: NAME VALUE"]
         lines += [f"{s.name} {v!r}" for s, v in zip(self.specs, self._saved, strict=True) if not s.read_only]
-        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp = target.with_name(target.name + ".tmp")
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        os.replace(tmp, self.path)
+        if mode is not None:
+            os.chmod(tmp, mode)
+        os.replace(tmp, target)
 
 
 def _check(s: ParamSpec, value: float) -> str:

@@ -138,14 +138,19 @@ def restore_originals(
     clock: Callable[[], float] = time.monotonic,
     wait: Callable[[float], None] = time.sleep,
 ) -> None:
-    """Set every parameter back to its original and verify it by a fresh read; retry until ``timeout_s``."""
-    deadline = clock() + timeout_s
+    """Set every parameter back to its original and verify it by a fresh read; retry until ``timeout_s``
+    (checked before each parameter: one pass over them all on a dead link takes seconds)."""
+    start = clock()
+    deadline = start + timeout_s
     pending = list(originals)
     last_error: dict[str, str] = {}
     sent: set[str] = set()  # a set whose echo was lost may have been applied: that one was restored too
     while pending:
         still: list[BackupParam] = []
-        for p in pending:
+        for i, p in enumerate(pending):
+            if i > 0 and clock() >= deadline:  # the rest are still to be confirmed
+                still += pending[i:]
+                break
             try:
                 if not values_match(p.value, link.read(p.name).value):
                     sent.add(p.name)
@@ -166,7 +171,8 @@ def restore_originals(
             if clock() >= deadline:
                 lost = "; ".join(f"{p.name}: {last_error.get(p.name, '?')}" for p in pending)
                 raise RollbackFailedError(
-                    f"original gains NOT confirmed restored within {timeout_s:g} s: {lost}. Check the "
+                    f"original gains NOT confirmed restored (tried for {clock() - start:.1f} s, "
+                    f"tune.restore_timeout_s {timeout_s:g}): {lost}. Check the "
                     f"vehicle and run 'a2cpid-mav gains revert --connect URL --backup {backup_path}'"
                 )
             log(f"restore: {len(pending)} param(s) not confirmed yet, retrying")

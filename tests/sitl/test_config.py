@@ -36,6 +36,25 @@ def test_param_store_ranges_types_and_read_only(tmp_path: Path) -> None:
     assert q["SIM_GUST_RHO"] == 0.0
 
 
+def test_a_param_file_behind_a_link_is_saved_to_its_target_and_a_read_only_one_is_kept(
+    tmp_path: Path,
+) -> None:
+    real = tmp_path / "real.params"
+    real.write_text("ATC_RAT_RLL_P 0.2\n")
+    real.chmod(0o640)
+    (tmp_path / "link.params").symlink_to("real.params")
+    p = ParamStore(tmp_path / "link.params")
+    p.load()
+    assert p.set("ATC_RAT_RLL_P", 0.3).ok
+    p.save()
+    assert (tmp_path / "link.params").is_symlink(), "the link stays a link"
+    assert "ATC_RAT_RLL_P 0.3" in real.read_text() and real.stat().st_mode & 0o777 == 0o640
+    real.chmod(0o444)  # refused, also for root, whom the permission bits do not stop
+    with pytest.raises(PermissionError, match="read-only"):
+        p.save()
+    assert "ATC_RAT_RLL_P 0.3" in real.read_text() and real.stat().st_mode & 0o777 == 0o444
+
+
 @pytest.mark.parametrize(
     "text", ["ATC_RAT_RLL_P\n", "NOT_A_PARAM 1\n", "ATC_RAT_RLL_P abc\n", "ATC_RAT_RLL_P 99\n"]
 )

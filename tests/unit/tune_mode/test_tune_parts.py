@@ -11,8 +11,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config.model import TuneConfig
-from a2cpid_mav.errors import RollbackFailedError
+from a2cpid_mav.errors import ParamError, RollbackFailedError
 from a2cpid_mav.gains.backup import BackupParam, read_backup
+from a2cpid_mav.mavlink.params import ParamValue
 from a2cpid_mav.mavlink.telemetry import Heartbeat
 from a2cpid_mav.tune_mode.rate_model import RateFrame, RateSample, gain_params, rate_sample
 from a2cpid_mav.tune_mode.restore import read_originals, restore_originals, write_param_file
@@ -203,3 +204,25 @@ def test_the_restore_log_tells_restored_gains_from_unchanged_ones(tmp_path: Path
     assert "restored ATC_RAT_RLL_P = 0.135, verified" in lines
     assert "ATC_RAT_YAW_P = 0.18 unchanged (already the original), verified" in lines
     assert not [line for line in lines if line.startswith("restored ATC_RAT_YAW_P")]
+
+
+def test_a_restore_on_a_dead_link_gives_up_near_its_timeout_and_says_how_long_it_tried(
+    tmp_path: Path,
+) -> None:
+    # Every read goes unanswered after its 1.2 s of tries: one pass over nine gains takes 11 s, so a
+    # deadline checked only after each pass gave up at 22 s for a 5 s timeout and said "within 5 s".
+    now = [0.0]
+
+    class DeadLink(FakeLink):
+        def read(self, name: str) -> ParamValue:
+            now[0] += 1.2
+            raise ParamError(f"parameter {name}: no PARAM_VALUE after 4 requests")
+
+    originals = [BackupParam(name, value, 9) for name, value in DEFAULTS.items()]
+    with pytest.raises(RollbackFailedError) as failed:
+        restore_originals(
+            DeadLink(dict(DEFAULTS)), originals, timeout_s=5.0, backup_path=tmp_path / "b.yaml",
+            clock=lambda: now[0], wait=lambda _s: None,
+        )  # fmt: skip
+    assert now[0] <= 5.0 + 1.2, "the last read started before the deadline, none after it"
+    assert "NOT confirmed restored (tried for 6.0 s, tune.restore_timeout_s 5)" in str(failed.value)
