@@ -12,7 +12,7 @@ import pytest
 
 from sitl.airframe import load_airframe
 from sitl.cli import main
-from sitl.errors import ConfigError, ParamFileError
+from sitl.errors import ConfigError, ParamFileError, SitlError
 from sitl.params import ParamStore
 from sitl.scenario import load_scenario, paper_mass_schedule
 
@@ -227,3 +227,13 @@ def test_an_airframe_path_in_a_scenario_is_relative_to_the_scenario_file(
     assert load_scenario(scenario).airframe == airframe
     scenario.write_text("airframe: paper_code\n")  # a name stays a name
     assert load_scenario(scenario).airframe == "paper_code"
+
+
+def test_the_lockstep_period_is_checked_against_the_physics_step_in_lockstep_only(tmp_path: Path) -> None:
+    from sitl.cli import build_sitl, run_parser
+
+    base = ["--out", "udpout:127.0.0.1:9", "--params", str(tmp_path / "p.params"), "--physics-hz", "50"]
+    sitl = build_sitl(run_parser().parse_args(base))  # real time: the 10 ms period is not used
+    sitl.t.close()
+    with pytest.raises(SitlError, match=r"--lockstep-period-ms 10: .* \(20000 us at --physics-hz 50\)"):
+        build_sitl(run_parser().parse_args([*base, "--lockstep"]))
