@@ -513,6 +513,8 @@ class Daemon:
             return
         self.conn.send(msg)
         self._last_command, self._last_command_s = msg, self.clock()
+        latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
+        self.period.finish()  # learning and the step log, off the latency path: the command is on its way
         if self.period.gaps_in_a_row == SLOW_TELEMETRY_GAPS:
             rate_hz = self.config.control.rate_hz
             self._event(
@@ -521,8 +523,6 @@ class Daemon:
                 "learned); set control.rate_hz to the vehicle's stream rate",
                 "warning",
             )
-        latency_us = (self.clock() - self._attitude_arrival_s) * 1e6
-        self.period.finish()  # learning and the step log, off the latency path: the command is on its way
         self.summary.latency_us.append(latency_us)
         if self.config.logging.status_interval_s > 0:  # cleared by each status line
             self._interval_latency_us.append(latency_us)
