@@ -54,7 +54,7 @@ def make_output_dir(path: Path, what: str) -> Path:
     except OSError as err:
         raise ConfigError(f"{what} {path}: cannot create the directory: {err.strerror or err}") from None
     try:
-        check_writable(path / "output")
+        check_writable(path / ".a2cpid-write-check")  # a temporary file beside that name, removed
     except OSError as err:
         raise ConfigError(f"{what} {path}: cannot write in it: {err.strerror or err}") from None
     return path
