@@ -192,9 +192,12 @@ def test_a_network_drop_out_of_our_sends_aborts_and_restores_once_they_go_out(tm
         network.refusing = False
         run.pilot.fly(2.0)
         summary = run.summary()
-        # Whichever comes first: the lost link, or a write of the tuner's that nothing confirmed.
+        # Whichever comes first: a write of the tuner's that nothing confirmed ("... 4 of our sends
+        # failed, the last with [Errno 101] Network is unreachable"), or the lost link (our sends failing
+        # or, on a loaded machine, the lock-step vehicle's telemetry late behind its pilot).
         assert summary.reason in (TuneExit.LINK_LOST, TuneExit.ABNORMAL), summary.detail
-        assert "Network is unreachable" in summary.detail, summary.detail
+        if summary.reason is TuneExit.ABNORMAL:
+            assert "Network is unreachable" in summary.detail, summary.detail
         _assert_restored(run, summary)
     assert network.refused > 0
 
