@@ -54,7 +54,7 @@ __all__ = [
     "new_stamped_path",
     "read_backup",
     "revert_command",
-    "unfinished_reverts_of",
+    "reverts_of",
     "write_backup",
 ]
 
@@ -186,10 +186,10 @@ def mark_finished(
     return True
 
 
-def find_unfinished(directory: Path, sysid: int) -> list[Path]:
-    """The backups of system ``sysid`` in ``directory`` whose push or revert did not finish, newest
-    first (an unfinished file was written once: its modification time is its creation). A file that
-    cannot be read as a backup is not one of ours and is passed over."""
+def find_unfinished(directory: Path, sysid: int) -> list[tuple[Path, Backup]]:
+    """The backups of system ``sysid`` in ``directory`` whose push or revert did not finish, with what
+    they hold, newest first (an unfinished file was written once: its modification time is its
+    creation). A file that cannot be read as a backup is not one of ours and is passed over."""
     found = []
     for path in directory.glob(f"gains-backup-sys{sysid}-*.yaml"):
         try:
@@ -197,15 +197,16 @@ def find_unfinished(directory: Path, sysid: int) -> list[Path]:
         except ConfigError:
             continue
         if not backup.finished and backup.sysid == sysid:
-            found.append(path)
-    return sorted(found, key=lambda p: p.stat().st_mtime_ns, reverse=True)
+            found.append((path, backup))
+    return sorted(found, key=lambda item: item[0].stat().st_mtime_ns, reverse=True)
 
 
-def unfinished_reverts_of(directory: Path, sysid: int, restored: Path) -> list[Path]:
-    """The unfinished backups in ``directory`` of reverts of ``restored`` that were cut short (their
-    ``restores`` names it): a revert of ``restored`` that completes settles them too."""
+def reverts_of(unfinished: list[tuple[Path, Backup]], restored: Path) -> list[tuple[Path, Backup]]:
+    """Those of the ``unfinished`` backups (:func:`find_unfinished`) written by reverts of ``restored``
+    that were cut short (their ``restores`` names it): a revert of ``restored`` that completes settles
+    them too."""
     target = restored.resolve()
-    return [p for p in find_unfinished(directory, sysid) if Path(read_backup(p).restores or "/") == target]
+    return [(p, b) for p, b in unfinished if b.restores and Path(b.restores) == target]
 
 
 def _check_count(data: dict[str, Any], listed: int, errors: list[str]) -> bool:

@@ -272,7 +272,7 @@ def _push(args: argparse.Namespace) -> int:
 
 
 def _revert(args: argparse.Namespace) -> int:
-    from a2cpid_mav.gains.backup import mark_finished, read_backup, unfinished_reverts_of
+    from a2cpid_mav.gains.backup import find_unfinished, mark_finished, reverts_of
     from a2cpid_mav.gains.profile import ParamIO
     from a2cpid_mav.gains.session import execute, plan_revert
 
@@ -284,8 +284,8 @@ def _revert(args: argparse.Namespace) -> int:
         revert of it that was cut short."""
         if not backup.finished and mark_finished(args.backup, backup, print, what="--backup"):
             print(f"{args.backup}: marked finished (the vehicle holds its values again)")
-        for path in unfinished_reverts_of(args.backup_dir, sysid, args.backup):
-            if mark_finished(path, read_backup(path), print):
+        for path, earlier in reverts_of(find_unfinished(args.backup_dir, sysid), args.backup):
+            if mark_finished(path, earlier, print):
                 print(f"{path}: marked finished (the revert it backed up is now complete)")
 
     def run(link: Any, vehicle: Any, options: Any) -> int:

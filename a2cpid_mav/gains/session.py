@@ -29,9 +29,8 @@ from a2cpid_mav.gains.backup import (
     BackupParam,
     find_unfinished,
     mark_finished,
-    read_backup,
     revert_command,
-    unfinished_reverts_of,
+    reverts_of,
     utc_now,
     write_backup,
 )
@@ -228,18 +227,17 @@ def refuse_if_unfinished(
 
     The command told for an unfinished revert's backup is the revert of the backup it restores: its
     own values are the half-applied ones it found."""
+    found = find_unfinished(directory, vehicle.sysid)
     ok = {p.resolve() for p in allowed}
     if reverting is not None:
-        earlier = unfinished_reverts_of(directory, vehicle.sysid, reverting)
-        ok |= {reverting.resolve(), *(p.resolve() for p in earlier)}
+        ok |= {reverting.resolve(), *(p.resolve() for p, _ in reverts_of(found, reverting))}
     unfinished: list[Path] = []
     restore: list[Path] = []  # what to revert, newest first, each once
-    for path in find_unfinished(directory, vehicle.sysid):
+    for path, backup in found:
         if path.resolve() in ok:
             continue
-        restores = read_backup(path).restores
         unfinished.append(path)
-        target = Path(restores) if restores else path
+        target = Path(backup.restores) if backup.restores else path
         if target not in restore:
             restore.append(target)
     if not unfinished:

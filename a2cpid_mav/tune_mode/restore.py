@@ -23,7 +23,6 @@ from a2cpid_mav.gains.backup import (
     BackupParam,
     find_unfinished,
     mark_finished,
-    read_backup,
     revert_command,
     utc_now,
     write_backup,
@@ -109,8 +108,7 @@ def refuse_unfinished_tune(
 
     One whose values the vehicle holds (it was reverted, or its session stopped before any change) is
     marked finished and passed: it is finished in fact."""
-    for path in find_unfinished(directory, sysid):
-        backup = read_backup(path)
+    for path, backup in find_unfinished(directory, sysid):
         differ = [
             p.name
             for p in backup.params

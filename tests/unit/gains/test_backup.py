@@ -118,5 +118,5 @@ def test_an_unfinished_backup_round_trips_and_is_found_for_its_system_only(tmp_p
     write_backup(default_backup_path(tmp_path, 2, "push"), dataclasses.replace(unfinished, sysid=2))
     (tmp_path / "gains-backup-sys1-push-junk.yaml").write_text("not: a backup\n")
     (tmp_path / "gains-backup-sys1-push-zeros.yaml").write_bytes(b"\x00" * 512)  # power lost mid-write
-    assert find_unfinished(tmp_path, 1) == [path]
+    assert [p for p, _ in find_unfinished(tmp_path, 1)] == [path]
     assert find_unfinished(tmp_path / "missing", 1) == []

@@ -55,7 +55,7 @@ def test_an_unfinished_backup_the_vehicle_holds_again_is_marked_restored_and_pas
 def test_a_backup_marked_finished_keeps_its_values_and_blocks_no_one(tmp_path: Path) -> None:
     left = _left_behind(tmp_path)
     before = read_backup(left)
-    assert find_unfinished(tmp_path, 1) == [left], "a gains push sees it too"
+    assert [p for p, _ in find_unfinished(tmp_path, 1)] == [left], "a gains push sees it too"
     assert mark_finished(left, before, print)
     assert read_backup(left).params == before.params and read_backup(left).finished
     assert find_unfinished(tmp_path, 1) == []
