@@ -172,6 +172,16 @@ class Flight:
         while self.daemon is None and time.monotonic() < deadline:
             time.sleep(0.01)
 
+    def wait_for_steps(self, steps: int, timeout_s: float = 15.0) -> Daemon:
+        """The daemon :meth:`start` started, once it has flown more than ``steps - 1`` control steps."""
+        daemon = self.daemon
+        assert daemon is not None
+        deadline = time.monotonic() + timeout_s
+        while daemon.summary.steps < steps:
+            assert time.monotonic() < deadline, "the daemon did not fly"
+            time.sleep(0.01)
+        return daemon
+
     def stop(self) -> RunSummary:
         assert self.thread is not None and self.daemon is not None
         self.daemon.request_stop()

@@ -39,12 +39,7 @@ def test_the_daemon_sets_its_streams_back_to_the_defaults_when_it_stops(tmp_path
         url = flight.sitl.companion_url
         before = stream_rates_hz(url)
         flight.start(flight_config("rates"), RunOptions(stream_rates_hz=other_rates_hz))
-        daemon = flight.daemon
-        assert daemon is not None
-        deadline = time.monotonic() + 15.0
-        while daemon.summary.steps < 200:
-            assert time.monotonic() < deadline, "the daemon did not fly"
-            time.sleep(0.01)
+        flight.wait_for_steps(200)
         started = time.monotonic()
         summary = flight.stop()  # what SIGINT / SIGTERM do: hand back, then exit
         assert time.monotonic() - started < 10.0

@@ -35,25 +35,25 @@ def test_the_daemon_refuses_a_log_directory_before_opening_the_link(tmp_path: Pa
         open_connection(config, tmp_path / "a-file" / "logs")
 
 
-def test_tune_refuses_its_output_file_before_the_first_evaluation(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.fixture
+def no_evaluation_flown(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Flying an evaluation fails the test: what is refused must be refused before the first one."""
+
     def must_not_fly(*_: object) -> dict[str, object]:
         raise AssertionError("an evaluation was flown")
 
     monkeypatch.setattr(tuning, "run_one", must_not_fly)
+
+
+@pytest.mark.usefixtures("no_evaluation_flown")
+def test_tune_refuses_its_output_file_before_the_first_evaluation(tmp_path: Path) -> None:
     (tmp_path / "a-file").write_text("")
     with pytest.raises(ConfigError, match="--out"):
         tuning.tune_pid(tmp_path / "a-file" / "tuned.yaml", log=lambda _: None)
 
 
-def test_tune_refuses_a_directory_as_its_output_file_before_the_first_evaluation(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    def must_not_fly(*_: object) -> dict[str, object]:
-        raise AssertionError("an evaluation was flown")
-
-    monkeypatch.setattr(tuning, "run_one", must_not_fly)
+@pytest.mark.usefixtures("no_evaluation_flown")
+def test_tune_refuses_a_directory_as_its_output_file_before_the_first_evaluation(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=rf"^--out {tmp_path}: cannot write the file: Is a directory"):
         tuning.tune_pid(tmp_path, log=lambda _: None)
 
@@ -78,13 +78,8 @@ def test_tune_removes_the_runs_of_its_evaluations_and_keeps_the_overlay(
     assert list(temp.iterdir()) == [] and "axes:" in out.read_text()
 
 
-def test_tune_refuses_a_scenario_whose_sitl_part_is_bad_before_the_first_evaluation(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    def must_not_fly(*_: object) -> dict[str, object]:
-        raise AssertionError("an evaluation was flown")
-
-    monkeypatch.setattr(tuning, "run_one", must_not_fly)
+@pytest.mark.usefixtures("no_evaluation_flown")
+def test_tune_refuses_a_scenario_whose_sitl_part_is_bad_before_the_first_evaluation(tmp_path: Path) -> None:
     scenario = tmp_path / "bad.yaml"
     scenario.write_text("name: bad\nairframe: no_such_frame.yaml\n")
     with pytest.raises(ConfigError, match=rf"^{scenario}: key 'airframe': no airframe file"):
