@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 
 from a2cpid_mav.argtypes import positive_float
-from a2cpid_mav.errors import ConfigError
+from a2cpid_mav.errors import ConfigError, ParamError
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 
 __all__ = ["add_gains_commands"]
@@ -171,6 +172,18 @@ def _read_file(path: Path) -> Any:
     return backup
 
 
+_Plan = TypeVar("_Plan")
+
+
+def _reading_params_of(option: str, path: Path, plan: Callable[[], _Plan]) -> _Plan:
+    """``plan()``, whose parameter reads are those ``path`` names: a read that fails says which file
+    named the parameter (another firmware's or version's file names one this vehicle may not have)."""
+    try:
+        return plan()
+    except ParamError as err:
+        raise ParamError(f"{option} {path}: {err} (the file names it; nothing changed)") from err
+
+
 def _session(
     args: argparse.Namespace,
     policy: RetryPolicy,
@@ -248,7 +261,9 @@ def _push(args: argparse.Namespace) -> int:
     if tuned is not None:
 
         def plan(link: Any, vehicle: Any, options: Any) -> Any:
-            return plan_tuned(link, vehicle, tuned, profile, options)
+            return _reading_params_of(
+                "--tuned", args.tuned, lambda: plan_tuned(link, vehicle, tuned, profile, options)
+            )
 
     else:
         gain_set = load_gains_file(args.from_file) if args.from_file is not None else _report(args).gain_set()
@@ -289,11 +304,10 @@ def _revert(args: argparse.Namespace) -> int:
                 print(f"{path}: marked finished (the revert it backed up is now complete)")
 
     def run(link: Any, vehicle: Any, options: Any) -> int:
-        plan = plan_revert(link, vehicle, backup, options)
         return execute(
             link,
             vehicle,
-            plan,
+            _reading_params_of("--backup", args.backup, lambda: plan_revert(link, vehicle, backup, options)),
             options,
             reason="revert",
             profile_name=backup.profile,

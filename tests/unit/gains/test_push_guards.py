@@ -395,3 +395,14 @@ def test_a_backup_of_another_autopilot_is_refused_before_anything_is_read(
         "MAV_AUTOPILOT_ARDUPILOTMEGA (3): refusing, nothing changed" in capsys.readouterr().err
     )
     assert [m for m in vehicle.vehicle.received if m.get_type().startswith("PARAM")] == []
+
+
+def test_a_parameter_the_vehicle_does_not_have_names_the_file_that_named_it(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    backup = _backup_of(tmp_path, {"ATC_ANG_RLL_P": 4.0, "ATC_RAT_RLL_XYZ": 1.0})  # another version's
+    assert _revert(tmp_path, backup, "--yes") == 6
+    err = capsys.readouterr().err
+    assert f"--backup {backup}: parameter ATC_RAT_RLL_XYZ: no PARAM_VALUE" in err
+    assert "(the file names it; nothing changed)" in err
+    assert vehicle.sets == [] and vehicle.vehicle.params == ANGLE_P
