@@ -157,6 +157,7 @@ class Autopilot:
         self.off_thrust_ignored = False
         self.off_actuator = Output()
         self.failsafe = False
+        self.takeoff_z: float | None = None  # GUIDED takeoff (MAV_CMD_NAV_TAKEOFF) climbing to this z [m]
         # Last targets, for ATTITUDE_TARGET.
         self.target_angles = (0.0, 0.0, 0.0)
         self.target_rates = (0.0, 0.0, 0.0)
@@ -181,8 +182,26 @@ class Autopilot:
         if m != self.mode:
             self.mode = m
             self.off_kind, self.off_t_us, self.failsafe = "", None, False
+            self.takeoff_z = None
             self._capture_hold()
         return True
+
+    def takeoff(self, altitude_m: float, landed: bool) -> tuple[bool, str]:
+        """MAV_CMD_NAV_TAKEOFF as ArduCopter's GUIDED takes it: armed, on the ground, to an altitude above
+        the vehicle's; it climbs at WPNAV_SPEED_UP and then holds, until a mode change or an offboard
+        command replaces it."""
+        if self.mode != Mode.GUIDED:
+            return False, "Takeoff: only in GUIDED"
+        if not self.armed:
+            return False, "Takeoff: motors not armed"
+        if not landed:
+            return False, "Takeoff: already flying"
+        s = self._last_sensed
+        if not math.isfinite(altitude_m) or (s is not None and altitude_m <= s.z):
+            return False, "Takeoff: altitude not above the vehicle"
+        self.takeoff_z = altitude_m
+        self.off_kind = ""
+        return True, ""
 
     def _capture_hold(self) -> None:
         s = self._last_sensed
@@ -269,6 +288,7 @@ class Autopilot:
         return True
 
     def _offboard_seen(self, t_us: int) -> None:
+        self.takeoff_z = None  # an offboard command replaces a takeoff
         if self.failsafe:
             self.text("Guided: offboard stream resumed")
         self.failsafe = False
@@ -327,6 +347,13 @@ class Autopilot:
                 self.psi_hold = s.psi
                 self.z_target = s.z
                 self.text("Guided: offboard timeout, levelling", 4)
+        elif self.takeoff_z is not None:
+            # The target climbs at WPNAV_SPEED_UP and slows at WPNAV_ACCEL_Z to stop on the altitude.
+            remaining_m = max(self.takeoff_z - self.z_target, 0.0)
+            stopping = math.sqrt(2.0 * P["WPNAV_ACCEL_Z"] / 100.0 * remaining_m)
+            climb = min(P["WPNAV_SPEED_UP"] / 100.0, stopping, remaining_m / dt) if dt > 0.0 else 0.0
+            if remaining_m <= climb * dt:
+                self.takeoff_z = None  # the target is reached: hold it
         elif mode == Mode.STABILIZE:
             raw_thrust = P["MOT_THST_HOVER"]  # RC-less: throttle stick at mid
         elif mode == Mode.LAND:

@@ -15,6 +15,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import messages as M  # noqa: N812
+from .autopilot import Mode
 from .signing import Signer
 from .streams import DATA_STREAMS, STREAM_GROUPS, StreamSchedule, build_message
 from .vehicle import Vehicle
@@ -344,6 +345,8 @@ class Endpoint:
         cmd = int(m.command)
         # NaN / inf mean "unset" or garbage: treat as 0 so no command path ever sees them.
         p = [v if math.isfinite(v) else 0.0 for v in map(float, (m.param1, m.param2, m.param3, m.param4))]
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:  # the altitude is param7 (COMMAND_INT: z)
+            p.append(float(m.param7 if m.get_type() == "COMMAND_LONG" else m.z))
         self._ack(link, m, cmd, self._run_command(link, cmd, p))
 
     def _run_command(self, link: Link, cmd: int, p: list[float]) -> int:
@@ -357,6 +360,14 @@ class Endpoint:
                 return _DENIED
             if not ok:
                 self.statustext(why, mavlink.MAV_SEVERITY_CRITICAL)
+                return _FAILED
+            return _ACCEPTED
+        if cmd == mavlink.MAV_CMD_NAV_LAND:  # as ArduCopter: a switch to LAND, wherever it is
+            return _ACCEPTED if self.ap.set_mode(Mode.LAND) else _FAILED
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            ok, why = self.ap.takeoff(p[4], self.v.landed)
+            if not ok:
+                self.statustext(why, mavlink.MAV_SEVERITY_WARNING)
                 return _FAILED
             return _ACCEPTED
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:

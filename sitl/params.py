@@ -69,6 +69,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         "PILOT_SPEED_DN", 150.0, 10.0, 1000.0, unit="cm/s", doc="descent rate at thrust 0 (climb mode)"
     ),
     ParamSpec("LAND_SPEED", 50.0, 10.0, 200.0, unit="cm/s", doc="LAND mode descent rate"),
+    ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, unit="cm/s", doc="GUIDED takeoff climb rate"),
+    ParamSpec("WPNAV_ACCEL_Z", 100.0, 10.0, 500.0, unit="cm/s/s", doc="GUIDED takeoff's deceleration"),
     ParamSpec(
         "GUID_OPTIONS", 0.0, 0.0, 255.0, INT32, "bitmask", "bit 3 (8): SET_ATTITUDE_TARGET thrust is raw"
     ),

@@ -133,7 +133,53 @@ def test_commands_ack_to_sender() -> None:
     assert of_type(cmd(512, 242)[1], "HOME_POSITION")
     assert of_type(cmd(410)[1], "HOME_POSITION")
     assert of_type(cmd(520, 1)[1], "AUTOPILOT_VERSION")
-    assert cmd(22, 0)[0] == mavlink.MAV_RESULT_UNSUPPORTED  # NAV_TAKEOFF
+    assert cmd(20)[0] == mavlink.MAV_RESULT_UNSUPPORTED  # NAV_RETURN_TO_LAUNCH: no RTL mode
+
+
+def test_takeoff_climbs_in_guided_to_its_altitude_and_holds_and_nav_land_lands() -> None:
+    ep, peer = make()
+
+    def cmd(c: int, *p: float) -> int:
+        (ack,) = of_type(peer.send(peer.mav.command_long_encode(1, 1, c, 0, *p)), "COMMAND_ACK")
+        assert ack.command == c
+        return int(ack.result)
+
+    takeoff_2m = (mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 2.0)
+    ep.v.step()
+    assert cmd(*takeoff_2m) == mavlink.MAV_RESULT_FAILED  # STABILIZE
+    assert cmd(176, 1, 4, 0, 0, 0, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
+    assert cmd(*takeoff_2m) == mavlink.MAV_RESULT_FAILED  # disarmed
+    assert cmd(400, 1, 0, 0, 0, 0, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
+    assert cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, -1.0) == mavlink.MAV_RESULT_FAILED  # below
+    assert cmd(*takeoff_2m) == mavlink.MAV_RESULT_ACCEPTED
+    heights = []
+    for _ in range(8):
+        ep.v.advance(1_000_000)
+        heights.append(float(ep.v.plant.s[2]))
+    assert 0.5 < heights[0] < 1.5  # WPNAV_SPEED_UP 2.5 m/s, WPNAV_ACCEL_Z 1 m/s^2 to stop
+    assert max(heights) < 2.4 and all(abs(z - 2.0) < 0.1 for z in heights[-3:]), heights  # holds 2 m
+    assert cmd(*takeoff_2m) == mavlink.MAV_RESULT_FAILED  # already flying
+    assert cmd(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
+    assert ep.ap.mode == Mode.LAND
+    ep.v.advance(6_000_000)  # LAND_SPEED 0.5 m/s, then disarmed a second after touch-down
+    assert ep.v.landed and not ep.ap.armed
+
+
+def test_takeoff_by_command_int_and_replaced_by_an_offboard_command() -> None:
+    ep, peer = make()
+    ep.v.step()
+    ep.ap.set_mode(Mode.GUIDED)
+    ep.ap.arm(force=False)
+    frame = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    out = peer.send(
+        peer.mav.command_int_encode(1, 1, frame, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 0, 3.0)
+    )
+    assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_ACCEPTED
+    assert ep.ap.takeoff_z == 3.0
+    ep.v.advance(300_000)
+    level = (1.0, 0.0, 0.0, 0.0)
+    peer.send(peer.mav.set_attitude_target_encode(0, 1, 1, 0, level, 0, 0, 0, 0.5))
+    assert ep.ap.takeoff_z is None and ep.ap.off_kind == "attitude"
 
 
 def test_arm_refused_with_reason() -> None:
