@@ -359,11 +359,15 @@ def _fly(config: Config, args: argparse.Namespace) -> int:
     from a2cpid_mav.signals import on_stop_signals
 
     # A state file in use by another run, or a bad one, is refused before any socket or log is opened
-    # (checked as the daemon will load it); the lock is held to the end of the run.
-    state_lock = StateFileLock(args.state) if args.state is not None else contextlib.nullcontext()
+    # (checked as the daemon will load it); the lock is held to the end of the run. A run that does
+    # not learn never writes the file: it takes no lock and the file may be read-only.
+    learning = config.learner.updates and not args.no_learn
+    state_lock = (
+        StateFileLock(args.state) if args.state is not None and learning else contextlib.nullcontext()
+    )
     with state_lock:
         if args.state is not None:
-            read_state_file(args.state, config.for_mode())
+            read_state_file(args.state, config.for_mode(), writable=learning)
         connection = open_connection(config, args.log_dir)
         try:
             daemon = Daemon(

@@ -7,7 +7,9 @@ import contextlib
 import errno
 import glob
 import os
-import tempfile
+import re
+import secrets
+import stat
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Protocol
@@ -21,6 +23,7 @@ __all__ = [
     "newly_stopped_logs",
     "removed_if_left_empty",
     "write_atomic",
+    "write_target",
 ]
 
 
@@ -49,6 +52,8 @@ def make_output_dir(path: Path, what: str) -> Path:
     """Create ``path`` (and its parents) if needed; a ConfigError naming ``what`` (the option or key,
     e.g. ``--out``) if it cannot be made, is not a directory, or no file can be written in it (read-only,
     no permission, a full disk): told before the work whose output it is, not after."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what} {path}: exists and is not a directory")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -87,12 +92,13 @@ def write_atomic(path: Path, data: bytes) -> None:
     A failure is the OSError of the step that failed (callers wrap it in their own typed error); one
     before the rename leaves the previous file unchanged and removes the temporary file. A ``path``
     that is a symbolic link is written through: its target gets the new content, the link stays.
+    The file keeps the permissions it had; a new one gets those of any new file (the umask's).
     """
-    if path.is_symlink():
-        path = path.resolve()
+    path = write_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     for stray in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
-        stray.unlink(missing_ok=True)
+        if _TEMPORARY_PART.fullmatch(stray.name[len(path.name) + 2 : -len(".tmp")]):  # not NAME.x's
+            stray.unlink(missing_ok=True)
     fd, tmp_name = _temporary(path)
     try:
         with os.fdopen(fd, "wb") as tmp:
@@ -118,6 +124,7 @@ def check_writable(path: Path) -> None:
     write_atomic's, so one left by a kill is removed by the next write); a directory at ``path`` is an
     IsADirectoryError. It cannot foresee a disk that fills up later.
     """
+    path = write_target(path)
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -126,6 +133,39 @@ def check_writable(path: Path) -> None:
     Path(tmp_name).unlink()
 
 
+def write_target(path: Path) -> Path:
+    """The file a write of ``path`` changes: ``path``, or the end of the symbolic links it is. A loop
+    of links is an OSError (ELOOP) naming ``path``, as the system's own calls report it."""
+    if not path.is_symlink():
+        return path
+    try:
+        return path.resolve()
+    except RuntimeError:  # Python 3.11's resolve() on a loop of links
+        raise OSError(errno.ELOOP, os.strerror(errno.ELOOP), str(path)) from None
+
+
+# The random part of a temporary file's name: mkstemp's characters (earlier versions made them) and
+# token_hex's; no dot, so the temporaries of ``NAME.b`` are never taken for those of ``NAME``.
+_TEMPORARY_PART = re.compile(r"[a-z0-9_]{8}")
+
+
 def _temporary(path: Path) -> tuple[int, str]:
-    """A new temporary file ``.NAME.*.tmp`` next to ``path``: its descriptor and name."""
-    return tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    """A new temporary file ``.NAME.XXXXXXXX.tmp`` next to ``path``: its descriptor and name. It has
+    the permissions of ``path`` if that exists, else those of a new file (0666 less the umask); an
+    error names the directory it could not be made in."""
+    try:
+        mode = stat.S_IMODE(path.stat().st_mode)
+    except OSError:
+        mode = None
+    for _ in range(100):
+        name = str(path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            fd = os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+        except FileExistsError:
+            continue
+        except OSError as err:
+            raise OSError(err.errno, err.strerror, str(path.parent)) from None
+        if mode is not None:
+            os.fchmod(fd, mode)
+        return fd, name
+    raise FileExistsError(errno.EEXIST, "no free temporary file name", str(path.parent))

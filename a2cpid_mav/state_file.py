@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -72,6 +73,19 @@ _ARRAY_DTYPES = {
     "last_sigma": "<f8",
 }
 _ARRAY_NAMES = tuple(_ARRAY_DTYPES)
+# The per-axis arrays' shapes after the axis: the same for any config (the weights' depend on it).
+_AXIS_SHAPES = {
+    "adam_steps": (),
+    "skipped_updates": (),
+    "zeroed_gains": (),
+    "rejected_inputs": (),
+    "last_dynamic_gains": (3,),
+    "last_sigma": (),
+}
+_WEIGHT_ARRAYS = ("params", "adam_m", "adam_v", "adam_v_max")  # one row of weights (or moments) per axis
+_NON_NEGATIVE = ("adam_v", "adam_v_max")  # second moments: a negative one makes Adam's step NaN
+_MAY_BE_NAN = ("last_sigma",)  # NaN until the identifier's first learning step
+_MAX_STATE_BYTES = 64 << 20  # far above any state (4 axes of 271 weights: about 40 kB)
 _RNG_ERRORS = (KeyError, TypeError, ValueError, OverflowError)  # what a bad bit-generator state raises
 
 
@@ -292,7 +306,11 @@ def load_state(path: Path) -> LearnerState:
     try:
         if path.exists() and not path.is_file():  # a FIFO would block the read for ever
             raise StateFileError(f"{path}: not a regular file (a directory, a FIFO, a device): no state file")
-        blob = path.read_bytes()
+        with path.open("rb") as file:
+            size = os.fstat(file.fileno()).st_size
+            if size > _MAX_STATE_BYTES:  # not read: a companion board has little memory
+                raise StateFileError(f"{path}: {size} bytes, far too large for a state file")
+            blob = file.read()
     except OSError as err:
         raise StateFileError(f"{path}: cannot read state file: {err.strerror or err}") from err
     header, header_end = _header(path, blob)
@@ -357,6 +375,7 @@ def _parse(path: Path, header: dict[str, Any], payload: bytes, version: int) -> 
             continue
         with _field(path, f"arrays.{name}"):
             arrays[name] = _array(payload, _mapping(table[name]), _ARRAY_DTYPES[name])
+    _check_arrays(path, arrays)
     with _field(path, "steps"):
         steps = _count(header["steps"])
     with _field(path, "rng_state"):
@@ -375,6 +394,32 @@ def _parse(path: Path, header: dict[str, Any], payload: bytes, version: int) -> 
         config=config,
         package_version=package_version,
     )
+
+
+def _check_arrays(path: Path, arrays: dict[str, NDArray[Any]]) -> None:
+    """Shapes that hold together (one row per axis; the weights and their moments alike) and values a
+    learner can have: finite (the identifier's spread may still be NaN), second moments and counters
+    not negative. A StateFileError names the file and the array."""
+    axes = len(AXIS_NAMES)
+    for name, shape in _AXIS_SHAPES.items():
+        if arrays[name].shape != (axes, *shape):
+            raise StateFileError(
+                f"{path}: arrays.{name}: shape {list(arrays[name].shape)}, expected {[axes, *shape]}"
+            )
+    weights = arrays["params"].shape
+    for name in _WEIGHT_ARRAYS:
+        shape = arrays[name].shape
+        if len(shape) != 2 or shape[0] != axes or shape != weights:
+            raise StateFileError(
+                f"{path}: arrays.{name}: shape {list(shape)}, expected [{axes}, weights] like arrays.params"
+            )
+    for name, array in arrays.items():
+        if array.dtype.kind == "f" and name not in _MAY_BE_NAN and not np.isfinite(array).all():
+            raise StateFileError(f"{path}: arrays.{name}: holds NaN or infinite values")
+        if (array.dtype.kind == "i" or name in _NON_NEGATIVE) and (array < 0).any():
+            raise StateFileError(f"{path}: arrays.{name}: holds negative values")
+    if np.isinf(arrays["last_sigma"]).any() or (arrays["last_sigma"] < 0).any():
+        raise StateFileError(f"{path}: arrays.last_sigma: holds negative or infinite values")
 
 
 @contextmanager

@@ -285,6 +285,11 @@ class LearnerConfig:
         min=0.0,
     )
 
+    @property
+    def updates(self) -> bool:
+        """The networks are trained while flying (dynamic gains on and learning not frozen)."""
+        return self.learn and self.dynamic_gains
+
 
 @dataclass(frozen=True)
 class ControlConfig:

@@ -90,7 +90,7 @@ class A2CPIDController:
             learner = A2CPIDLearner(LearnerSettings.from_config(config), rng)
         self.learner = learner
         self.use_dynamic_gains = config.learner.dynamic_gains
-        self.learning = config.learner.learn and config.learner.dynamic_gains
+        self.learning = config.learner.updates
         n = len(axes)
         self.rejected_inputs = np.zeros(n, dtype=np.int64)
         self.steps = 0  # control periods run, over all sessions when restored from a state file

@@ -77,7 +77,7 @@ class Daemon:
         self._resumed_from: str | None = None  # said once the vehicle is heard
         self._stopped_logs: set[Path] = set()  # logs whose write failed, told once each
         if options.state_path is not None:
-            state = read_state_file(options.state_path)
+            state = read_state_file(options.state_path, writable=self.controller.learning)
             if state is not None:
                 restore(self.controller, state, source=str(options.state_path))
                 self._resumed_from = f"{options.state_path} ({state.steps} control steps flown)"

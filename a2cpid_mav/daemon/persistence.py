@@ -14,29 +14,38 @@ from typing import Self
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
 from a2cpid_mav.errors import StateFileError
+from a2cpid_mav.fileio import write_target
 from a2cpid_mav.state_file import (
     LearnerState,
     capture,
-    check_fingerprint,
     check_state_path,
     load_state,
+    restore,
     save_state,
 )
 
 __all__ = ["SaveReport", "StateFileLock", "StateSaver", "read_state_file"]
 
 
-def read_state_file(path: Path, config: Config | None = None) -> LearnerState | None:
+def read_state_file(
+    path: Path, config: Config | None = None, *, writable: bool = True
+) -> LearnerState | None:
     """The learner state saved at ``path``, None if there is none yet. A StateFileError for a file that
-    is corrupt or truncated, made with a config incompatible with ``config`` (when given), and for a
-    path that cannot be written: a state that could never be saved is refused at start-up rather than
-    lost at every save."""
-    check_state_path(path)
-    if not path.exists():
+    is corrupt or truncated, one that does not fit a controller of ``config`` (when given: everything
+    :func:`restore` checks, on a scratch controller), and, when it will be ``writable``, a path that
+    cannot be written: a state that could never be saved is refused at start-up rather than lost at
+    every save. A run that does not learn never writes it, so it may lie on read-only media."""
+    if writable:
+        check_state_path(path)
+    try:
+        target = write_target(path)
+    except OSError as err:
+        raise StateFileError(f"{path}: cannot read state file: {err.strerror}") from None
+    if not target.exists():
         return None
     state = load_state(path)
     if config is not None:
-        check_fingerprint(config, state, str(path))
+        restore(A2CPIDController(config), state, source=str(path))
     return state
 
 
@@ -50,7 +59,7 @@ class StateFileLock:
 
     def __init__(self, state_path: Path) -> None:
         check_state_path(state_path)  # its directory exists and can be written
-        self.path = Path(f"{state_path}.lock")
+        self.path = Path(f"{write_target(state_path)}.lock")  # one lock whatever link names the file
         try:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as err:

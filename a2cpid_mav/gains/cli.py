@@ -139,7 +139,7 @@ def _dump(args: argparse.Namespace) -> int:
 
     report = _report(args)
     if args.format == "json":
-        print(json.dumps(report_mapping(report), indent=2))
+        print(json.dumps(report_mapping(report), indent=2, allow_nan=False))
     elif args.format == "yaml":
         print(yaml.safe_dump(report_mapping(report), sort_keys=False), end="")
     else:

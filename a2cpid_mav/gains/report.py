@@ -213,7 +213,7 @@ def report_mapping(report: GainsReport) -> dict[str, dict[str, Any]]:
             "dynamic": _gains_dict(a.dynamic),
             "dynamic_mean": _gains_dict(a.dynamic_mean),
             "effective": _gains_dict(a.effective),
-            "sigma": a.sigma,
+            "sigma": a.sigma if math.isfinite(a.sigma) else None,  # None: the identifier has not learned yet
             "steps": report.steps,
             "health": dict(a.health),
             "mode": report.mode,

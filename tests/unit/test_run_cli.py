@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import dataclasses
+import errno
 import os
 import socket
 import subprocess
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from a2cpid_mav import fileio
 from a2cpid_mav.cli import main
 from a2cpid_mav.config import Config
 from a2cpid_mav.control.controller import A2CPIDController
@@ -232,3 +234,81 @@ def test_one_process_cannot_hold_a_state_file_twice(tmp_path: Path) -> None:
             StateFileLock(state)
     assert not lock.path.exists()
     StateFileLock(state).release()
+
+
+def test_a_loop_of_symbolic_links_is_refused_at_start_up(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: taken for a missing file, flown fresh, and the first save a RuntimeError in flight.
+    (workdir / "s1").symlink_to("s2")
+    (workdir / "s2").symlink_to("s1")
+    assert _run("--connect", "udpin:127.0.0.1:0", "--state", "s1") == 3
+    assert "s1: cannot write the state file: s1: Too many levels of symbolic links" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
+
+
+def test_a_link_to_a_directory_that_cannot_be_made_is_refused_at_start_up(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the link's own directory was checked, and every save then failed where the target is.
+    (workdir / "learner.a2s").symlink_to("/proc/a2cpid-no-such-dir/new.a2s")  # not even root makes it
+    assert _run("--connect", "udpin:127.0.0.1:0", "--state", "learner.a2s") == 3
+    assert "learner.a2s: cannot write the state file: /proc/a2cpid-no-such-dir" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
+
+
+def test_two_links_to_one_state_file_share_its_lock(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (workdir / "current.a2s").symlink_to("a.a2s")
+    holder = _holding_the_lock(workdir / "a.a2s")
+    try:
+        assert _run("--connect", "udpin:127.0.0.1:0", "--state", "current.a2s") == 3
+        assert f"current.a2s: in use by another run (pid {holder.pid})" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_a_run_that_does_not_learn_flies_a_read_only_state_and_takes_no_lock(
+    workdir: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (workdir / "frozen").mkdir()
+    save_state(workdir / "frozen" / "reviewed.a2s", capture(A2CPIDController(Config().for_mode())))
+
+    def frozen_read_only(path: Path) -> tuple[int, str]:  # no file can be made in frozen/ (read-only media)
+        if path.parent.name == "frozen":
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path.parent))
+        return temporary(path)
+
+    temporary = fileio._temporary
+    monkeypatch.setattr(fileio, "_temporary", frozen_read_only)
+    options = ("--state", "frozen/reviewed.a2s", "--duration", "1")
+    assert _run("--connect", "udpin:127.0.0.1:0", *options, "--no-learn") == 5  # accepted: no vehicle
+    assert "no autopilot heartbeat" in capsys.readouterr().err
+    assert not (workdir / "frozen" / "reviewed.a2s.lock").exists()
+    assert _run("--connect", "udpin:127.0.0.1:0", *options) == 3  # learning: it could never be saved
+    assert "frozen: Read-only file system" in capsys.readouterr().err
+
+
+def test_a_state_that_only_restore_refuses_is_refused_before_any_socket_or_log(
+    workdir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from a2cpid_mav.state_file import load_state
+
+    path = workdir / "learner.a2s"
+    save_state(path, capture(A2CPIDController(Config().for_mode())))
+    state = load_state(path)
+    save_state(path, dataclasses.replace(state, rng_state={**state.rng_state, "bit_generator": "MT19937x"}))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))  # the port is taken: a bind before the check would be exit 4
+        port = busy.getsockname()[1]
+        assert _run("--connect", f"udpin:127.0.0.1:{port}", "--state", "learner.a2s") == 3
+    assert "learner.a2s: rng_state: not a valid" in capsys.readouterr().err
+    assert not (workdir / "logs").exists()
+
+
+def test_a_log_dir_that_is_a_file_is_told_as_such(workdir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (workdir / "afile").write_text("")
+    assert _run("--connect", "udpin:127.0.0.1:0", "--log-dir", "afile") == 2
+    assert "afile: exists and is not a directory" in capsys.readouterr().err

@@ -145,12 +145,15 @@ def test_writer_killed_mid_save_leaves_a_loadable_file(tmp_path: Path) -> None:
 
 def test_the_next_save_removes_a_killed_writers_temporary_file(tmp_path: Path) -> None:
     path = tmp_path / "learner.a2s"
-    stray = tmp_path / ".learner.a2s.abc123.tmp"
+    stray = tmp_path / ".learner.a2s.abc12_xy.tmp"  # as mkstemp named them; ours are 8 hex digits
     stray.write_bytes(b"half a file")
-    other = tmp_path / ".other.a2s.abc123.tmp"
+    other = tmp_path / ".other.a2s.abc12_xy.tmp"
     other.write_bytes(b"another file's")
+    longer = tmp_path / ".learner.a2s.b.0123abcd.tmp"  # learner.a2s.b's, being written by its own writer
+    longer.write_bytes(b"learner.a2s.b's")
     save_state(path, capture(A2CPIDController(Config())))
-    assert not stray.exists() and other.exists()
+    assert not stray.exists() and other.exists() and longer.exists()
+    assert sorted(p.name for p in tmp_path.glob(".*.tmp")) == sorted([other.name, longer.name])
     load_state(path)
 
 
@@ -284,14 +287,60 @@ def test_a_state_that_does_not_fit_is_refused_and_changes_nothing(
     assert _snapshot(controller) == before
 
 
-def test_a_shape_change_in_a_file_is_refused_by_restore(tmp_path: Path) -> None:
-    """A reshaped array that holds the same bytes passes load_state, and restore refuses it whole."""
-    path = _forged(_saved(tmp_path), _set(("arrays", "skipped_updates", "shape"), [2, 2]))
-    controller = A2CPIDController(Config())
-    before = _snapshot(controller)
-    with pytest.raises(StateFileError, match="skipped_updates"):
-        restore(controller, load_state(path), source=str(path))
-    assert _snapshot(controller) == before
+@pytest.mark.parametrize(
+    ("name", "shape"),
+    [("skipped_updates", [2, 2]), ("last_dynamic_gains", [12]), ("last_sigma", [2, 2]), ("adam_m", [1084])],
+)
+def test_a_reshaped_array_that_holds_the_same_bytes_is_refused_on_loading(
+    tmp_path: Path, name: str, shape: list[int]
+) -> None:
+    # Every reader (run, gains dump, gains push --state) gets the refusal, not only restore.
+    path = _forged(_saved(tmp_path), _set(("arrays", name, "shape"), shape))
+    with pytest.raises(StateFileError) as refused:
+        load_state(path)
+    assert str(refused.value).startswith(f"{path}: arrays.{name}: shape {shape}, expected [4")
+
+
+@pytest.mark.parametrize(
+    ("name", "index", "value", "fault"),
+    [
+        ("params", (0, 5), np.nan, "NaN or infinite"),
+        ("adam_m", (3, 0), np.inf, "NaN or infinite"),
+        ("adam_v", (1, 7), -1e-9, "negative"),
+        ("adam_v_max", (2, 0), -np.inf, "NaN or infinite"),
+        ("adam_steps", (0,), -5, "negative"),
+        ("rejected_inputs", (3,), -1, "negative"),
+        ("last_dynamic_gains", (1, 2), np.nan, "NaN or infinite"),
+        ("last_sigma", (0,), -0.5, "negative or infinite"),
+        ("last_sigma", (0,), np.inf, "negative or infinite"),
+    ],
+)
+def test_a_value_no_learner_has_is_refused_though_the_checksum_holds(
+    tmp_path: Path, name: str, index: tuple[int, ...], value: float, fault: str
+) -> None:
+    # Resumed, each stopped learning for good (Adam's step NaN) or flew a gain it could never unlearn.
+    path = _saved(tmp_path)
+    state = load_state(path)
+    array = state.arrays[name].copy()
+    array[index] = value
+    save_state(path, _changed(state, **{name: array}))
+    with pytest.raises(StateFileError, match=rf"^{path}: arrays.{name}: holds {fault}"):
+        load_state(path)
+
+
+def test_the_spread_of_an_identifier_that_has_not_learned_yet_may_be_nan(tmp_path: Path) -> None:
+    path = tmp_path / "fresh.a2s"
+    save_state(path, capture(A2CPIDController(Config())))
+    assert np.isnan(load_state(path).arrays["last_sigma"]).all()
+
+
+def test_a_file_far_too_large_for_a_state_is_refused_without_being_read(tmp_path: Path) -> None:
+    path = tmp_path / "huge.a2s"
+    with path.open("wb") as f:
+        f.write(state_file.MAGIC)
+        f.truncate(state_file._MAX_STATE_BYTES + 1)  # sparse: nothing of it is on the disk
+    with pytest.raises(StateFileError, match=rf"^{path}: 67108865 bytes, far too large for a state file"):
+        load_state(path)
 
 
 def _write_legacy(path: Path, state: LearnerState, version: int) -> None:
@@ -395,3 +444,17 @@ def test_a_failed_rename_leaves_the_previous_file_as_it_was(
     assert path.read_bytes() == first
     assert load_state(path).steps == 10
     assert not list(tmp_path.glob(".*.tmp")), "the temporary file is removed"
+
+
+def test_a_save_keeps_the_files_permissions_and_a_new_file_gets_the_umasks(tmp_path: Path) -> None:
+    # Before: every save made the file 0600 (mkstemp's), so a group that could read the state lost it.
+    path = tmp_path / "learner.a2s"
+    umask = os.umask(0o022)
+    try:
+        save_state(path, capture(A2CPIDController(Config())))
+        assert path.stat().st_mode & 0o777 == 0o644
+        path.chmod(0o640)
+        save_state(path, capture(A2CPIDController(Config())))
+        assert path.stat().st_mode & 0o777 == 0o640
+    finally:
+        os.umask(umask)

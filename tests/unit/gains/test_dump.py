@@ -78,6 +78,22 @@ def test_json_shape_and_values(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert data["roll"]["full_scale"] == pytest.approx(3.188)
 
 
+def _strict_json(text: str) -> object:
+    """JSON as other tools read it: NaN and Infinity are not JSON (json.loads would take them)."""
+    return json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in the JSON output"))
+
+
+def test_an_identifier_that_has_not_learned_yet_dumps_a_null_sigma(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    make_state(tmp_path / "s.a2s", steps=1)  # one step: the identifier's spread is still NaN
+    assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s"), "--format", "json"]) == 0
+    data = _strict_json(capsys.readouterr().out)
+    assert [entry["sigma"] for entry in data.values()] == [None] * 4  # type: ignore[attr-defined]
+    assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s"), "--format", "yaml"]) == 0
+    assert "sigma: null" in capsys.readouterr().out
+
+
 def test_step_log_window_average(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     controller = make_state(tmp_path / "s.a2s")
     # t = 0..29 s; roll kp_d = t / 100, so the last 10 s (t >= 19) average 0.24
