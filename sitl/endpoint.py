@@ -25,7 +25,10 @@ __all__ = ["CONTROL_MSG_IDS", "STREAM_GROUPS", "Counters", "Endpoint", "Link"]
 
 SYSID = 1
 COMPID = 1
-FORCE_MAGIC = 21196
+# ArduPilot's param2 of ARM_DISARM that forces it: arming skips the pre-arm checks, disarming works in
+# the air. Any other value is no force (21196 arms with the checks, as ArduPilot does).
+FORCE_ARM_MAGIC = 2989
+FORCE_DISARM_MAGIC = 21196
 CONTROL_MSG_IDS = (
     mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
     mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET,
@@ -344,36 +347,31 @@ class Endpoint:
     def _command(self, link: Link, m: Any) -> None:
         cmd = int(m.command)
         # NaN / inf mean "unset" or garbage: treat as 0 so no command path ever sees them.
-        p = [v if math.isfinite(v) else 0.0 for v in map(float, (m.param1, m.param2, m.param3, m.param4))]
+        raw = [float(m.param1), float(m.param2), float(m.param3), float(m.param4)]
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:  # the altitude is param7 (COMMAND_INT: z)
-            p.append(float(m.param7 if m.get_type() == "COMMAND_LONG" else m.z))
-        self._ack(link, m, cmd, self._run_command(link, cmd, p))
+            raw.append(float(m.param7 if m.get_type() == "COMMAND_LONG" else m.z))
+        self._ack(link, m, cmd, self._run_command(link, cmd, raw))
 
-    def _run_command(self, link: Link, cmd: int, p: list[float]) -> int:
+    def _run_command(self, link: Link, cmd: int, raw: list[float]) -> int:
+        # Arm/disarm and a mode change act only on the values that name them (a NaN is no 0 there:
+        # it would disarm, or select STABILIZE); elsewhere NaN / inf mean "unset" or garbage, read as 0.
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = round(p[1]) == FORCE_MAGIC
-            if p[0] == 1.0:
-                ok, why = self.ap.arm(force)
-            elif p[0] == 0.0:
-                ok, why = self.ap.disarm(force, self.v.landed)
-            else:
+            return self._arm_disarm(raw[0], raw[1])
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if not (math.isfinite(raw[0]) and math.isfinite(raw[1])):
                 return _DENIED
-            if not ok:
-                self.statustext(why, mavlink.MAV_SEVERITY_CRITICAL)
-                return _FAILED
-            return _ACCEPTED
+            if not int(raw[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return _DENIED
+            return _ACCEPTED if self.ap.set_mode(int(raw[1])) else _FAILED
+        p = [v if math.isfinite(v) else 0.0 for v in raw]
         if cmd == mavlink.MAV_CMD_NAV_LAND:  # as ArduCopter: a switch to LAND, wherever it is
             return _ACCEPTED if self.ap.set_mode(Mode.LAND) else _FAILED
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
-            ok, why = self.ap.takeoff(p[4], self.v.landed)
+            ok, why = self.ap.takeoff(raw[4], self.v.landed)
             if not ok:
                 self.statustext(why, mavlink.MAV_SEVERITY_WARNING)
                 return _FAILED
             return _ACCEPTED
-        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                return _DENIED
-            return _ACCEPTED if self.ap.set_mode(int(p[1])) else _FAILED
         if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             msgid, iv = int(p[0]), p[1]
             if msgid not in STREAM_GROUPS:
@@ -397,6 +395,20 @@ class Endpoint:
             self._send(link, M.home_position(link.mav, self.v.time_us))
             return _ACCEPTED
         return _UNSUPPORTED
+
+    def _arm_disarm(self, action: float, force: float) -> int:
+        """MAV_CMD_COMPONENT_ARM_DISARM as ArduPilot: p1 exactly 1 arms, exactly 0 disarms, anything else
+        (NaN included) is UNSUPPORTED and does nothing; p2 2989 forces an arm, 21196 a disarm."""
+        if action == 1.0:
+            ok, why = self.ap.arm(force == FORCE_ARM_MAGIC)
+        elif action == 0.0:
+            ok, why = self.ap.disarm(force == FORCE_DISARM_MAGIC, self.v.landed)
+        else:
+            return _UNSUPPORTED
+        if not ok:
+            self.statustext(why, mavlink.MAV_SEVERITY_CRITICAL)
+            return _FAILED
+        return _ACCEPTED
 
     def _request_data_stream(self, link: Link, m: Any) -> None:
         """REQUEST_DATA_STREAM (66), as ArduPilot: set the rate [Hz] of a MAV_DATA_STREAM_* group (ALL: every

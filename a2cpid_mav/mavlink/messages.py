@@ -20,6 +20,7 @@ __all__ = [
     "ARM_FORCE_MAGIC",
     "ATTITUDE_TARGET_BODY_RATES",
     "COMPANION_COMPONENT_ID",
+    "DISARM_FORCE_MAGIC",
     "MAV_CMD_COMPONENT_ARM_DISARM",
     "MAV_CMD_DO_SET_MODE",
     "MAV_CMD_REQUEST_MESSAGE",
@@ -41,7 +42,9 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
-ARM_FORCE_MAGIC = 21196  # param2 of ARM_DISARM that skips pre-arm checks
+# ArduPilot's param2 of ARM_DISARM that forces it: an arm without the pre-arm checks, a disarm in the air.
+ARM_FORCE_MAGIC = 2989
+DISARM_FORCE_MAGIC = 21196
 #: SET_ATTITUDE_TARGET type_mask: bit 7 (128) ignore the attitude quaternion; body rates and thrust are used.
 #: Bit 6 (64, ignore throttle) is never set.
 ATTITUDE_TARGET_BODY_RATES = 128
@@ -102,13 +105,15 @@ def do_set_mode(target_system: int, target_component: int, custom_mode: int) -> 
 
 
 def arm_disarm(target_system: int, target_component: int, arm: bool, *, force: bool = False) -> MavMessage:
-    """COMPONENT_ARM_DISARM (400): p1 1 arm / 0 disarm; ``force`` sets p2 = 21196 (skip checks)."""
+    """COMPONENT_ARM_DISARM (400): p1 1 arm / 0 disarm; ``force`` sets p2 to ArduPilot's value for
+    either (2989: arm without the pre-arm checks; 21196: disarm, also in the air)."""
+    magic = ARM_FORCE_MAGIC if arm else DISARM_FORCE_MAGIC
     return command_long(
         target_system,
         target_component,
         MAV_CMD_COMPONENT_ARM_DISARM,
         1.0 if arm else 0.0,
-        float(ARM_FORCE_MAGIC) if force else 0.0,
+        float(magic) if force else 0.0,
     )
 
 

@@ -189,7 +189,31 @@ def test_arm_refused_with_reason() -> None:
     assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_FAILED
     assert "Mode not armable" in of_type(out, "STATUSTEXT")[0].text
     out = peer.send(peer.mav.command_long_encode(1, 1, 400, 0, 1, 21196, 0, 0, 0, 0, 0))
+    assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_FAILED  # ArduPilot's disarm force
+    out = peer.send(peer.mav.command_long_encode(1, 1, 400, 0, 1, 2989, 0, 0, 0, 0, 0))  # MAVProxy's force
     assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_a_nan_in_arm_disarm_or_a_mode_change_does_nothing() -> None:
+    # Read as 0 they were a disarm (in the air with p2 21196: the vehicle fell) and a switch to
+    # STABILIZE; an "arm" of NaN was ACCEPTED while the vehicle stayed disarmed.
+    ep, peer = make()
+    ep.v.step()
+    ep.ap.set_mode(Mode.GUIDED)
+    assert ep.ap.arm(force=False)[0]
+
+    def ack(command: int, p1: float, p2: float) -> int:
+        (a,) = of_type(
+            peer.send(peer.mav.command_long_encode(1, 1, command, 0, p1, p2, 0, 0, 0, 0, 0)), "COMMAND_ACK"
+        )
+        return int(a.result)
+
+    for p1, p2 in ((math.nan, 21196), (math.inf, 0), (0.5, 21196), (2.0, 0)):
+        assert ack(400, p1, p2) == mavlink.MAV_RESULT_UNSUPPORTED
+        assert ep.ap.armed
+    assert ack(176, 1, math.nan) == mavlink.MAV_RESULT_DENIED
+    assert ack(176, math.nan, 0) == mavlink.MAV_RESULT_DENIED
+    assert ep.ap.mode == Mode.GUIDED and ep.ap.armed
 
 
 def test_set_mode_message_mission_and_timesync() -> None:

@@ -37,7 +37,7 @@ def _until(cond: Callable[[], bool], timeout: float, what: str) -> None:
 
 
 @pytest.mark.slow
-def test_mavproxy_shows_sets_param_changes_mode_and_arms(tmp_path: Path) -> None:
+def test_mavproxy_shows_sets_param_changes_mode_arms_and_force_arms(tmp_path: Path) -> None:
     # scripts/check installs MAVProxy; a missing ground station is a failure, not a skip.
     found = shutil.which("mavproxy.py")
     assert MAVPROXY.exists() or found is not None, "MAVProxy is not installed (scripts/check installs it)"
@@ -60,6 +60,12 @@ def test_mavproxy_shows_sets_param_changes_mode_and_arms(tmp_path: Path) -> None
             cmd("arm throttle")
             _until(lambda: sitl.v.autopilot.armed, 10.0, "arming")
             expect("ARMED")
+            cmd("disarm")
+            _until(lambda: not sitl.v.autopilot.armed, 10.0, "disarming")
+            cmd("mode LAND")
+            _until(lambda: sitl.v.autopilot.mode == Mode.LAND, 10.0, "mode LAND")
+            cmd("arm throttle force")  # p2 2989, ArduPilot's forced arm: LAND is no armable mode
+            _until(lambda: sitl.v.autopilot.armed, 10.0, "a forced arm")
             assert sitl.ep.count.rx_bad == 0
         finally:
             mavproxy.close()

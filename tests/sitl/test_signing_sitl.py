@@ -48,7 +48,7 @@ def controls(mav: Any) -> list[Any]:
     """The five commands that must never be taken unsigned: arm, mode, PARAM_SET, attitude, actuator."""
     return [
         mav.command_long_encode(1, 1, MODE, 0, 1, 20, 0, 0, 0, 0, 0),
-        mav.command_long_encode(1, 1, ARM, 0, 1, 21196, 0, 0, 0, 0, 0),
+        mav.command_long_encode(1, 1, ARM, 0, 1, 2989, 0, 0, 0, 0, 0),
         mav.param_set_encode(1, 1, b"ATC_RAT_RLL_P", 0.3, REAL32),
         mav.set_attitude_target_encode(0, 1, 1, 128, [1, 0, 0, 0], 0.5, 0, 0, 0.9),
         mav.set_actuator_control_target_encode(0, 0, 1, 1, [0.5, 0, 0, 0.9, 0, 0, 0, 0]),
@@ -113,9 +113,7 @@ def test_unsigned_wrong_key_and_replayed_commands_are_rejected_and_counted(tmp_p
             # With the key: accepted. Keep the signed ARM datagram for the replay below.
             sign(gcs.mav)
             assert gcs.command(MODE, 1, 20).result == mavlink.MAV_RESULT_ACCEPTED
-            arm_frame = bytes(
-                gcs.mav.command_long_encode(1, 1, ARM, 0, 1, 21196, 0, 0, 0, 0, 0).pack(gcs.mav)
-            )
+            arm_frame = bytes(gcs.mav.command_long_encode(1, 1, ARM, 0, 1, 2989, 0, 0, 0, 0, 0).pack(gcs.mav))
             gcs.mav.seq += 1
             gcs.send_raw(arm_frame)
             assert gcs.wait_type("COMMAND_ACK", pred=lambda m: m.command == ARM).result == 0

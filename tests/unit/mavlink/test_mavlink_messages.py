@@ -50,9 +50,11 @@ def test_commands() -> None:
     mode = wire(m.do_set_mode(1, 1, 20))
     assert (mode.command, mode.param1, mode.param2) == (176, 1.0, 20.0)
     arm = wire(m.arm_disarm(1, 1, True, force=True))
-    assert (arm.command, arm.param1, arm.param2) == (400, 1.0, 21196.0)
+    assert (arm.command, arm.param1, arm.param2) == (400, 1.0, 2989.0)  # ArduPilot's forced arm
     disarm = wire(m.arm_disarm(1, 1, False))
     assert (disarm.param1, disarm.param2) == (0.0, 0.0)
+    forced = wire(m.arm_disarm(1, 1, False, force=True))
+    assert (forced.param1, forced.param2) == (0.0, 21196.0)  # ... and forced disarm
     interval = wire(m.set_message_interval(1, 1, 30, 10_000))
     assert (interval.command, interval.param1, interval.param2) == (511, 30.0, 10_000.0)
     with pytest.raises(ProtocolError):
