@@ -105,7 +105,7 @@ def start_sitl(
         "--params",
         str(params_path),
     ]
-    command += ["--quiet", "--exit-with-parent", *extra_args]
+    command += ["--quiet", "--exit-with-parent", str(os.getpid()), *extra_args]
     stderr = stderr_path.open("wb") if stderr_path is not None else subprocess.DEVNULL
     try:
         # A session of its own: a Ctrl-C or hang-up of the terminal reaches the command that started the

@@ -56,6 +56,17 @@ def _positive_float(text: str) -> float:
     return value
 
 
+MAX_SPEEDUP = 10_000.0  # far beyond what the physics can keep up with (it drops the backlog then)
+
+
+def _speedup(text: str) -> float:
+    """An argparse type: --speedup, a positive number up to MAX_SPEEDUP."""
+    value = _positive_float(text)
+    if value > MAX_SPEEDUP:
+        raise argparse.ArgumentTypeError(f"at most {MAX_SPEEDUP:g}, got {text!r}")
+    return value
+
+
 def package_version() -> str:
     """The installed distribution's version, as its metadata gives it (the SITL imports nothing from
     a2cpid_mav, so not its ``__version__``)."""
@@ -111,7 +122,11 @@ def run_parser() -> argparse.ArgumentParser:
         "--lockstep", action="store_true", help="advance one control period per control message"
     )
     clock.add_argument(
-        "--speedup", type=_positive_float, default=1.0, metavar="N", help="run N times real time (default 1)"
+        "--speedup",
+        type=_speedup,
+        default=1.0,
+        metavar="N",
+        help="run N times real time (default 1, at most 10000)",
     )
     p.add_argument(
         "--lockstep-period-ms", type=int, default=10, metavar="MS", help="lockstep period (default 10)"
@@ -138,9 +153,13 @@ def run_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
     p.add_argument(
         "--exit-with-parent",
-        action="store_true",
-        help="stop (saving the parameters) once the process that started it is gone: the companion's "
-        "commands that start a SITL pass it, so a runner killed with SIGKILL leaves no SITL behind",
+        nargs="?",
+        type=_pid,
+        const=0,
+        metavar="PID",
+        help="stop (saving the parameters) once the process that started it (or PID, which should "
+        "be that process) is gone: the companion's commands that start a SITL pass their own pid, so "
+        "a runner killed with SIGKILL, even while the SITL still starts, leaves no SITL behind",
     )
     p.add_argument(
         "--signing-key",
@@ -244,9 +263,21 @@ def _ignore_stop_signals() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _parent_gone() -> Callable[[], bool]:
-    """True once the process that started this one has exited (this one is then another's child)."""
-    parent = os.getppid()
+def _pid(text: str) -> int:
+    """An argparse type: a process id (> 1: init adopts orphans, so it can be no parent to watch)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a process id, got {text!r}") from None
+    if value <= 1:
+        raise argparse.ArgumentTypeError(f"expected a process id above 1, got {text!r}")
+    return value
+
+
+def _parent_gone(parent: int) -> Callable[[], bool]:
+    """True once the process ``parent`` (0: the one that started this one, as it is now) has exited:
+    this one is then another's child. Given, it holds from the start when the parent died before."""
+    parent = parent or os.getppid()
     return lambda: os.getppid() != parent
 
 
@@ -279,7 +310,8 @@ def main(argv: list[str] | None = None) -> int:
         # collector, the full collections the loop's allocations trigger now and then only look at
         # what the loop made (a lock-step run stood still about 10 ms for each one, twice a run).
         gc.freeze()
-        sitl.serve(_parent_gone() if args.exit_with_parent else lambda: False)  # or a signal unwinds it
+        watch = _parent_gone(args.exit_with_parent) if args.exit_with_parent is not None else lambda: False
+        sitl.serve(watch)  # or a signal unwinds it
     except _StopSignal:
         pass
     finally:

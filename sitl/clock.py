@@ -87,14 +87,18 @@ class Sitl:
             mode = Mode(ap.mode).name
         except ValueError:
             mode = str(int(ap.mode))
-        self.status.write(
+        line = (
             f"t={self.v.time_us / 1e6:9.2f}s mode={mode:<12} armed={int(ap.armed)} alt={s[2]:7.2f}m "
             f"rx={(c.rx_msgs - rx0) / dt:6.0f}/s tx={(c.tx_msgs - tx0) / dt:6.0f}/s "
             f"bad={c.rx_bad} unknown={c.rx_unknown} other_sys={c.rx_other_target} "
             f"refused={c.rx_control_refused} unsigned={c.rx_unsigned} badsig={c.rx_bad_signature} "
             f"replayed={c.rx_replayed}\n"
         )
-        self.status.flush()
+        try:
+            self.status.write(line)
+            self.status.flush()
+        except OSError:  # the reader went away (`| head`, a closed terminal): the vehicle flies on
+            self.status = None
 
     def serve(self, should_stop: Callable[[], bool]) -> None:
         if self.clock.lockstep:

@@ -94,6 +94,7 @@ class Link:
     stream_rates: dict[int, int] = field(default_factory=dict)  # REQUEST_DATA_STREAM: msgid -> us, -1 off
     next_due: dict[int, int] = field(default_factory=dict)
     out: list[bytes] = field(default_factory=list)
+    param_list_requested: bool = False  # a PARAM_REQUEST_LIST of this datagram, answered once at its end
 
 
 class Endpoint:
@@ -121,6 +122,7 @@ class Endpoint:
         self.streams = StreamSchedule(self.params)
         self._last_state = (self.ap.armed, self.ap.mode)
         self._routes: dict[tuple[int, int], Link] = {}  # (sysid, compid) -> the output last heard from
+        self._params_changed = False  # by a PARAM_SET of this datagram: saved once at its end
 
     # ------------------------------------------------------------------ output helpers
     def _send(self, link: Link, msg: Any) -> None:
@@ -201,6 +203,18 @@ class Endpoint:
                 valid = self._dispatch(link, msg) or valid
             except Exception:  # a well-framed message with nonsense fields must not stop the vehicle
                 self.count.rx_bad += 1
+        # Once per datagram, however many frames asked: a datagram of 4000 list requests queued 224000
+        # PARAM_VALUEs and stalled the vehicle for 2.5 s (ArduPilot restarts its one list too).
+        if link.param_list_requested:
+            link.param_list_requested = False
+            for i in range(len(self.params)):
+                self._param_value(link, i)
+        if self._params_changed:
+            self._params_changed = False
+            try:
+                self.params.save()
+            except OSError as exc:
+                self.statustext(f"Param save failed: {exc.strerror}"[:50], mavlink.MAV_SEVERITY_ERROR)
         if signer is not None:
             self.count.rx_bad_signature = signer.bad_signature
             self.count.rx_replayed = signer.replayed
@@ -310,8 +324,7 @@ class Endpoint:
             self._send(link, build(link.mav))
 
     def _param_request_list(self, link: Link, m: Any) -> None:
-        for i in range(len(self.params)):
-            self._param_value(link, i)
+        link.param_list_requested = True
 
     def _param_request_read(self, link: Link, m: Any) -> None:
         idx = int(m.param_index)
@@ -332,10 +345,7 @@ class Endpoint:
         if not res.ok:
             self.statustext(f"Param {res.reason}"[:50], mavlink.MAV_SEVERITY_WARNING)
         else:
-            try:
-                self.params.save()
-            except OSError as exc:
-                self.statustext(f"Param save failed: {exc.strerror}"[:50], mavlink.MAV_SEVERITY_ERROR)
+            self._params_changed = True
         self._param_value(None, idx)  # echo (new value, or the old one when refused) to every link
 
     # ------------------------------------------------------------------ commands

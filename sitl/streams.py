@@ -110,6 +110,8 @@ class StreamSchedule:
                 if iv < 0:
                     continue
                 t = due.get(msgid, 0)
+                if t - now_us > iv:  # scheduled at a slower rate than it has now (SR_* raised): due now
+                    t = now_us
                 if now_us >= t:
                     yield link, msgid
                     t += iv

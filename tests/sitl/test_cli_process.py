@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -40,3 +42,55 @@ def test_process_runs_reports_and_stops_cleanly(tmp_path: Path) -> None:
     assert "a2cpid-sitl: airframe paper" in err
     assert "mode=STABILIZE" in err and "bad=0" in err
     assert "ATC_ANG_RLL_P 6.0" in pfile.read_text()
+
+
+@pytest.mark.slow
+def test_a_status_reader_that_goes_away_does_not_stop_the_vehicle(tmp_path: Path) -> None:
+    # `a2cpid-sitl ... 2>&1 | head -2`: the next status line was a BrokenPipeError, and the vehicle stopped.
+    gcs = Gcs()
+    out = ["--out", f"udpout:127.0.0.1:{gcs.port}", "--params", str(tmp_path / "p")]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", *out], cwd=ROOT, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stderr is not None and "a2cpid-sitl: airframe" in proc.stderr.readline()
+        proc.stderr.close()  # the reader is gone before the first status line (1 s)
+        for _ in range(3):  # 1 Hz: three status lines were due meanwhile
+            gcs.wait_type("HEARTBEAT", 3.0)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        gcs.close()
+
+
+def _running(pid: int) -> bool:
+    """``pid`` exists and is no zombie (an orphan's end is reaped by whoever adopted it, if at all)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    return "\nState:\tZ" not in status
+
+
+@pytest.mark.slow
+def test_exit_with_parent_given_the_parent_pid_stops_when_the_parent_died_while_it_started(
+    tmp_path: Path,
+) -> None:
+    # Before: the parent was the one seen once the SITL had started; one that died during its ~0.3 s
+    # of start-up was never missed, and the SITL ran on for good under init.
+    script = (
+        f"{sys.executable} -m sitl.cli --out udpout:127.0.0.1:9 --params {tmp_path / 'p'} --quiet "
+        "--exit-with-parent $$ & echo $!"
+    )
+    started = subprocess.run(["sh", "-c", script], cwd=ROOT, capture_output=True, text=True, check=True)
+    pid = int(started.stdout)  # the shell has exited at once: the SITL is an orphan from its first step
+    deadline = time.monotonic() + 15.0
+    while _running(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if _running(pid):
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail("the SITL outlived the parent it was given")
+    assert (tmp_path / "p").exists()  # it stopped as on SIGTERM: the parameters saved

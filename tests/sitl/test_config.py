@@ -168,6 +168,12 @@ def test_cli_refuses_a_float_option_that_is_not_positive_and_finite(
     assert info.value.code == 2 and "expected a positive finite number" in capsys.readouterr().err
 
 
+def test_a_speedup_beyond_what_can_run_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--speedup", "1e308"])  # it was an OverflowError traceback, exit 1
+    assert info.value.code == 2 and "--speedup: at most 10000, got '1e308'" in capsys.readouterr().err
+
+
 def test_mass_schedule_mapping_form_and_tune_mass_scales_inertia(tmp_path: Path) -> None:
     f = tmp_path / "s.yaml"
     f.write_text("disturbances: {mass_schedule: {steps: paper, scale_inertia: true}}\n")

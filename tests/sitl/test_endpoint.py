@@ -80,6 +80,26 @@ def test_param_list_complete_and_consistent() -> None:
     assert by["SIM_ACT_THR_N"].param_value == pytest.approx(2 * 0.65 * 9.81, rel=1e-6)
 
 
+def test_a_datagram_of_many_list_requests_or_sets_is_answered_and_saved_once(tmp_path: Path) -> None:
+    # Before: 4000 requests in one datagram queued 224000 PARAM_VALUEs (2.5 s without streams), and
+    # each PARAM_SET of a datagram rewrote the parameter file.
+    ep, peer = make(tmp_path)
+    n = len(ep.params)
+    request = bytes(peer.mav.param_request_list_encode(1, 1).pack(peer.mav))
+    values = of_type(peer.send_raw(request * 4000), "PARAM_VALUE")
+    assert sorted(v.param_index for v in values) == list(range(n))
+    saves = []
+    save = ep.params.save
+    ep.params.save = lambda: saves.append(save())  # type: ignore[method-assign]
+    frames = b"".join(
+        bytes(peer.mav.param_set_encode(1, 1, b"ATC_RAT_RLL_P", 0.1 + k / 1e4, REAL32).pack(peer.mav))
+        for k in range(500)
+    )
+    echoes = of_type(peer.send_raw(frames), "PARAM_VALUE")
+    assert len(echoes) == 500 and saves == [None]
+    assert "ATC_RAT_RLL_P 0.1499" in (tmp_path / "eeprom.params").read_text()
+
+
 def test_param_read_by_name_and_index() -> None:
     _, peer = make()
     (v,) = peer.send(peer.mav.param_request_read_encode(1, 1, b"ATC_RAT_YAW_P", -1))
@@ -314,6 +334,21 @@ def test_streams_by_default_and_set_message_interval() -> None:
         n_pos += len(of_type(out, "LOCAL_POSITION_NED"))
     assert n_att == 100  # once per poll: polled every 10 ms with a 2.5 ms interval
     assert n_pos == 0
+
+
+def test_a_stream_rate_raised_again_takes_effect_at_once() -> None:
+    # Before: SR_ATT_HZ 0.1 then 50 left ATTITUDE silent until the 10 s slot scheduled at 0.1 Hz
+    # (1e-30 Hz: for the rest of the session), while MAVSDK's attitude reads only ATTITUDE.
+    ep, peer = make()
+    for slow_hz in (0.1, 1e-30):
+        for hz in (slow_hz, 50.0):
+            peer.send(peer.mav.param_set_encode(1, 1, b"SR_ATT_HZ", hz, mavlink.MAV_PARAM_TYPE_REAL32))
+            ep.v.advance(20_000)
+            ep.poll()
+            peer.drain()
+        ep.v.advance(20_000)  # one period at 50 Hz
+        ep.poll()
+        assert len(of_type(peer.drain(), "ATTITUDE")) == 1, f"after SR_ATT_HZ {slow_hz:g} and back to 50"
 
 
 def test_sequence_numbers_advance() -> None:
