@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon.connect import open_connection
@@ -54,20 +53,20 @@ def run_tune(config: Config, args: argparse.Namespace) -> int:
     check_tune_options(args)
     connection = open_connection(config, args.log_dir)
     try:
-        session = TuneSession(
-            config, connection, duration_s=args.duration, out=None if args.quiet else sys.stderr
-        )
+        session = TuneSession(config, connection, duration_s=args.duration)  # --quiet: no status line
         on_stop_signals(session.request_stop)
         summary = session.run()
     finally:
         connection.close()
     reason = summary.reason.value if summary.reason else "stopped"
+    if summary.detail and summary.detail != reason:
+        reason += f" ({summary.detail})"
     if summary.restored:
         outcome = f"original gains restored and verified; backup {summary.backup_path}"
     else:
         outcome = "no gain was read or changed"
     print(
-        f"a2cpid-mav tune: {reason} ({summary.detail}); {summary.steps} steps, {summary.writes} gain writes; "
+        f"a2cpid-mav tune: {reason}; {summary.steps} steps, {summary.writes} gain writes; "
         + outcome
         + (f"; tuned gains in {summary.tuned_path}" if summary.tuned_path else "")
     )

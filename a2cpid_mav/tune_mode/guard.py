@@ -44,6 +44,7 @@ class PerformanceGuard:
         self.baseline_windows = np.zeros(3, dtype=np.int64)
         self.windows_worse = np.zeros(3, dtype=np.int64)
         self.windows_better = np.zeros(3, dtype=np.int64)
+        self.windows_quiet = np.zeros(3, dtype=np.int64)  # too quiet to compare: skipped
         self._sum_e2 = np.zeros(3)
         self._sum_d2 = np.zeros(3)
         self._n = 0
@@ -86,6 +87,7 @@ class PerformanceGuard:
 
     def _close(self, axis: int) -> str:
         if self._sum_d2[axis] < self._n * self.min_rate_rad_s**2:
+            self.windows_quiet[axis] += 1
             return ""  # too quiet to compare
         j = float(self._sum_e2[axis] / self._sum_d2[axis])
         name = RATE_AXES[axis]

@@ -69,6 +69,7 @@ from a2cpid_mav.tune_mode.safety import (
     pilot_abort,
     rc_switch_abort,
 )
+from a2cpid_mav.tune_mode.status import StatusClock, tune_status_line
 from a2cpid_mav.tune_mode.tuner import RateLoopTuner
 from a2cpid_mav.tune_mode.writer import GainWriter
 
@@ -218,11 +219,16 @@ class TuneSession:
 
     def _loop(self) -> None:
         next_heartbeat = self.clock()
+        status = StatusClock(self.config.logging.status_interval_s, next_heartbeat, self.summary.steps)
         while self._stop is None:
             now = self.clock()
             if now >= next_heartbeat:
                 self.conn.send(companion_heartbeat())
                 next_heartbeat = now + 1.0
+            rate_hz = status.due(now, self.summary.steps)
+            if rate_hz is not None and self.out is not None:
+                line = tune_status_line(rate_hz, self.summary.steps, self.summary.writes, self.guard)
+                print_or_silence(f"[{time.strftime('%H:%M:%S')}] {line}", self.out)
             for event in self.monitor.update(now, self.conn.transport.send_error):
                 if event.kind is LinkEventKind.LOST:
                     self._abort(TuneExit.LINK_LOST, event.detail)

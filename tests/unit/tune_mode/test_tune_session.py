@@ -5,6 +5,7 @@ directory is refused before anything is read."""
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import threading
 from pathlib import Path
@@ -228,3 +229,35 @@ def test_the_tuners_own_echoes_and_a_ground_stations_reads_do_not_stop_tuning(tm
         session.conn.close()
     assert summary.reason is TuneExit.DURATION, summary.detail
     assert summary.writes > 0 and summary.restored and summary.tuned_path is not None
+
+
+@pytest.mark.parametrize("status_interval_s", [0.5, 0.0])
+def test_a_status_line_tells_the_tuning_and_the_guard_and_quiet_keeps_the_events(
+    tmp_path: Path, status_interval_s: float
+) -> None:
+    # Before: nothing between "tuning" and the summary, so a session that wrote nothing never said why;
+    # and --quiet (status interval 0) silenced every event too.
+    base = Config()
+    config = dataclasses.replace(
+        base,
+        tune=dataclasses.replace(base.tune, backup_dir=str(tmp_path), guard_window_s=1.0),
+        logging=dataclasses.replace(base.logging, tlog=False, status_interval_s=status_interval_s),
+    )
+    out = io.StringIO()
+    with MemoryVehicle(PARAMS, stream=lambda _v, ms: _rate_stream(ms)) as vehicle:
+        vehicle.armed = True
+        session = TuneSession(config, open_connection(config, None, transport=vehicle.near), out=out)
+        session.duration_s = 2.5
+        session.run()
+        session.conn.close()
+    lines = out.getvalue().splitlines()
+    status = [line for line in lines if "] tuning " in line]
+    assert any("original gains backed up to" in line for line in lines)
+    if status_interval_s == 0.0:
+        assert status == []
+        return
+    assert len(status) >= 3, lines
+    assert " Hz  steps " in status[-1] and " gain writes " in status[-1]
+    for axis in ("roll", "pitch", "yaw"):  # a baseline after the first 1 s window, then trusted
+        assert f"{axis} held, no baseline (windows: 0 originals, 0 better, 0 worse, 0 quiet)" in status[0]
+        assert f"{axis} trust 1.00 (windows: 1 originals, " in status[-1]
