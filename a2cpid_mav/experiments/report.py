@@ -108,7 +108,7 @@ def write_results_md(
     failed: Sequence[FailedRun] = (),
     not_flown: Sequence[RunName] | None = None,
 ) -> Path:
-    """Write results.md: the summary table, the paper's, the runs that failed, the figures.
+    """Write results.md: the summary table, the paper's (when gusts flew), the runs that failed, the figures.
 
     ``not_flown``: the runs an interrupt left unflown (None: the experiment was not interrupted; empty:
     it was, while the figures were drawn).
@@ -151,12 +151,12 @@ def write_results_md(
     if failed:
         lines += ["", "## Failed runs", "", "Not in the table above nor in results.json:", ""]
         lines += [f"- {f.run}: {' '.join(f.error.split())}" for f in failed]  # an error of one line
-    lines += [
-        "",
-        "The paper's table under gusts (RMSE, degrees, roll / pitch / yaw): "
-        + "; ".join(f"{k} {' / '.join(str(v) for v in vals)}" for k, vals in PAPER_GUSTS_RMSE_DEG.items()),
-        "",
-    ]
+    if any(r["scenario"] == "gusts" for r in results):  # the paper's figures are of that scenario only
+        paper = "; ".join(
+            f"{k} {' / '.join(str(v) for v in vals)}" for k, vals in PAPER_GUSTS_RMSE_DEG.items()
+        )
+        lines += ["", f"The paper's table under gusts (RMSE, degrees, roll / pitch / yaw): {paper}"]
+    lines.append("")
     lines += [f"![{p.stem}]({p.relative_to(out_dir)})" for p in figures]
     path = out_dir / "results.md"
     write_atomic(path, ("\n".join(lines) + "\n").encode())

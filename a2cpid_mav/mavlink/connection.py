@@ -196,6 +196,7 @@ class Connection:
                     f"no autopilot heartbeat on {self.url} within {timeout_s:g} s "
                     f"({s.bytes_in} bytes, {s.frames_ok} valid frames, {s.bad_frames} bad frames received)"
                     + self._failed_sends_since(failures_before)
+                    + self._signature_refusals(s.signature_errors)
                 )
             wait_s = remaining if stop is None else min(remaining, _STOP_CHECK_S)
             if hello is not None:
@@ -270,6 +271,17 @@ class Connection:
                 "ones: give its key (--signing-key FILE, link.signing_key_file)"
             )
         return why
+
+    @staticmethod
+    def _signature_refusals(count: int) -> str:
+        """Frames our key refused (only a codec with a key checks signatures): a vehicle that signs with
+        another key, or not at all."""
+        if count == 0:
+            return ""
+        return (
+            f"; {count} of them failed our signature check: the vehicle signs with another key or not "
+            "at all (check --signing-key FILE, link.signing_key_file)"
+        )
 
     def _failed_sends_since(self, failures_before: int) -> str:
         failed = self.transport.send_failures - failures_before

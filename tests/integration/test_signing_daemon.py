@@ -86,12 +86,14 @@ def test_companion_ignores_unsigned_or_wrongly_signed_telemetry(tmp_path: Path, 
         )
         connection = open_connection(config, None)
         try:
-            with pytest.raises(LinkError, match="no autopilot heartbeat"):
+            with pytest.raises(LinkError, match="no autopilot heartbeat") as refused:
                 connection.wait_heartbeat(1.5)
             stats = connection.stats
         finally:
             connection.close()
     assert stats.frames_ok == 0 and stats.signature_errors > 50, "all of it arrived, none was accepted"
+    hint = "failed our signature check: the vehicle signs with another key or not at all (check --signing-key"
+    assert f"; {stats.signature_errors} of them {hint}" in str(refused.value)
 
 
 @pytest.mark.slow

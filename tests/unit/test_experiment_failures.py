@@ -48,6 +48,7 @@ def test_the_runs_that_flew_are_written_and_the_failed_one_named(
     assert failed.value.exit_code == LinkError.exit_code
     assert [r["seed"] for r in json.loads((tmp_path / "results.json").read_text())] == [1, 3]
     assert "| gusts | pid | 2 |" in (tmp_path / "results.md").read_text()
+    assert "The paper's table under gusts" in (tmp_path / "results.md").read_text()
     assert "[2/3] failed: gusts pid seed 2" in log.getvalue()
 
 
@@ -101,6 +102,16 @@ def test_when_every_run_fails_the_outputs_say_so(tmp_path: Path, monkeypatch: py
     assert json.loads((tmp_path / "results.json").read_text()) == []
     md = (tmp_path / "results.md").read_text()
     assert "No run succeeded." in md and "- gusts pid seed 1: no heartbeat from the vehicle" in md
+    assert "The paper's table" not in md  # quoted beside gusts runs only
+
+
+def test_the_papers_gusts_table_is_quoted_only_beside_gusts_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(runner, "run_one", lambda spec: {**_fake_run(spec), "scenario": "square"})
+    run_experiment(["square"], ["pid"], seeds=1, jobs=1, out_dir=tmp_path, figures=False)
+    md = (tmp_path / "results.md").read_text()
+    assert "| square | pid | 1 |" in md and "gusts" not in md
 
 
 def test_json_lists_the_runs_that_flew_even_when_one_failed(
