@@ -89,8 +89,8 @@ def plot_flight(step_log: Path, out: Path | None = None, from_s: float = 0.0) ->
 def _read(path: Path) -> dict[str, np.ndarray]:
     try:
         log = read_step_log(path)
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read step log: {getattr(err, 'strerror', None) or err}") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
     except ValueError as err:
         raise ConfigError(f"cannot read step log: {err}") from None
     missing = [c for c in step_log_columns() if c not in log]

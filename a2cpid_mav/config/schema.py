@@ -171,7 +171,8 @@ def load_yaml_mapping(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read: {err.strerror or err}") from err
     except UnicodeDecodeError as err:
         raise ConfigError(
-            f"{path}: not UTF-8 text (byte {err.start}: {err.reason}); save it as UTF-8"
+            f"{path}: not UTF-8 text (byte {err.start}: {err.reason}): a binary file, or text in "
+            "another encoding (save it as UTF-8)"
         ) from None
     loader: _UniqueKeyLoader | None = None
     try:

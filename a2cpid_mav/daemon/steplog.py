@@ -117,8 +117,7 @@ def read_step_log(path: Path) -> dict[str, np.ndarray]:
     power lost, between two flushes) is left out, even if its cut happens to leave a number. Any other
     row that does not fit the header is a ValueError naming its line.
     """
-    with path.open(encoding="utf-8") as f:
-        lines = f.read().split("\n")
+    lines = _text(path).split("\n")
     lines.pop()  # what follows the last newline: "" for a log that ends cleanly, else a torn row
     numbered = [(n, line) for n, line in enumerate(lines, start=1) if line and not line.startswith("#")]
     if not numbered:
@@ -141,9 +140,8 @@ def read_step_log(path: Path) -> dict[str, np.ndarray]:
 
 def read_step_log_static_gains(path: Path) -> dict[str, tuple[float, float, float]] | None:
     """The static gains (kp, ki, kd) per axis that a step log's first line records, as written (%g);
-    None if its first line is not that header. OSError / UnicodeDecodeError if it cannot be read."""
-    with path.open(encoding="utf-8") as f:
-        first = f.readline().rstrip("\n")
+    None if its first line is not that header. OSError if it cannot be read, ValueError if it is no text."""
+    first = _text(path, first_line=True).rstrip("\n")
     if not first.startswith(_HEADER):
         return None
     parsed = {}
@@ -153,3 +151,16 @@ def read_step_log_static_gains(path: Path) -> dict[str, tuple[float, float, floa
             kp, ki, kd = (float(v) for v in match.groups()[1:])
             parsed[match[1]] = (kp, ki, kd)
     return parsed if set(parsed) == set(AXIS_NAMES) else None
+
+
+def _text(path: Path, *, first_line: bool = False) -> str:
+    """The file's text (or its first line); a file that is not UTF-8 text (a .tlog, a state file) is a
+    ValueError saying what a step log is, not the decoder's complaint."""
+    try:
+        with path.open(encoding="utf-8") as f:
+            return f.readline() if first_line else f.read()
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{path}: not a step log (binary data at byte {err.start}; a step log is the CSV "
+            "steps-*.csv that a run writes in its --log-dir)"
+        ) from None

@@ -152,8 +152,10 @@ def _log_static_gains(path: Path) -> dict[str, Gains]:
     """The static gains a step log's first line records, per axis (as written, ``%g``)."""
     try:
         parsed = read_step_log_static_gains(path)
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read step log: {err}") from err
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
+    except ValueError as err:
+        raise ConfigError(f"cannot read step log: {err}") from None
     if parsed is None:
         raise ConfigError(
             f"{path}: its first line is not a step log's header (static gains kp, ki, kd for "
@@ -180,8 +182,10 @@ def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | No
     number of rows in the window."""
     try:
         log = read_step_log(path)
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"{path}: cannot read step log: {err}") from err
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
+    except ValueError as err:  # it names the file
+        raise ConfigError(f"cannot read step log: {err}") from None
     t = log.get("t_s")
     if t is None or t.size == 0 or not np.isfinite(t).any():
         raise ConfigError(f"{path}: step log has no rows with a time t_s")

@@ -69,7 +69,7 @@ def test_a_log_cut_short_by_a_crash_still_plots(tmp_path: Path, capsys: pytest.C
         (None, "cannot read step log: No such file or directory"),
         ("link:\n  connect: udpin:127.0.0.1:1\n", "line 1: not a step log header"),
         ("t_s,roll\n0.0,0.1\n", "not a step log of a2cpid-mav run (no column 'x_m')"),
-        (b"\xff\xfe\x00garbage", "cannot read step log"),
+        (b"\xff\xfe\x00garbage", "not a step log (binary data at byte 0; a step log is the CSV steps-*.csv"),
     ],
 )
 def test_what_is_no_step_log_is_refused_naming_the_file(

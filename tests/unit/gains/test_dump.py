@@ -94,6 +94,22 @@ def test_an_identifier_that_has_not_learned_yet_dumps_a_null_sigma(
     assert "sigma: null" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize(
+    ("log", "what"),
+    [
+        ("nothere.csv", "nothere.csv: cannot read step log: No such file or directory"),
+        ("s.a2s", "not a step log"),
+    ],
+)
+def test_a_log_that_is_missing_or_binary_is_one_clear_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], log: str, what: str
+) -> None:
+    make_state(tmp_path / "s.a2s")  # the state file itself given as --log: binary
+    assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s"), "--log", str(tmp_path / log)]) == 2
+    err = capsys.readouterr().err
+    assert what in err and "Errno" not in err and "codec" not in err
+
+
 def test_step_log_window_average(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     controller = make_state(tmp_path / "s.a2s")
     # t = 0..29 s; roll kp_d = t / 100, so the last 10 s (t >= 19) average 0.24
