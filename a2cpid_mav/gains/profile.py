@@ -172,6 +172,14 @@ class Profile:
 
     name: str = setting("", unit="1", doc="profile name")
     autopilot: str = setting("", unit="1", doc="autopilot family and versions the names and bounds are from")
+    mav_autopilot: int = setting(
+        0,
+        unit="1",
+        doc="MAV_AUTOPILOT of the vehicles it is for, as their HEARTBEAT says (3 ArduPilot, 12 PX4): a "
+        "vehicle of another is refused before any parameter is read; 0: not checked",
+        min=0,
+        max=255,
+    )
     description: str = setting("", unit="1", doc="free text")
     max_change_pct: float = setting(
         50.0,

@@ -114,6 +114,18 @@ def _read_current(link: ParamLink, names: list[str]) -> dict[str, CurrentValue]:
     return current
 
 
+def _refuse_other_autopilot(profile: Profile, vehicle: VehicleInfo) -> None:
+    """Refuse, before anything is read, a vehicle whose heartbeat names another autopilot type than the
+    profile's: its parameter names are another firmware's (a PX4 profile's MC_ROLL_P went unanswered
+    on ArduPilot)."""
+    if profile.mav_autopilot and vehicle.autopilot != profile.mav_autopilot:
+        raise GainsRefusedError(
+            f"profile {profile.name!r} is for {autopilot_name(profile.mav_autopilot)} vehicles, this one's "
+            f"heartbeat says {autopilot_name(vehicle.autopilot)}: give the profile of its autopilot "
+            "(--profile ardupilot or px4); nothing read or changed"
+        )
+
+
 def plan_push(
     link: ParamLink,
     vehicle: VehicleInfo,
@@ -124,6 +136,7 @@ def plan_push(
 ) -> Plan:
     """Steps 1 and 2 (without the confirmation): convert, read the current values, review (with the part
     of each change that is learned, when the gains' source has the static gains)."""
+    _refuse_other_autopilot(profile, vehicle)
     full_scales = resolve_full_scales(link, profile, gain_set, log) if gain_set.mode == "torque" else None
     mapping = profile.mode(gain_set.mode)
     result = convert(gain_set.mode, gain_set.gains, mapping, full_scales)
@@ -168,6 +181,7 @@ def plan_tuned(
             f"the file's reason is {tuned.reason!r}, not {TUNE_RESULT!r}: it is not a tune-mode result "
             f"(a backup is restored with '{revert_command('FILE', vehicle.url)}')"
         )
+    _refuse_other_autopilot(profile, vehicle)
     bounds = profile.tuned.bounds()
     unknown = [p.name for p in tuned.params if p.name not in bounds]
     if unknown:

@@ -26,6 +26,7 @@
 # Ki = 0 can be pushed; the SITL accepts 0..2).
 name: ardupilot
 autopilot: "ArduCopter 4.x (AC_AttitudeControl_Multi), bundled a2cpid-sitl"
+mav_autopilot: 3  # the HEARTBEAT's autopilot type: another vehicle's is refused
 description: "angle P -> rate PID cascade; rate gains are normalised torque per rad/s"
 max_change_pct: 50.0          # [%] largest change of one param per push (AutoTune moves 5 % per twitch)
 full_scale:                   # normalised torque 1.0 in the daemon's torque-mode units

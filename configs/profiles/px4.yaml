@@ -16,6 +16,7 @@
 # MC_YAW_P 0..5; the angle P lower bound is raised to 0.5 as ArduPilot AutoTune's.
 name: px4
 autopilot: "PX4 v1.14+ (mc_att_control, mc_rate_control)"
+mav_autopilot: 12  # the HEARTBEAT's autopilot type: another vehicle's is refused
 description: "attitude P -> rate PID cascade; rate gains are normalised torque per rad/s"
 max_change_pct: 50.0
 full_scale:

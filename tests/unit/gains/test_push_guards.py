@@ -406,3 +406,17 @@ def test_a_parameter_the_vehicle_does_not_have_names_the_file_that_named_it(
     assert f"--backup {backup}: parameter ATC_RAT_RLL_XYZ: no PARAM_VALUE" in err
     assert "(the file names it; nothing changed)" in err
     assert vehicle.sets == [] and vehicle.vehicle.params == ANGLE_P
+
+
+def test_a_profile_of_another_autopilot_is_refused_before_anything_is_read(
+    tmp_path: Path, vehicle: MemoryVehicle, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: MC_ROLL_P was asked for 2 s and went unanswered (exit 6) on the ArduPilot vehicle.
+    (tmp_path / "gains.yaml").write_text(ROLL_PITCH)
+    argv = ["gains", "push", "--connect", "udpin:127.0.0.1:14540", "--profile", "px4", "--dry-run"]
+    assert main([*argv, "--from", str(tmp_path / "gains.yaml"), "--backup-dir", str(tmp_path / "b")]) == 7
+    assert (
+        "profile 'px4' is for MAV_AUTOPILOT_PX4 (12) vehicles, this one's heartbeat says "
+        "MAV_AUTOPILOT_ARDUPILOTMEGA (3)" in capsys.readouterr().err
+    )
+    assert [m for m in vehicle.vehicle.received if m.get_type().startswith("PARAM")] == []
