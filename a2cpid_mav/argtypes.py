@@ -1,11 +1,13 @@
-"""argparse types shared by the command lines: numbers that must be positive, or not negative (and finite)."""
+"""argparse types shared by the command lines: numbers that must be positive, or not negative (and finite),
+and file paths that are not empty."""
 
 from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
-__all__ = ["non_negative_float", "non_negative_int", "positive_float", "positive_int"]
+__all__ = ["file_path", "non_negative_float", "non_negative_int", "positive_float", "positive_int"]
 
 
 def positive_int(text: str) -> int:
@@ -51,3 +53,11 @@ def non_negative_float(text: str) -> float:
     if not (math.isfinite(value) and value >= 0.0):
         raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
     return value
+
+
+def file_path(text: str) -> Path:
+    """An argparse type: the path of a file; an empty one (``--state ""``, an unset shell variable) is
+    refused, where ``Path("")`` would be the current directory."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a file path, got an empty string")
+    return Path(text)

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from a2cpid_mav import __version__
-from a2cpid_mav.argtypes import non_negative_float, non_negative_int, positive_float, positive_int
+from a2cpid_mav.argtypes import file_path, non_negative_float, non_negative_int, positive_float, positive_int
 from a2cpid_mav.config import Config, default_yaml, field_docs, load_config, to_mapping
 from a2cpid_mav.errors import A2cpidError, LinkError, ProtocolError
 from a2cpid_mav.gains.cli import add_gains_commands
@@ -119,11 +119,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--state",
-        type=Path,
+        type=file_path,
         help="learner state file: resumed from if it exists, saved to (not with --no-learn)",
     )
     run.add_argument(
-        "--duration", type=positive_float, metavar="S", help="stop after S seconds of vehicle time"
+        "--duration",
+        type=positive_float,
+        metavar="S",
+        help="stop after S seconds of vehicle time (default: run until stopped: Ctrl-C, SIGTERM)",
     )
     run.add_argument("--no-learn", action="store_true", help="fly the saved (or initial) networks, frozen")
     run.add_argument(
@@ -256,7 +259,10 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--config", type=Path, help="config file (default: built-in defaults)")
     loop.add_argument("--mode", choices=("rates", "torque"), help="command type (overrides control.mode)")
     loop.add_argument(
-        "--rate", type=positive_float, metavar="HZ", help="control rate (overrides control.rate_hz)"
+        "--rate",
+        type=positive_float,
+        metavar="HZ",
+        help="control rate (overrides control.rate_hz, default 100; within its bounds, 1..400)",
     )
     loop.add_argument("--no-learn", action="store_true", help="fly with learning off")
     loop.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -508,7 +514,7 @@ def _bench_soak(args: argparse.Namespace) -> int:
         lat = w["latency_us"]
         assert isinstance(lat, dict)
         print(
-            f"  {w['sim_min']:6.1f} min  RSS {w['rss_mb']:6.1f} MB  latency med {lat['median']:6.0f} us "
+            f"  {w['sim_min']:6.4g} min  RSS {w['rss_mb']:6.1f} MB  latency med {lat['median']:6.0f} us "
             f"p99 {lat['p99']:6.0f} us  {w['steps']} steps  {w['realtime_factor']}x real time",
             file=sys.stderr,
             flush=True,

@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 import re
+import sys
 import types
 import typing
 from collections.abc import Callable, Iterator, Mapping
@@ -212,8 +213,18 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str) -> T:
     if not errors and (cross_checks := getattr(value, "cross_field_problems", None)) is not None:
         errors = cross_checks()  # keys each fine alone, wrong together
     if errors:
-        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+        raise ConfigError("\n".join(f"{source}: {e}" for e in sorted(errors, key=_line_written)))
     return typing.cast(T, value)
+
+
+_LINE = re.compile(r"\(line (\d+)\)$")
+
+
+def _line_written(error: str) -> int:
+    """The line an error names (`` (line N)`` at its end), for listing them in the file's order; one
+    that names none (a key missing from a mapping, a cross-check) comes after them, in its order."""
+    found = _LINE.search(error)
+    return int(found.group(1)) if found else sys.maxsize
 
 
 def to_mapping(obj: Any) -> Any:

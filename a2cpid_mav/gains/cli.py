@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from a2cpid_mav.argtypes import positive_float
+from a2cpid_mav.argtypes import file_path, positive_float
 from a2cpid_mav.errors import ConfigError, ParamError
 from a2cpid_mav.mavlink.exchange import RetryPolicy
 
@@ -27,7 +27,7 @@ def add_gains_commands(subparsers: Any) -> None:
     actions = gains.add_subparsers(title="gains commands", metavar="ACTION")
 
     dump = actions.add_parser("dump", help="per axis static, dynamic, averaged and effective gains, health")
-    dump.add_argument("--state", type=Path, required=True, help="learner state file written by 'run'")
+    dump.add_argument("--state", type=file_path, required=True, help="learner state file written by 'run'")
     _log_args(dump)
     dump.add_argument("--format", choices=("table", "json", "yaml"), default="table", help="default table")
     dump.set_defaults(handler=_dump)
@@ -40,10 +40,11 @@ def add_gains_commands(subparsers: Any) -> None:
     push.add_argument(
         "--profile",
         metavar="NAME_OR_FILE",
-        help="ardupilot, px4, or a profile YAML file (with --tuned default: the file's own, ardupilot)",
+        help="ardupilot, px4, or a profile YAML file; required with --state or --from (with --tuned "
+        "default: the file's own, ardupilot)",
     )
     source = push.add_mutually_exclusive_group(required=True)
-    source.add_argument("--state", type=Path, help="learner state file: push its effective gains")
+    source.add_argument("--state", type=file_path, help="learner state file: push its effective gains")
     source.add_argument(
         "--from",
         dest="from_file",

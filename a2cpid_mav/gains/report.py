@@ -78,7 +78,7 @@ class GainSet:
 class GainsReport:
     mode: str
     steps: int
-    window_s: float
+    window_s: float  # averaged over (the whole log's span when --window is longer)
     log_rows: int  # step-log rows averaged (0 without a log)
     axes: tuple[AxisReport, ...]
     full_scales: dict[str, float]
@@ -126,7 +126,9 @@ def build_report(
     dynamic = np.asarray(state.arrays["last_dynamic_gains"], dtype=np.float64).reshape(len(AXIS_NAMES), 3)
     if log_path is not None:
         _check_log_static_gains(log_path, static, source)
-    windows, rows = (None, 0) if log_path is None else _log_windows(log_path, window_s)
+    windows, rows = None, 0
+    if log_path is not None:
+        windows, rows, window_s = _log_windows(log_path, window_s)
     reports = []
     for i, axis in enumerate(AXIS_NAMES):
         dyn = Gains(*(float(v) for v in dynamic[i]))
@@ -177,9 +179,9 @@ def _check_log_static_gains(path: Path, static: Mapping[str, Gains], source: str
                 )
 
 
-def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | None], int]:
-    """Per axis the finite increment rows (n, 3) of the last ``window_s`` [s] (None if none), and the
-    number of rows in the window."""
+def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | None], int, float]:
+    """Per axis the finite increment rows (n, 3) of the last ``window_s`` [s] (None if none), the
+    number of rows in the window and its length [s]: the log's span if ``window_s`` is longer."""
     try:
         log = read_step_log(path)
     except OSError as err:
@@ -190,6 +192,7 @@ def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | No
     if t is None or t.size == 0 or not np.isfinite(t).any():
         raise ConfigError(f"{path}: step log has no rows with a time t_s")
     in_window = t >= np.nanmax(t) - window_s
+    window_s = min(window_s, float(np.nanmax(t) - np.nanmin(t)))  # longer than the log: all of it
     out: dict[str, np.ndarray | None] = {}
     for axis in AXIS_NAMES:
         cols = [f"{axis}_{k}_d" for k in Gains._fields]
@@ -199,7 +202,7 @@ def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | No
         values = np.stack([log[c][in_window] for c in cols], axis=1)  # (rows, 3)
         finite = np.isfinite(values).all(axis=1)
         out[axis] = values[finite] if finite.any() else None
-    return out, int(in_window.sum())
+    return out, int(in_window.sum()), window_s
 
 
 def _gains_dict(g: Gains | None) -> dict[str, float] | None:

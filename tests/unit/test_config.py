@@ -225,3 +225,12 @@ def test_a_file_that_restates_one_default_is_the_defaults(tmp_path: Path) -> Non
             nested = {key: nested}
         path.write_text(yaml.safe_dump(nested))
         assert load_config(path) == defaults, ".".join(keys)
+
+
+def test_the_errors_of_a_file_are_listed_in_the_order_of_its_lines(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("learner:\n  tuner_hidden: -1\ncontrol:\n  rate_hz: 9999\nlink:\n  connectt: x\n")
+    with pytest.raises(ConfigError) as refused:
+        load_config(path)
+    lines = str(refused.value).splitlines()
+    assert [line.rsplit("(line ", 1)[1] for line in lines] == ["2)", "4)", "6)"], lines

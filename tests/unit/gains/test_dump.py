@@ -120,6 +120,15 @@ def test_step_log_window_average(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert roll["log_rows"] == 11
     assert roll["dynamic_mean"] == pytest.approx({"kp": 0.24, "ki": 0.0, "kd": 0.01})
     assert roll["effective"] == pytest.approx({"kp": 0.5 + 0.24, "ki": 0.0, "kd": 0.2 + 0.01})
+    assert roll["window_s"] == 10.0
+    # A window longer than the log averages all of it, and says over how long (it said 1000 s).
+    data = _dump(capsys, "--state", str(tmp_path / "s.a2s"), "--log", str(log), "--window", "1000")
+    assert data["roll"]["log_rows"] == 30 and data["roll"]["window_s"] == 29.0
+    assert (
+        main(["gains", "dump", "--state", str(tmp_path / "s.a2s"), "--log", str(log), "--window", "1000"])
+        == 0
+    )
+    assert "dynamic mean over the last 29 s (30 rows)" in capsys.readouterr().out
 
 
 def test_a_negative_increment_on_a_zero_static_gain_is_cut_at_zero_as_the_pid_does(
