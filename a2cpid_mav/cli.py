@@ -46,7 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     if not hasattr(args, "handler"):  # a command group without its action: that group's help
-        getattr(args, "help_parser", parser).print_help()
+        group = getattr(args, "help_parser", parser)
+        group.print_help()
+        print(f"{group.prog}: error: a command is required: one of those above", file=sys.stderr)
         return 2
     try:
         if getattr(args, "stops_on_signals", False):

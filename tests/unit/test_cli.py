@@ -67,7 +67,9 @@ def test_a_group_without_its_action_prints_that_groups_help(
     group: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main([group]) == 2
-    assert capsys.readouterr().out.startswith(f"usage: a2cpid-mav {group} ")
+    out, err = capsys.readouterr()
+    assert out.startswith(f"usage: a2cpid-mav {group} ")
+    assert err == f"a2cpid-mav {group}: error: a command is required: one of those above\n"  # why exit 2
 
 
 @pytest.mark.parametrize(
