@@ -224,6 +224,7 @@ class Autopilot:
             if fresh and self._raw_thrust_demand() > self.params["MOT_THST_HOVER"]:
                 return False, "PreArm: offboard thrust above hover"
         self.armed = True
+        self.takeoff_z = None  # a takeoff is flown from the arming it followed, never resumed by another
         for p in self.pids:
             p.reset()
         self.acc_i = 0.0
@@ -237,6 +238,7 @@ class Autopilot:
         if not landed and not force:
             return False, "Disarm: vehicle flying (use force)"
         self.armed = False
+        self.takeoff_z = None
         self.text("Disarming motors")
         return True, ""
 

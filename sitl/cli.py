@@ -274,6 +274,23 @@ def _pid(text: str) -> int:
     return value
 
 
+def _alive(pid: int) -> bool:
+    """``pid`` runs (a zombie, dead and not yet reaped, does not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # another user's
+            return True
+        return True
+    return stat.rpartition(")")[2].split()[:1] != ["Z"]  # the state follows the command's ")"
+
+
 def _parent_gone(parent: int) -> Callable[[], bool]:
     """True once the process ``parent`` (0: the one that started this one, as it is now) has exited:
     this one is then another's child. Given, it holds from the start when the parent died before."""
@@ -286,6 +303,14 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["bench"]:
         return _bench(argv[1:])
     args = run_parser().parse_args(argv)
+    if args.exit_with_parent and args.exit_with_parent != os.getppid() and _alive(args.exit_with_parent):
+        # Watched through our parent id, another living process would read as gone at once.
+        print(
+            f"a2cpid-sitl: error: --exit-with-parent {args.exit_with_parent}: that process is not this "
+            f"one's parent (pid {os.getppid()})",
+            file=sys.stderr,
+        )
+        return 2
     try:
         sitl = build_sitl(args)
     except SitlError as exc:

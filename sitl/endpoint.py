@@ -359,6 +359,9 @@ class Endpoint:
         # NaN / inf mean "unset" or garbage: treat as 0 so no command path ever sees them.
         raw = [float(m.param1), float(m.param2), float(m.param3), float(m.param4)]
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:  # the altitude is param7 (COMMAND_INT: z)
+            if m.get_type() == "COMMAND_INT" and m.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+                self._ack(link, m, cmd, _DENIED)  # as ArduCopter: only a height above home
+                return
             raw.append(float(m.param7 if m.get_type() == "COMMAND_LONG" else m.z))
         self._ack(link, m, cmd, self._run_command(link, cmd, raw))
 

@@ -237,7 +237,10 @@ class ParamStore:
         permissions allow no writing (also for root) is not replaced: PermissionError."""
         if self.path is None:
             return
-        target = self.path.resolve()
+        try:
+            target = self.path.resolve()
+        except RuntimeError:  # Python 3.11's resolve() on a loop of links: the system's own error
+            raise OSError(errno.ELOOP, os.strerror(errno.ELOOP), str(self.path)) from None
         mode = stat.S_IMODE(target.stat().st_mode) if target.exists() else None
         if mode is not None and not mode & 0o222:
             raise PermissionError(errno.EACCES, "the parameter file is read-only", str(target))

@@ -121,6 +121,9 @@ def build_report(
         raise StateFileError(
             f"{source}: the saved config has no usable control mode / static gains ({err})"
         ) from err
+    bad = [f"{a}.{k}" for a, g in static.items() for k, v in g._asdict().items() if not math.isfinite(v)]
+    if bad:
+        raise StateFileError(f"{source}: the saved config's static gains {', '.join(bad)} are not finite")
     if mode not in COMMAND_UNITS:
         raise StateFileError(f"{source}: saved control mode {mode!r} is neither 'rates' nor 'torque'")
     dynamic = np.asarray(state.arrays["last_dynamic_gains"], dtype=np.float64).reshape(len(AXIS_NAMES), 3)

@@ -94,3 +94,26 @@ def test_exit_with_parent_given_the_parent_pid_stops_when_the_parent_died_while_
         os.kill(pid, signal.SIGKILL)
         pytest.fail("the SITL outlived the parent it was given")
     assert (tmp_path / "p").exists()  # it stopped as on SIGTERM: the parameters saved
+
+
+def test_exit_with_parent_refuses_a_living_process_that_is_not_its_parent(tmp_path: Path) -> None:
+    # Before: watched through our parent id, a living grandparent read as gone and the SITL quit at once.
+    command = [
+        sys.executable,
+        "-m",
+        "sitl.cli",
+        "--out",
+        "udpout:127.0.0.1:9",
+        "--params",
+        str(tmp_path / "p"),
+    ]
+    done = subprocess.run(
+        [*command, "--exit-with-parent", str(os.getppid())],
+        cwd=ROOT,
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert f"--exit-with-parent {os.getppid()}: that process is not this one's parent" in done.stderr

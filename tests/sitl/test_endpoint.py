@@ -185,6 +185,28 @@ def test_takeoff_climbs_in_guided_to_its_altitude_and_holds_and_nav_land_lands()
     assert ep.v.landed and not ep.ap.armed
 
 
+def test_a_takeoff_is_not_resumed_by_the_next_arming() -> None:
+    # Before: NAV_TAKEOFF, a disarm on the ground, an arm: the vehicle climbed to the old target.
+    ep, _ = make()
+    ep.v.step()
+    ep.ap.set_mode(Mode.GUIDED)
+    ep.ap.arm(force=False)
+    assert ep.ap.takeoff(5.0, ep.v.landed)[0]
+    assert ep.ap.disarm(force=False, landed=True)[0] and ep.ap.takeoff_z is None
+    ep.ap.arm(force=False)
+    ep.v.advance(2_000_000)
+    assert ep.v.landed and ep.ap.armed
+
+
+def test_a_parameter_file_that_cannot_be_saved_is_told_and_the_vehicle_flies_on(tmp_path: Path) -> None:
+    # A loop of links: Python 3.11's resolve() raised RuntimeError, out of receive(), and the SITL died.
+    (tmp_path / "eeprom.params").symlink_to("eeprom.params")
+    _, peer = make(tmp_path)
+    out = peer.send(peer.mav.param_set_encode(1, 1, b"ATC_RAT_RLL_P", 0.2, REAL32))
+    assert of_type(out, "PARAM_VALUE")[0].param_value == pytest.approx(0.2)
+    assert of_type(out, "STATUSTEXT")[0].text.startswith("Param save failed: Too many levels of symbolic")
+
+
 def test_takeoff_by_command_int_and_replaced_by_an_offboard_command() -> None:
     ep, peer = make()
     ep.v.step()
@@ -196,6 +218,11 @@ def test_takeoff_by_command_int_and_replaced_by_an_offboard_command() -> None:
     )
     assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_ACCEPTED
     assert ep.ap.takeoff_z == 3.0
+    amsl = mavlink.MAV_FRAME_GLOBAL  # an altitude above sea level: denied, as ArduCopter does
+    out = peer.send(
+        peer.mav.command_int_encode(1, 1, amsl, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 0, 9.0)
+    )
+    assert of_type(out, "COMMAND_ACK")[0].result == mavlink.MAV_RESULT_DENIED and ep.ap.takeoff_z == 3.0
     ep.v.advance(300_000)
     level = (1.0, 0.0, 0.0, 0.0)
     peer.send(peer.mav.set_attitude_target_encode(0, 1, 1, 0, level, 0, 0, 0, 0.5))

@@ -110,6 +110,19 @@ def test_a_log_that_is_missing_or_binary_is_one_clear_line(
     assert what in err and "Errno" not in err and "codec" not in err
 
 
+def test_a_saved_static_gain_that_is_not_finite_is_a_state_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: --format json was a ValueError traceback on it (allow_nan=False), and the table showed inf.
+    make_state(tmp_path / "s.a2s")
+    state = load_state(tmp_path / "s.a2s")
+    config = {**state.config, "axes": {**state.config["axes"]}}
+    config["axes"]["roll"] = {**config["axes"]["roll"], "static": {"kp": math.inf, "ki": 0.0, "kd": 0.0}}
+    save_state(tmp_path / "s.a2s", dataclasses.replace(state, config=config))
+    assert main(["gains", "dump", "--state", str(tmp_path / "s.a2s"), "--format", "json"]) == 3
+    assert "the saved config's static gains roll.kp are not finite" in capsys.readouterr().err
+
+
 def test_step_log_window_average(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     controller = make_state(tmp_path / "s.a2s")
     # t = 0..29 s; roll kp_d = t / 100, so the last 10 s (t >= 19) average 0.24
