@@ -34,11 +34,17 @@ class Mode(IntEnum):
     STABILIZE = 0
     ALT_HOLD = 2
     GUIDED = 4
+    LOITER = 5
     LAND = 9
+    BRAKE = 17
     GUIDED_NOGPS = 20
 
 
 GUIDED_MODES = (Mode.GUIDED, Mode.GUIDED_NOGPS)
+# Modes that hold a horizontal position (GPS modes; GUIDED while no offboard command steers it).
+POSITION_MODES = (Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE)
+_NOT_ARMABLE = (Mode.LAND, Mode.BRAKE)  # as ArduCopter's allows_arming()
+_GRAVITY_M_S2 = 9.80665
 
 
 class Sensed(NamedTuple):
@@ -56,6 +62,10 @@ class Sensed(NamedTuple):
     z: float
     vz: float
     az: float
+    x: float = 0.0  # horizontal position [m] and velocity [m/s], paper frame (x north, y west)
+    y: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
 
 
 class Output(NamedTuple):
@@ -158,6 +168,7 @@ class Autopilot:
         self.off_actuator = Output()
         self.failsafe = False
         self.takeoff_z: float | None = None  # GUIDED takeoff (MAV_CMD_NAV_TAKEOFF) climbing to this z [m]
+        self.xy_target: tuple[float, float] | None = None  # position held in POSITION_MODES [m]
         # Last targets, for ATTITUDE_TARGET.
         self.target_angles = (0.0, 0.0, 0.0)
         self.target_rates = (0.0, 0.0, 0.0)
@@ -182,7 +193,7 @@ class Autopilot:
         if m != self.mode:
             self.mode = m
             self.off_kind, self.off_t_us, self.failsafe = "", None, False
-            self.takeoff_z = None
+            self.takeoff_z = self.xy_target = None
             self._capture_hold()
         return True
 
@@ -212,7 +223,7 @@ class Autopilot:
     def arm(self, force: bool) -> tuple[bool, str]:
         if self.armed:
             return True, ""
-        if self.mode == Mode.LAND and not force:
+        if self.mode in _NOT_ARMABLE and not force:
             return False, "Arm: Mode not armable"
         if not force and self.params["ARMING_CHECK"] >= 1:
             s = self._last_sensed
@@ -224,7 +235,7 @@ class Autopilot:
             if fresh and self._raw_thrust_demand() > self.params["MOT_THST_HOVER"]:
                 return False, "PreArm: offboard thrust above hover"
         self.armed = True
-        self.takeoff_z = None  # a takeoff is flown from the arming it followed, never resumed by another
+        self.takeoff_z = self.xy_target = None  # a takeoff is flown from its own arming, never resumed
         for p in self.pids:
             p.reset()
         self.acc_i = 0.0
@@ -360,6 +371,8 @@ class Autopilot:
             raw_thrust = P["MOT_THST_HOVER"]  # RC-less: throttle stick at mid
         elif mode == Mode.LAND:
             climb = -P["LAND_SPEED"] / 100.0
+        if mode in POSITION_MODES and not self.off_kind:
+            angles = self._hold_position(s, landed, P)
 
         if angles is not None:
             lim = P["ATC_RATE_MAX"] * _DEG
@@ -413,6 +426,30 @@ class Autopilot:
         else:
             self._landed_since = None
         return self.last
+
+    def _hold_position(self, s: Sensed, landed: bool, P: dict[str, float]) -> tuple[float, float, float]:
+        """Roll and pitch that hold the horizontal position (ArduPilot AC_PosControl xy, simplified):
+        position error x PSC_POSXY_P -> velocity demand; velocity error x PSC_VELXY_P -> acceleration,
+        at most WPNAV_ACCEL; tilted for it through the plant's x'' = g (theta cos psi + phi sin psi),
+        y'' = g (theta sin psi - phi cos psi). The position held is where the vehicle stops when the hold
+        begins (its stopping point at WPNAV_ACCEL), as LOITER and BRAKE take it; on the ground, none."""
+        if landed:
+            self.xy_target = None
+            return (0.0, 0.0, self.psi_hold)
+        accel = P["WPNAV_ACCEL"] / 100.0
+        if self.xy_target is None:
+            reach = math.hypot(s.vx, s.vy) / (2.0 * accel)
+            self.xy_target = (s.x + s.vx * reach, s.y + s.vy * reach)
+        kp, kv = P["PSC_POSXY_P"], P["PSC_VELXY_P"]
+        ax = kv * (kp * (self.xy_target[0] - s.x) - s.vx)
+        ay = kv * (kp * (self.xy_target[1] - s.y) - s.vy)
+        norm = math.hypot(ax, ay)
+        if norm > accel:
+            ax, ay = ax * accel / norm, ay * accel / norm
+        c, sn = math.cos(s.psi), math.sin(s.psi)
+        theta = math.atan2(ax * c + ay * sn, _GRAVITY_M_S2)
+        phi = math.atan2(ax * sn - ay * c, _GRAVITY_M_S2)
+        return (phi, theta, self.psi_hold)
 
     def _rate_gains(self, dt: float) -> tuple[tuple[float, float, float, float, float], ...]:
         """(P, I, D, IMAX, D filter factor) per axis, recomputed only when a parameter or dt changed."""

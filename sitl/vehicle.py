@@ -177,9 +177,9 @@ class Vehicle:
             return Sensed(
                 s[3] + na * w[0], s[4] + na * w[1], s[5] + na * w[2],
                 s[9] + nr * w[3], s[10] + nr * w[4], s[11] + nr * w[5],
-                s[2] + npos * w[6], s[8], self.az,
+                s[2] + npos * w[6], s[8], self.az, s[0], s[1], s[6], s[7],
             )  # fmt: skip
-        return Sensed(s[3], s[4], s[5], s[9], s[10], s[11], s[2], s[8], self.az)
+        return Sensed(s[3], s[4], s[5], s[9], s[10], s[11], s[2], s[8], self.az, s[0], s[1], s[6], s[7])
 
     def _vertical_accel(self) -> float:
         """Accelerometer's vertical (earth z up) acceleration excluding gravity's bias [m/s^2]."""

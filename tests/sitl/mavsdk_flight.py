@@ -52,6 +52,12 @@ def fly_attitude(offboard: Offboard, setpoint: Attitude, seconds: float) -> None
         time.sleep(0.05)
 
 
+def _speed(telemetry: Telemetry) -> float:
+    """Horizontal speed [m/s]."""
+    v = telemetry.position_velocity_ned().velocity
+    return float((v.north_m_s**2 + v.east_m_s**2) ** 0.5)
+
+
 def main(port: int) -> None:
     with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as mavsdk:
         mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
@@ -80,25 +86,21 @@ def main(port: int) -> None:
         attempt("arm", action.arm)
         report("armed", armed=until(telemetry.armed, 3.0))
 
-        offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))  # a setpoint before the start, as required
-        attempt("offboard_start", offboard.start)
-        fly_attitude(offboard, Attitude(0.0, 0.0, 0.0, 0.5), 0.5)
-        # MAVSDK's stop asks for BRAKE, which the SITL does not fly: the stream stops, GUIDED stays.
-        attempt("offboard_stop", offboard.stop)
-
         action.set_takeoff_altitude(3.0)
-        attempt("takeoff", action.takeoff)
+        attempt("takeoff", action.takeoff)  # MAVSDK switches to GUIDED first, as ArduPilot wants
         report(
             "climbed",
             above_2_5_m=until(lambda: -telemetry.position_velocity_ned().position.down_m > 2.5, 8.0),
         )
         report("in_air", in_air=telemetry.in_air())
+        attempt("hold", action.hold)  # BRAKE
 
-        offboard.set_attitude(Attitude(10.0, 0.0, 0.0, 0.5))
-        attempt("offboard_restart", offboard.start)
+        offboard.set_attitude(Attitude(10.0, 0.0, 0.0, 0.5))  # a setpoint before the start, as required
+        attempt("offboard_start", offboard.start)
         fly_attitude(offboard, Attitude(10.0, 0.0, 0.0, 0.5), 1.5)
-        report("rolled", roll_deg=telemetry.attitude_euler().roll_deg)
-        fly_attitude(offboard, Attitude(0.0, 0.0, 0.0, 0.5), 1.0)
+        report("rolled", roll_deg=telemetry.attitude_euler().roll_deg, speed_m_s=_speed(telemetry))
+        attempt("offboard_stop", offboard.stop)  # BRAKE: the vehicle stops and holds
+        report("braked", stopped=until(lambda: _speed(telemetry) < 0.2, 8.0))
 
         attempt("land", action.land)
         report("landed_and_disarmed", disarmed=until(lambda: not telemetry.armed(), 15.0))

@@ -185,6 +185,65 @@ def test_takeoff_climbs_in_guided_to_its_altitude_and_holds_and_nav_land_lands()
     assert ep.v.landed and not ep.ap.armed
 
 
+def _drifting(mode: Mode, yaw_rad: float = 0.0) -> tuple[Endpoint, tuple[float, float]]:
+    """Airborne at 3 m, turned to heading ``yaw_rad``, after 1.5 s of a 10 degree roll (about 2 m/s),
+    then switched to ``mode``; the endpoint and where the vehicle was at the switch."""
+    ep, _ = make()
+    ep.v.step()
+    ep.ap.set_mode(Mode.GUIDED)
+    ep.ap.arm(force=False)
+    assert ep.ap.takeoff(3.0, ep.v.landed)[0]
+    ep.v.advance(4_000_000)
+    half_yaw = -yaw_rad / 2.0  # FRD yaw is the paper's -psi
+    for roll_deg, periods in ((0.0, 400), (10.0, 150)):  # turn to the heading, then roll
+        half_roll = math.radians(roll_deg) / 2.0
+        q = (
+            math.cos(half_roll) * math.cos(half_yaw),
+            math.sin(half_roll) * math.cos(half_yaw),
+            -math.sin(half_roll) * math.sin(half_yaw),
+            math.cos(half_roll) * math.sin(half_yaw),
+        )
+        for _ in range(periods):
+            ep.ap.offboard_attitude(ep.v.time_us, 0, q, (0.0, 0.0, 0.0), 0.5)
+            ep.v.advance(10_000)
+    assert math.hypot(ep.v.plant.s[6], ep.v.plant.s[7]) > 1.5
+    at_switch = (float(ep.v.plant.s[0]), float(ep.v.plant.s[1]))
+    ep.ap.set_mode(mode)
+    return ep, at_switch
+
+
+@pytest.mark.parametrize("mode", [Mode.BRAKE, Mode.LOITER])
+@pytest.mark.parametrize("yaw_deg", [0.0, 90.0, -135.0, 180.0])
+def test_brake_and_loiter_stop_the_vehicle_and_hold_where_it_stopped(mode: Mode, yaw_deg: float) -> None:
+    # Before: no such modes (FAILED: MAVSDK's Offboard.stop and Action.hold ask for BRAKE), and the
+    # vehicle kept its speed in every mode.
+    ep, at_switch = _drifting(mode, math.radians(yaw_deg))
+    ep.v.advance(5_000_000)
+    held = (float(ep.v.plant.s[0]), float(ep.v.plant.s[1]))
+    assert math.dist(held, at_switch) < 2.0  # stopped within its stopping distance and a little
+    ep.v.advance(5_000_000)
+    s = ep.v.plant.s
+    assert math.hypot(s[6], s[7]) < 0.05 and math.dist((s[0], s[1]), held) < 0.1
+    assert abs(s[2] - 3.0) < 0.1 and ep.ap.armed
+
+
+def test_land_holds_its_position_and_guided_nogps_does_not() -> None:
+    ep, at_switch = _drifting(Mode.LAND)
+    ep.v.advance(10_000_000)  # 3 m at LAND_SPEED 0.5 m/s, and the disarm a second after touch-down
+    assert ep.v.landed and not ep.ap.armed
+    assert math.dist((ep.v.plant.s[0], ep.v.plant.s[1]), at_switch) < 2.0
+    ep, at_switch = _drifting(Mode.GUIDED_NOGPS)  # no position there: it levels and drifts on
+    ep.v.advance(5_000_000)
+    assert math.dist((ep.v.plant.s[0], ep.v.plant.s[1]), at_switch) > 8.0
+
+
+def test_brake_is_not_armable() -> None:
+    ep, _ = make()
+    ep.v.step()
+    ep.ap.set_mode(Mode.BRAKE)
+    assert ep.ap.arm(force=False) == (False, "Arm: Mode not armable")
+
+
 def test_a_takeoff_is_not_resumed_by_the_next_arming() -> None:
     # Before: NAV_TAKEOFF, a disarm on the ground, an arm: the vehicle climbed to the old target.
     ep, _ = make()

@@ -1,6 +1,7 @@
 """A second real ground-station library: MAVSDK (C++, through its Python binding, in a subprocess) finds
-the SITL, reads its version, attitude and parameters, sets one, arms, flies offboard attitude targets
-(SET_ATTITUDE_TARGET), takes off with MAV_CMD_NAV_TAKEOFF and lands with MAV_CMD_NAV_LAND."""
+the SITL, reads its version, attitude and parameters, sets one, arms, takes off (GUIDED and
+MAV_CMD_NAV_TAKEOFF), holds (BRAKE), flies offboard attitude targets (SET_ATTITUDE_TARGET), stops
+offboard (BRAKE: the vehicle stops) and lands with MAV_CMD_NAV_LAND."""
 
 from __future__ import annotations
 
@@ -49,12 +50,13 @@ def test_mavsdk_reads_sets_arms_flies_offboard_takes_off_and_lands(tmp_path: Pat
     assert steps["all_params"]["floats"] + steps["all_params"]["ints"] == param_count
     assert steps["takeoff_disarmed"] == {"ok": False, "error": "FAILED"}
     assert steps["arm"] == {"ok": True} and steps["armed"] == {"armed": True}
-    assert steps["offboard_start"] == {"ok": True}
-    assert steps["offboard_stop"] == {"ok": False, "error": "FAILED"}  # BRAKE (17) is no SITL mode
     assert steps["takeoff"] == {"ok": True}
     assert steps["climbed"] == {"above_2_5_m": True} and steps["in_air"] == {"in_air": True}
-    assert steps["offboard_restart"] == {"ok": True}
-    assert steps["rolled"]["roll_deg"] == pytest.approx(10.0, abs=1.5)
+    assert steps["hold"] == {"ok": True}
+    assert steps["offboard_start"] == {"ok": True}
+    assert steps["rolled"]["roll_deg"] == pytest.approx(10.0, abs=1.5) and steps["rolled"]["speed_m_s"] > 1.0
+    assert steps["offboard_stop"] == {"ok": True}  # BRAKE
+    assert steps["braked"] == {"stopped": True}
     assert steps["land"] == {"ok": True}
     assert steps["landed_and_disarmed"] == {"disarmed": True}
     assert final_mode == Mode.LAND
