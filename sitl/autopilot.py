@@ -225,15 +225,8 @@ class Autopilot:
             return True, ""
         if self.mode in _NOT_ARMABLE and not force:
             return False, "Arm: Mode not armable"
-        if not force and self.params["ARMING_CHECK"] >= 1:
-            s = self._last_sensed
-            if s is not None:
-                roll, pitch = level_angles(s.phi, s.theta)
-                if abs(roll) > LEVEL_LIMIT_RAD or abs(pitch) > LEVEL_LIMIT_RAD:
-                    return False, "PreArm: vehicle not level"
-            fresh = self.mode in GUIDED_MODES and self._fresh(self._last_t_us)
-            if fresh and self._raw_thrust_demand() > self.params["MOT_THST_HOVER"]:
-                return False, "PreArm: offboard thrust above hover"
+        if not force and (why := self.prearm_failure()):
+            return False, why
         self.armed = True
         self.takeoff_z = self.xy_target = None  # a takeoff is flown from its own arming, never resumed
         for p in self.pids:
@@ -242,6 +235,22 @@ class Autopilot:
         self._capture_hold()
         self.text("Arming motors")
         return True, ""
+
+    def prearm_failure(self) -> str:
+        """The first pre-arm check that fails ("" if all pass or ARMING_CHECK is 0): the vehicle tilted
+        more than LEVEL_LIMIT_RAD, or a fresh raw-thrust offboard demand above hover in GUIDED. What
+        SYS_STATUS's pre-arm health bit says too (ground stations show "ready to arm" from it)."""
+        if self.params["ARMING_CHECK"] < 1:
+            return ""
+        s = self._last_sensed
+        if s is not None:
+            roll, pitch = level_angles(s.phi, s.theta)
+            if abs(roll) > LEVEL_LIMIT_RAD or abs(pitch) > LEVEL_LIMIT_RAD:
+                return "PreArm: vehicle not level"
+        fresh = self.mode in GUIDED_MODES and self._fresh(self._last_t_us)
+        if fresh and self._raw_thrust_demand() > self.params["MOT_THST_HOVER"]:
+            return "PreArm: offboard thrust above hover"
+        return ""
 
     def disarm(self, force: bool, landed: bool) -> tuple[bool, str]:
         if not self.armed:

@@ -455,6 +455,19 @@ class Endpoint:
         mtype = int(getattr(m, "mission_type", 0))
         self._send(link, link.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(), 0, mtype))
 
+    def _mission_count(self, link: Link, m: Any) -> None:
+        """An upload: the SITL flies no missions, so it is refused at once (MISSION_ACK UNSUPPORTED) rather
+        than left to time out (MAVSDK resent MISSION_COUNT for 2.5 s)."""
+        self._mission_ack(link, m, mavlink.MAV_MISSION_UNSUPPORTED)
+
+    def _mission_clear_all(self, link: Link, m: Any) -> None:
+        """Nothing is stored, so clearing succeeds (MAVSDK clears ArduPilot's mission this way)."""
+        self._mission_ack(link, m, mavlink.MAV_MISSION_ACCEPTED)
+
+    def _mission_ack(self, link: Link, m: Any, result: int) -> None:
+        mtype = int(getattr(m, "mission_type", 0))
+        self._send(link, link.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(), result, mtype))
+
     def _timesync(self, link: Link, m: Any) -> None:
         if int(m.tc1) == 0:
             self._send(link, link.mav.timesync_encode(self.v.time_us * 1000, int(m.ts1)))
@@ -478,5 +491,7 @@ _HANDLERS: dict[str, Callable[[Endpoint, Link, Any], None]] = {
     "REQUEST_DATA_STREAM": Endpoint._request_data_stream,
     "RC_CHANNELS_OVERRIDE": Endpoint._rc_channels_override,
     "MISSION_REQUEST_LIST": Endpoint._mission_request_list,
+    "MISSION_COUNT": Endpoint._mission_count,
+    "MISSION_CLEAR_ALL": Endpoint._mission_clear_all,
     "TIMESYNC": Endpoint._timesync,
 }

@@ -69,9 +69,12 @@ _SENSORS = (
     | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
     | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
     | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS  # it reports a global position (GLOBAL_POSITION_INT)
+    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
 )
 # No fence is present or enabled, but its health bit is set, as ArduPilot sets it whenever no fence is
 # breached: a ground station reads a clear bit as a breach (MAVProxy says "fence breach" on connect).
+# The pre-arm bit is healthy while the pre-arm checks pass (MAVSDK's is_armable reads it).
 _SENSORS_HEALTHY = _SENSORS | mavlink.MAV_SYS_STATUS_GEOFENCE
 
 
@@ -174,13 +177,19 @@ def home_position(mav: Any, time_us: int) -> bytes:
     ))  # fmt: skip
 
 
-def sys_status(mav: Any) -> bytes:
-    sensors = (_SENSORS, _SENSORS, _SENSORS_HEALTHY)  # present, enabled, healthy
+def sys_status(mav: Any, v: Vehicle) -> bytes:
+    healthy = _SENSORS_HEALTHY if not v.autopilot.prearm_failure() else _SENSORS_HEALTHY & ~_PREARM
+    sensors = (_SENSORS, _SENSORS, healthy)  # present, enabled, healthy
     return pack(mav, mav.sys_status_encode(*sensors, 0, 12600, -1, 100, 0, 0, 0, 0, 0, 0))
 
 
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+
 def extended_sys_state(mav: Any, v: Vehicle) -> bytes:
-    if v.landed:
+    if v.autopilot.takeoff_z is not None and v.autopilot.armed:
+        landed = mavlink.MAV_LANDED_STATE_TAKEOFF  # climbing to a NAV_TAKEOFF altitude
+    elif v.landed:
         landed = mavlink.MAV_LANDED_STATE_ON_GROUND
     elif v.autopilot.mode == Mode.LAND:
         landed = mavlink.MAV_LANDED_STATE_LANDING

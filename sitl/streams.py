@@ -139,7 +139,7 @@ def build_message(mav: Any, v: Vehicle, params: ParamStore, msgid: int) -> Any:
     if msgid == mavlink.MAVLINK_MSG_ID_PID_TUNING:
         return M.pid_tuning(mav, v, int(params["GCS_PID_MASK"]))
     if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-        return M.sys_status(mav)
+        return M.sys_status(mav, v)
     if msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
         return M.extended_sys_state(mav, v)
     if msgid == mavlink.MAVLINK_MSG_ID_RC_CHANNELS:

@@ -52,6 +52,11 @@ def fly_attitude(offboard: Offboard, setpoint: Attitude, seconds: float) -> None
         time.sleep(0.05)
 
 
+def _health_ok(telemetry: Telemetry) -> bool:
+    health = telemetry.health()
+    return bool(health.is_global_position_ok and health.is_home_position_ok and health.is_armable)
+
+
 def _speed(telemetry: Telemetry) -> float:
     """Horizontal speed [m/s]."""
     v = telemetry.position_velocity_ned().velocity
@@ -82,6 +87,8 @@ def main(port: int) -> None:
         every = param.get_all_params()
         report("all_params", floats=len(every.float_params), ints=len(every.int_params))
 
+        healthy = until(lambda: _health_ok(telemetry), 5.0)  # what MAVSDK's examples wait for
+        report("health", ok=healthy, armable=telemetry.health().is_armable)
         attempt("takeoff_disarmed", action.takeoff)
         attempt("arm", action.arm)
         report("armed", armed=until(telemetry.armed, 3.0))

@@ -333,6 +333,41 @@ def test_set_mode_message_mission_and_timesync() -> None:
     assert ts.ts1 == 12345 and ts.tc1 == 5_000_000
 
 
+def test_a_mission_upload_is_refused_at_once_and_a_clear_succeeds() -> None:
+    # Before: no answer, so MAVSDK's upload_mission and clear_mission each timed out after 2.5 s.
+    _, peer = make()
+    (ack,) = peer.send(peer.mav.mission_count_encode(1, 1, 3, 0))
+    assert ack.get_type() == "MISSION_ACK" and ack.type == mavlink.MAV_MISSION_UNSUPPORTED
+    assert ack.target_system == 255 and ack.target_component == 190
+    (ack,) = peer.send(peer.mav.mission_clear_all_encode(1, 1, 2))
+    assert ack.type == mavlink.MAV_MISSION_ACCEPTED and ack.mission_type == 2
+
+
+def test_sys_status_has_gps_and_the_pre_arm_checks_and_extended_sys_state_a_takeoff() -> None:
+    ep, peer = make()
+    ep.v.step()
+
+    def status() -> Any:
+        (m,) = of_type([*peer.drain(), *_decode([msgs.sys_status(ep.links[0].mav, ep.v)])], "SYS_STATUS")
+        return m
+
+    gps, prearm = mavlink.MAV_SYS_STATUS_SENSOR_GPS, mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    m = status()
+    assert m.onboard_control_sensors_present & gps and m.onboard_control_sensors_health & gps
+    assert m.onboard_control_sensors_present & prearm and m.onboard_control_sensors_health & prearm
+    ep.v.plant.s[3] = math.radians(40.0)  # tilted: the pre-arm checks fail, and the bit says so
+    ep.v.advance(10_000)  # the controller's next look at it
+    assert ep.ap.prearm_failure() == "PreArm: vehicle not level"
+    assert not status().onboard_control_sensors_health & prearm
+    ep.v.plant.s[3] = 0.0
+    ep.v.advance(10_000)
+    ep.ap.set_mode(Mode.GUIDED)
+    ep.ap.arm(force=False)
+    assert ep.ap.takeoff(2.0, ep.v.landed)[0]
+    (state,) = of_type(_decode([msgs.extended_sys_state(ep.links[0].mav, ep.v)]), "EXTENDED_SYS_STATE")
+    assert state.landed_state == mavlink.MAV_LANDED_STATE_TAKEOFF
+
+
 def test_bad_input_counted_and_ignored() -> None:
     ep, peer = make()
     good = bytearray(peer.mav.param_request_read_encode(1, 1, b"ATC_RAT_RLL_P", -1).pack(peer.mav))

@@ -12,9 +12,12 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl import messages
+from sitl.airframe import load_airframe
 from sitl.cli import bench_parser, main, run_parser
 from sitl.errors import ConfigError
+from sitl.params import ParamStore
 from sitl.scenario import load_scenario
+from sitl.vehicle import Vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
 SITL_DOC = ROOT / "docs" / "sitl.md"
@@ -118,7 +121,9 @@ def test_a_number_out_of_range_reads_without_a_stray_space(tmp_path: Path, body:
 
 
 def _sys_status() -> mavlink.MAVLink_sys_status_message:
-    data = messages.sys_status(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
+    vehicle = Vehicle(load_airframe("paper"), ParamStore(None))
+    vehicle.step()  # level on the ground: the pre-arm checks pass
+    data = messages.sys_status(mavlink.MAVLink(None, srcSystem=1, srcComponent=1), vehicle)
     (msg,) = mavlink.MAVLink(None).parse_buffer(data)
     return msg
 
