@@ -85,6 +85,15 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _sqrt_controller(error: float, p: float, accel: float) -> float:
+    """ArduPilot's sqrt_controller for an error >= 0: ``p`` times it near the target, and beyond
+    ``accel / p^2`` the speed that stops on it at ``accel`` (so the demand never asks for more)."""
+    linear = accel / (p * p)
+    if error <= linear:
+        return p * error
+    return math.sqrt(2.0 * accel * (error - linear / 2.0))
+
+
 def level_angles(phi: float, theta: float) -> tuple[float, float]:
     """Roll and pitch of the attitude (phi, theta) in the principal ranges (-pi..pi, -pi/2..pi/2).
 
@@ -237,10 +246,11 @@ class Autopilot:
         return True, ""
 
     def prearm_failure(self) -> str:
-        """The first pre-arm check that fails ("" if all pass or ARMING_CHECK is 0): the vehicle tilted
-        more than LEVEL_LIMIT_RAD, or a fresh raw-thrust offboard demand above hover in GUIDED. What
-        SYS_STATUS's pre-arm health bit says too (ground stations show "ready to arm" from it)."""
-        if self.params["ARMING_CHECK"] < 1:
+        """The first pre-arm check that fails ("" if all pass, ARMING_CHECK is 0, or the vehicle is armed:
+        ArduCopter checks only before arming): the vehicle tilted more than LEVEL_LIMIT_RAD, or a fresh
+        raw-thrust offboard demand above hover in GUIDED. What SYS_STATUS's pre-arm health bit says too
+        (ground stations show "ready to arm" from it)."""
+        if self.armed or self.params["ARMING_CHECK"] < 1:
             return ""
         s = self._last_sensed
         if s is not None:
@@ -450,8 +460,13 @@ class Autopilot:
             reach = math.hypot(s.vx, s.vy) / (2.0 * accel)
             self.xy_target = (s.x + s.vx * reach, s.y + s.vy * reach)
         kp, kv = P["PSC_POSXY_P"], P["PSC_VELXY_P"]
-        ax = kv * (kp * (self.xy_target[0] - s.x) - s.vx)
-        ay = kv * (kp * (self.xy_target[1] - s.y) - s.vy)
+        ex, ey = self.xy_target[0] - s.x, self.xy_target[1] - s.y
+        error_m = math.hypot(ex, ey)
+        speed = _sqrt_controller(error_m, kp, accel) / error_m if error_m > 0.0 else 0.0
+        ax = kv * (speed * ex - s.vx)
+        ay = kv * (speed * ey - s.vy)
+        if self.mode == Mode.LAND:  # lean less near the ground: it touches down level (the plant freezes it)
+            accel *= min(max(s.z, 0.0), 1.0)
         norm = math.hypot(ax, ay)
         if norm > accel:
             ax, ay = ax * accel / norm, ay * accel / norm

@@ -456,9 +456,11 @@ class Endpoint:
         self._send(link, link.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(), 0, mtype))
 
     def _mission_count(self, link: Link, m: Any) -> None:
-        """An upload: the SITL flies no missions, so it is refused at once (MISSION_ACK UNSUPPORTED) rather
-        than left to time out (MAVSDK resent MISSION_COUNT for 2.5 s)."""
-        self._mission_ack(link, m, mavlink.MAV_MISSION_UNSUPPORTED)
+        """An upload: the SITL flies no missions, so one of items is refused at once (MISSION_ACK
+        UNSUPPORTED) rather than left to time out (MAVSDK resent MISSION_COUNT for 2.5 s); one of none
+        is an empty mission, accepted as ArduPilot does."""
+        empty = int(m.count) == 0
+        self._mission_ack(link, m, mavlink.MAV_MISSION_ACCEPTED if empty else mavlink.MAV_MISSION_UNSUPPORTED)
 
     def _mission_clear_all(self, link: Link, m: Any) -> None:
         """Nothing is stored, so clearing succeeds (MAVSDK clears ArduPilot's mission this way)."""

@@ -71,8 +71,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("LAND_SPEED", 50.0, 10.0, 200.0, unit="cm/s", doc="LAND mode descent rate"),
     ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, unit="cm/s", doc="GUIDED takeoff climb rate"),
     ParamSpec("WPNAV_ACCEL_Z", 100.0, 10.0, 500.0, unit="cm/s/s", doc="GUIDED takeoff's deceleration"),
-    ParamSpec("PSC_POSXY_P", 1.0, 0.0, 5.0, unit="1/s", doc="horizontal position error (m) -> speed (m/s)"),
-    ParamSpec("PSC_VELXY_P", 2.0, 0.0, 10.0, unit="1/s", doc="horizontal speed error (m/s) -> accel (m/s^2)"),
+    ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, unit="1/s", doc="horizontal position error (m) -> speed (m/s)"),
+    ParamSpec("PSC_VELXY_P", 2.0, 1.0, 6.0, unit="1/s", doc="horizontal speed error (m/s) -> accel (m/s^2)"),
     ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, unit="cm/s/s", doc="horizontal acceleration limit (hold)"),
     ParamSpec(
         "GUID_OPTIONS", 0.0, 0.0, 255.0, INT32, "bitmask", "bit 3 (8): SET_ATTITUDE_TARGET thrust is raw"

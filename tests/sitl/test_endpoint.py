@@ -185,14 +185,18 @@ def test_takeoff_climbs_in_guided_to_its_altitude_and_holds_and_nav_land_lands()
     assert ep.v.landed and not ep.ap.armed
 
 
-def _drifting(mode: Mode, yaw_rad: float = 0.0) -> tuple[Endpoint, tuple[float, float]]:
-    """Airborne at 3 m, turned to heading ``yaw_rad``, after 1.5 s of a 10 degree roll (about 2 m/s),
+def _drifting(
+    mode: Mode, yaw_rad: float = 0.0, altitude_m: float = 3.0, params: tuple[tuple[str, float], ...] = ()
+) -> tuple[Endpoint, tuple[float, float]]:
+    """Airborne at ``altitude_m``, turned to heading ``yaw_rad``, after 1.5 s of a 10 degree roll (2 m/s),
     then switched to ``mode``; the endpoint and where the vehicle was at the switch."""
     ep, _ = make()
+    for name, value in params:
+        assert ep.params.set(name, value).ok
     ep.v.step()
     ep.ap.set_mode(Mode.GUIDED)
     ep.ap.arm(force=False)
-    assert ep.ap.takeoff(3.0, ep.v.landed)[0]
+    assert ep.ap.takeoff(altitude_m, ep.v.landed)[0]
     ep.v.advance(4_000_000)
     half_yaw = -yaw_rad / 2.0  # FRD yaw is the paper's -psi
     for roll_deg, periods in ((0.0, 400), (10.0, 150)):  # turn to the heading, then roll
@@ -225,6 +229,34 @@ def test_brake_and_loiter_stop_the_vehicle_and_hold_where_it_stopped(mode: Mode,
     s = ep.v.plant.s
     assert math.hypot(s[6], s[7]) < 0.05 and math.dist((s[0], s[1]), held) < 0.1
     assert abs(s[2] - 3.0) < 0.1 and ep.ap.armed
+
+
+@pytest.mark.parametrize(
+    ("pos_p", "vel_p", "accel_cm_s2"), [(2.0, 2.0, 50.0), (2.0, 6.0, 500.0), (0.5, 1.0, 250.0)]
+)
+def test_the_hold_settles_at_the_ends_of_its_parameter_ranges(
+    pos_p: float, vel_p: float, accel_cm_s2: float
+) -> None:
+    # Before: a plain P speed demand against the acceleration limit swung 6.5 m at 1.8 m/s (2 / 2 / 50).
+    ep, _ = _drifting(Mode.LOITER)
+    for name, value in (("PSC_POSXY_P", pos_p), ("PSC_VELXY_P", vel_p), ("WPNAV_ACCEL", accel_cm_s2)):
+        assert ep.params.set(name, value).ok
+    ep.v.advance(30_000_000)
+    speeds = []
+    for _ in range(100):
+        ep.v.advance(100_000)
+        speeds.append(math.hypot(ep.v.plant.s[6], ep.v.plant.s[7]))
+    assert max(speeds) < 0.05
+
+
+def test_land_touches_down_level_though_it_brakes_on_the_way() -> None:
+    # Before: braking at full acceleration to the ground, it touched down (and stayed: the plant
+    # freezes a landed attitude) tilted 13 degrees (26 at WPNAV_ACCEL 500: then it could not be armed).
+    ep, _ = _drifting(Mode.LAND, altitude_m=0.6)  # low, and still moving at about 2 m/s
+    ep.v.advance(5_000_000)
+    assert ep.v.landed and not ep.ap.armed
+    assert abs(math.degrees(ep.v.plant.s[3])) < 5.0 and abs(math.degrees(ep.v.plant.s[4])) < 5.0
+    assert ep.ap.prearm_failure() == ""
 
 
 def test_land_holds_its_position_and_guided_nogps_does_not() -> None:
@@ -339,6 +371,8 @@ def test_a_mission_upload_is_refused_at_once_and_a_clear_succeeds() -> None:
     (ack,) = peer.send(peer.mav.mission_count_encode(1, 1, 3, 0))
     assert ack.get_type() == "MISSION_ACK" and ack.type == mavlink.MAV_MISSION_UNSUPPORTED
     assert ack.target_system == 255 and ack.target_component == 190
+    (ack,) = peer.send(peer.mav.mission_count_encode(1, 1, 0, 0))  # an empty mission: accepted
+    assert ack.type == mavlink.MAV_MISSION_ACCEPTED
     (ack,) = peer.send(peer.mav.mission_clear_all_encode(1, 1, 2))
     assert ack.type == mavlink.MAV_MISSION_ACCEPTED and ack.mission_type == 2
 
@@ -366,6 +400,9 @@ def test_sys_status_has_gps_and_the_pre_arm_checks_and_extended_sys_state_a_take
     assert ep.ap.takeoff(2.0, ep.v.landed)[0]
     (state,) = of_type(_decode([msgs.extended_sys_state(ep.links[0].mav, ep.v)]), "EXTENDED_SYS_STATE")
     assert state.landed_state == mavlink.MAV_LANDED_STATE_TAKEOFF
+    ep.v.plant.s[3] = math.radians(40.0)  # armed: no pre-arm check runs, the bit stays healthy
+    ep.v.advance(10_000)
+    assert status().onboard_control_sensors_health & prearm
 
 
 def test_bad_input_counted_and_ignored() -> None:
