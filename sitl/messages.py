@@ -161,6 +161,20 @@ def global_position_int(mav: Any, s: Snapshot) -> bytes:
     )
 
 
+def gps_raw_int(mav: Any, s: Snapshot) -> bytes:
+    """GPS_RAW_INT (24): a 3D fix of 10 satellites at the vehicle's position (what ground stations and
+    MAVSDK's gps_info show as GPS lock), ground speed and course over ground."""
+    lat = HOME_LAT_DEG + math.degrees(s.x / _EARTH_R_M)
+    lon = HOME_LON_DEG + math.degrees(-s.y / (_EARTH_R_M * math.cos(math.radians(HOME_LAT_DEG))))
+    north, east = s.vx, -s.vy
+    course = _heading_cdeg(math.atan2(east, north)) if math.hypot(north, east) > 0.2 else 65535  # unknown
+    return pack(mav, mav.gps_raw_int_encode(
+        s.time_us, mavlink.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
+        round((HOME_ALT_M + s.z) * 1000.0), 80, 120, min(round(math.hypot(north, east) * 100.0), 65534),
+        course, 10,
+    ))  # fmt: skip
+
+
 def _heading_cdeg(yaw_rad: float) -> int:
     """MAVLink heading [cdeg, 0..35999, north 0, east 9000] of an FRD yaw [rad]."""
     return round(math.degrees(yaw_rad) % 360.0 * 100.0) % 36000

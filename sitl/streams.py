@@ -24,6 +24,7 @@ STREAM_GROUPS: dict[int, str] = {
     mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "SR_EXT_HZ",
     mavlink.MAVLINK_MSG_ID_PID_TUNING: "SR_EXT_HZ",  # only for the axes in GCS_PID_MASK
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: "SR_STAT_HZ",
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: "SR_STAT_HZ",
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "SR_STAT_HZ",
     mavlink.MAVLINK_MSG_ID_RC_CHANNELS: "SR_RC_CHAN_HZ",
     mavlink.MAVLINK_MSG_ID_DEBUG_VECT: "SR_SIM_HZ",  # SIM_GUST: the gust on phi'', theta'', psi''
@@ -35,7 +36,10 @@ STREAM_GROUPS: dict[int, str] = {
 # ATTITUDE_QUATERNION, ATTITUDE_TARGET, EXTENDED_SYS_STATE and the SIM_* truth are in no group there either.
 DATA_STREAMS: dict[int, tuple[int, ...]] = {
     mavlink.MAV_DATA_STREAM_RAW_SENSORS: (),  # RAW_IMU, SCALED_PRESSURE ...
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (mavlink.MAVLINK_MSG_ID_SYS_STATUS,),  # + GPS_RAW_INT ...
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    ),
     mavlink.MAV_DATA_STREAM_RC_CHANNELS: (
         mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
         mavlink.MAVLINK_MSG_ID_RC_CHANNELS,
@@ -140,6 +144,8 @@ def build_message(mav: Any, v: Vehicle, params: ParamStore, msgid: int) -> Any:
         return M.pid_tuning(mav, v, int(params["GCS_PID_MASK"]))
     if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
         return M.sys_status(mav, v)
+    if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
+        return M.gps_raw_int(mav, v.snapshot())
     if msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
         return M.extended_sys_state(mav, v)
     if msgid == mavlink.MAVLINK_MSG_ID_RC_CHANNELS:

@@ -89,6 +89,8 @@ def main(port: int) -> None:
 
         healthy = until(lambda: _health_ok(telemetry), 5.0)  # what MAVSDK's examples wait for
         report("health", ok=healthy, armable=telemetry.health().is_armable)
+        gps = telemetry.gps_info()
+        report("gps", fix=int(gps.fix_type), satellites=gps.num_satellites)
         attempt("takeoff_disarmed", action.takeoff)
         attempt("arm", action.arm)
         report("armed", armed=until(telemetry.armed, 3.0))

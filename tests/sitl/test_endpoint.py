@@ -365,6 +365,18 @@ def test_set_mode_message_mission_and_timesync() -> None:
     assert ts.ts1 == 12345 and ts.tc1 == 5_000_000
 
 
+def test_gps_raw_int_has_a_3d_fix_where_global_position_int_puts_the_vehicle() -> None:
+    # Before: no GPS_RAW_INT, so MAVSDK's gps_info said NO_GPS beside a valid position.
+    ep, _ = _drifting(Mode.LOITER)
+    (gps,) = _decode([msgs.gps_raw_int(ep.links[0].mav, ep.v.snapshot())])
+    (gpi,) = _decode([msgs.global_position_int(ep.links[0].mav, ep.v.snapshot())])
+    assert gps.fix_type == mavlink.GPS_FIX_TYPE_3D_FIX and gps.satellites_visible == 10
+    assert (gps.lat, gps.lon, gps.alt) == (gpi.lat, gpi.lon, gpi.alt)
+    assert gps.vel == round(math.hypot(gpi.vx, gpi.vy))  # cm/s both
+    heading_of_travel = math.degrees(math.atan2(gpi.vy, gpi.vx)) % 360.0
+    assert abs(gps.cog / 100.0 - heading_of_travel) < 0.5
+
+
 def test_a_mission_upload_is_refused_at_once_and_a_clear_succeeds() -> None:
     # Before: no answer, so MAVSDK's upload_mission and clear_mission each timed out after 2.5 s.
     _, peer = make()

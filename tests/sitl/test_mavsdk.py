@@ -49,6 +49,7 @@ def test_mavsdk_reads_sets_arms_flies_offboard_takes_off_and_lands(tmp_path: Pat
     assert steps["param_set"]["angle_p"] == pytest.approx(4.0)
     assert steps["all_params"]["floats"] + steps["all_params"]["ints"] == param_count
     assert steps["health"] == {"ok": True, "armable": True}  # GPS, home and the pre-arm checks
+    assert steps["gps"] == {"fix": 3, "satellites": 10}  # FIX_3D
     assert steps["takeoff_disarmed"] == {"ok": False, "error": "FAILED"}
     assert steps["arm"] == {"ok": True} and steps["armed"] == {"armed": True}
     assert steps["takeoff"] == {"ok": True}
