@@ -208,8 +208,8 @@ class Autopilot:
 
     def takeoff(self, altitude_m: float, landed: bool) -> tuple[bool, str]:
         """MAV_CMD_NAV_TAKEOFF as ArduCopter's GUIDED takes it: armed, on the ground, to an altitude above
-        the vehicle's; it climbs at WPNAV_SPEED_UP and then holds, until a mode change or an offboard
-        command replaces it."""
+        the vehicle's; it climbs at WPNAV_SPEED_UP and then holds, until a mode change, an offboard
+        command or a disarm ends it."""
         if self.mode != Mode.GUIDED:
             return False, "Takeoff: only in GUIDED"
         if not self.armed:
@@ -448,10 +448,11 @@ class Autopilot:
 
     def _hold_position(self, s: Sensed, landed: bool, P: dict[str, float]) -> tuple[float, float, float]:
         """Roll and pitch that hold the horizontal position (ArduPilot AC_PosControl xy, simplified):
-        position error x PSC_POSXY_P -> velocity demand; velocity error x PSC_VELXY_P -> acceleration,
-        at most WPNAV_ACCEL; tilted for it through the plant's x'' = g (theta cos psi + phi sin psi),
-        y'' = g (theta sin psi - phi cos psi). The position held is where the vehicle stops when the hold
-        begins (its stopping point at WPNAV_ACCEL), as LOITER and BRAKE take it; on the ground, none."""
+        position error -> speed demand (PSC_POSXY_P, square-root shaped to stop at WPNAV_ACCEL); speed
+        error x PSC_VELXY_P -> acceleration, at most WPNAV_ACCEL (in LAND less over the last metre);
+        tilted for it through the plant's x'' = g (theta cos psi + phi sin psi), y'' = g (theta sin psi
+        - phi cos psi). The position held is where the vehicle stops when the hold begins (its stopping
+        point at WPNAV_ACCEL), as LOITER and BRAKE take it; on the ground, none."""
         if landed:
             self.xy_target = None
             return (0.0, 0.0, self.psi_hold)
