@@ -44,7 +44,9 @@ def entry_point() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # told with the usage of the command they were given to, not the top level's
+        getattr(args, "command_parser", parser).error(f"unrecognized arguments: {' '.join(unknown)}")
     if not hasattr(args, "handler"):  # a command group without its action: that group's help
         group = getattr(args, "help_parser", parser)
         group.print_help()
@@ -65,6 +67,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         sig = interrupt_signal(interrupt)
         print_or_silence(f"a2cpid-mav: interrupted ({sig.name})", sys.stderr)
         return 128 + sig
+
+
+def _name_each_command(parser: argparse.ArgumentParser) -> None:
+    """Let every command (a parser without subcommands) be found from its parsed arguments
+    (``command_parser``), to report an argument it does not take with its own usage."""
+    groups = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not groups:
+        parser.set_defaults(command_parser=parser)
+    for group in groups:
+        for sub in set(group.choices.values()):
+            _name_each_command(sub)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -289,6 +302,7 @@ def _parser() -> argparse.ArgumentParser:
     add_gains_commands(commands)
     gains = commands.choices["gains"]
     gains.set_defaults(help_parser=gains)
+    _name_each_command(parser)
     return parser
 
 

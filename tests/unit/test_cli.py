@@ -178,3 +178,21 @@ def test_output_piped_into_a_reader_that_is_gone_ends_quietly() -> None:
     finally:
         os.close(write_end)
     assert doc.stderr == b"" and doc.returncode == 141
+
+
+@pytest.mark.parametrize(
+    ("argv", "usage"),
+    [
+        (["run", "--connect", "udpin:127.0.0.1:0", "extra"], "usage: a2cpid-mav run "),
+        (["gains", "dump", "--state", "s.a2s", "--bogus"], "usage: a2cpid-mav gains dump "),
+        (["config", "check", "a.yaml", "b.yaml"], "usage: a2cpid-mav config check "),
+    ],
+)
+def test_an_argument_a_command_does_not_take_is_told_with_that_commands_usage(
+    argv: list[str], usage: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the top level's usage ("a2cpid-mav [-h] [--version] COMMAND ..."), which lists no option.
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.startswith(usage) and "unrecognized arguments: " in err
