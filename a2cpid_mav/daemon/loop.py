@@ -42,7 +42,7 @@ from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
 from a2cpid_mav.mavlink.intake import TelemetryIntake
 from a2cpid_mav.mavlink.link import LinkEventKind, LinkMonitor, LinkQuality, LinkState
-from a2cpid_mav.mavlink.messages import companion_heartbeat
+from a2cpid_mav.mavlink.messages import companion_heartbeat, do_set_mode
 from a2cpid_mav.mavlink.telemetry import Attitude, Heartbeat, LocalPositionNed, TelemetryGate
 from a2cpid_mav.signals import print_or_silence
 from a2cpid_mav.state_file import restore
@@ -420,11 +420,27 @@ class Daemon:
             return False
         self._event(f"a2cpid: {detail}, {now - previous:.2f} s after the last restart", "warning")
         # The one flown may still sit in our mode, whatever the other's heartbeats said (a disarmed one
-        # reads as the pilot's hand-back, and each "restart" forgets the mode): it is switched out.
+        # reads as the pilot's hand-back, and each "restart" forgets the mode): it is switched out. The
+        # switch is sent to each address whose heartbeat shows our mode first, since the exchange below
+        # goes to whichever of the two was heard last.
         if self.summary.steps > 0 or self._holds_vehicle():
+            self._switch_each_vehicle_in_our_mode()
             self._hand_back("two vehicles with the same ids", switch_mode=True)
         self._stop = DaemonExit.TWO_VEHICLES
         return True
+
+    def _switch_each_vehicle_in_our_mode(self) -> None:
+        """DO_SET_MODE to ``flight.handback_mode``, three times, to every vehicle address in our mode."""
+        mode = self.config.flight.handback_mode
+        system, component = self.conn.target_system, self.conn.target_component
+        if mode == "none" or system is None or component is None:
+            return
+        switch = do_set_mode(system, component, vehicle_setup.ARDUCOPTER_MODES[mode])
+        reached = max(self.conn.send_to_vehicles_in_mode(switch, self.mode_state.our_mode) for _ in range(3))
+        if reached:
+            self._event(
+                f"a2cpid: {mode} sent to the {reached} vehicle address(es) whose heartbeat shows our mode"
+            )
 
     def _check_quality(self) -> None:
         change = self.quality.update()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from a2cpid_mav.errors import A2cpidError, LinkError
 from a2cpid_mav.mavlink.codec import Codec, DecodeStats, MavMessage
@@ -33,6 +33,9 @@ _STOP_CHECK_S = 0.1  # a wait that may be stopped asks its ``stop`` at least thi
 
 class StopRequestedError(Exception):
     """A wait was abandoned because the caller's ``stop`` said so (e.g. Ctrl-C): not an error."""
+
+
+_MAX_VEHICLE_ADDRESSES = 8  # a listener's vehicle addresses kept with their modes
 
 
 class Connection:
@@ -84,6 +87,9 @@ class Connection:
         # A listener (udpin) replies to a sender only once a datagram of it held valid (with signing:
         # verified) MAVLink from the vehicle: junk or a forged frame cannot redirect the command stream.
         self._learn_sender: Callable[[], None] | None = getattr(transport, "learn_sender", None)
+        # A listener's vehicle addresses, each with the custom mode of its last heartbeat: two vehicles
+        # that share the ids are two addresses (see send_to_vehicles_in_mode).
+        self._modes_by_address: dict[Any, int] = {}
         # Each datagram is parsed on its own: a torn frame in one cannot swallow the next (a stream's
         # frames may span reads, so there the parser keeps what it has).
         self._datagrams = transport.datagrams
@@ -141,6 +147,7 @@ class Connection:
             decoded = self.codec.decode_datagram(data) if self._datagrams else self.codec.decode(data)
             if decoded and self._learn_sender is not None and self._from_vehicle(decoded):
                 self._learn_sender()
+                self._note_mode_of_sender(decoded)
             out.extend(decoded)
             chunks += 1
             if chunks >= _MAX_CHUNKS_PER_POLL:
@@ -153,6 +160,36 @@ class Connection:
                 for msg in out:
                     self.tlog.write(msg, stamp)
         return out
+
+    def _note_mode_of_sender(self, msgs: list[MavMessage]) -> None:
+        """The custom mode of the vehicle's heartbeat among ``msgs``, kept for the address they came
+        from (the eight most recent addresses)."""
+        vehicle = (self.target_system, self.target_component)
+        for msg in msgs:
+            if msg.get_type() == "HEARTBEAT" and (msg.get_srcSystem(), msg.get_srcComponent()) == vehicle:
+                address = getattr(self.transport, "last_sender", None)  # a listener's (udpin)
+                self._modes_by_address.pop(address, None)
+                self._modes_by_address[address] = int(msg.custom_mode)
+                while len(self._modes_by_address) > _MAX_VEHICLE_ADDRESSES:
+                    del self._modes_by_address[next(iter(self._modes_by_address))]
+
+    def send_to_vehicles_in_mode(self, msg: MavMessage, custom_mode: int) -> int:
+        """Send ``msg`` to every address of a listener (udpin) whose vehicle heartbeat last showed
+        ``custom_mode``; the number of addresses. Two vehicles with the same ids take turns as the
+        listener's peer, so a command meant for the one in that mode may reach the other: this reaches
+        each. 0 on other transports (one peer only)."""
+        transport = self.transport
+        addresses = [a for a, mode in self._modes_by_address.items() if mode == custom_mode]
+        if not addresses or not hasattr(transport, "peer"):
+            return 0
+        current = transport.peer
+        try:
+            for address in addresses:
+                transport.peer = address
+                self.send(msg)
+        finally:
+            transport.peer = current
+        return len(addresses)
 
     def _from_vehicle(self, msgs: list[MavMessage]) -> bool:
         """Any of ``msgs`` from the vehicle's own component (from anyone before the vehicle is known):

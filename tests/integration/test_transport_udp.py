@@ -386,3 +386,41 @@ def test_a_serial_link_on_a_real_tty_carries_mavlink_and_a_second_run_is_refused
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_two_vehicles_with_the_same_ids_each_reached_when_in_the_mode_asked_for() -> None:
+    # Two vehicles with the same ids take turns as the listener's peer; a hand-back meant for the one in
+    # the companion's mode went to whichever was heard last. Real sockets: one vehicle in GUIDED_NOGPS
+    # (20), the other in LOITER (5), both sending to one listener.
+    with _udpin() as server:
+        port = server.local_address[1]
+        conn = Connection(server, Codec(1, 191))
+        flown, other = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+        try:
+            for sock, mode in ((flown, 20), (other, 5)):
+                sock.bind(("127.0.0.1", 0))
+                sock.settimeout(RECV_S)
+                mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+                heartbeat = mav.heartbeat_encode(2, 3, 129, mode, 4).pack(mav)
+                if mode == 20:  # the first heartbeat names the vehicle, the next is kept with its address
+                    sock.sendto(bytes(heartbeat), ("127.0.0.1", port))
+                    conn.wait_heartbeat(RECV_S)
+                sock.sendto(bytes(heartbeat), ("127.0.0.1", port))
+                deadline = time.monotonic() + RECV_S
+                while not conn.poll(0.1) and time.monotonic() < deadline:
+                    pass
+            last_heard = server.peer
+            assert last_heard == other.getsockname()
+            switch = mavlink2.MAVLink_command_long_message(1, 1, 176, 0, 1.0, 2.0, 0, 0, 0, 0, 0)
+            assert conn.send_to_vehicles_in_mode(switch, 20) == 1
+            parser = mavlink2.MAVLink(None)
+            (got,) = parser.parse_buffer(flown.recv(512)) or []
+            assert got.get_type() == "COMMAND_LONG" and got.param2 == 2.0
+            other.settimeout(0.2)
+            with pytest.raises(TimeoutError):
+                other.recv(512)  # the vehicle in LOITER is left alone
+            assert server.peer == last_heard, "the listener's peer is as it was"
+            assert conn.send_to_vehicles_in_mode(switch, 4) == 0  # no vehicle in GUIDED
+        finally:
+            flown.close()
+            other.close()

@@ -198,3 +198,25 @@ def test_restarts_milliseconds_apart_are_two_vehicles_and_end_the_run(flying: Fl
     assert daemon._stop is DaemonExit.TWO_VEHICLES
     assert daemon.phase is Phase.HANDED_BACK and calls == ["ALT_HOLD"]
     assert any("0.02 s after the last restart" in e.text for e in daemon.summary.events)
+
+
+def test_with_two_vehicles_the_hand_back_goes_to_each_address_in_our_mode(
+    flying: Flying, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The exchange goes to whichever vehicle the listener heard last, which may not be the one flown.
+    daemon, now, _, answers = flying
+    daemon.conn.target_system, daemon.conn.target_component = 1, 1
+    sent: list[tuple[float, int]] = []
+
+    def to_vehicles_in_mode(msg: object, custom_mode: int) -> int:
+        sent.append((msg.param2, custom_mode))  # type: ignore[attr-defined]
+        return 1
+
+    monkeypatch.setattr(daemon.conn, "send_to_vehicles_in_mode", to_vehicles_in_mode)
+    daemon.summary.steps = 100
+    answers.append(True)
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 9000 to 5")
+    now[0] += 0.02
+    daemon._on_link_event(LinkEventKind.RESTART, "vehicle restarted: time_boot_ms went from 60 to 9010")
+    assert sent == [(float(ALT_HOLD), GUIDED_NOGPS)] * 3  # before the exchange, to the one in our mode
+    assert any("ALT_HOLD sent to the 1 vehicle address(es)" in e.text for e in daemon.summary.events)
