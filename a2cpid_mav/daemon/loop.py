@@ -32,7 +32,7 @@ from a2cpid_mav.daemon.frames import YawUnwrapper, vehicle_state
 from a2cpid_mav.daemon.period import SLOW_TELEMETRY_GAPS, ControlPeriod
 from a2cpid_mav.daemon.persistence import StateSaver, read_state_file
 from a2cpid_mav.daemon.records import DaemonEvent, DaemonExit, Phase, RunOptions, RunSummary
-from a2cpid_mav.daemon.status import StatusFigures, status_line
+from a2cpid_mav.daemon.status import StatusClock, StatusFigures, status_line
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.daemon.vehicle_mode import VehicleMode
@@ -108,8 +108,8 @@ class Daemon:
         self._stop: DaemonExit | None = None
         self._saver = StateSaver(options.state_path)
         self._interval_latency_us: list[float] = []
-        self._interval_steps = 0
-        self._interval_start_s = 0.0  # of the status line's interval (a stall of ours lengthens it)
+        # The status line's interval (a stall of ours lengthens it): restarted when the loop starts.
+        self._status_clock = StatusClock(self.config.logging.status_interval_s, 0.0, 0)
 
     # -- public ----------------------------------------------------------------------------------
 
@@ -151,8 +151,7 @@ class Daemon:
         cfg = self.config
         next_heartbeat = self.clock()
         # The first status line comes one interval in: its rate is then measured over a whole interval.
-        next_status = next_heartbeat + cfg.logging.status_interval_s
-        self._interval_start_s = next_heartbeat
+        self._status_clock = StatusClock(cfg.logging.status_interval_s, next_heartbeat, self.summary.steps)
         next_save = self.clock() + cfg.persistence.save_interval_s
         # Collections run between control steps, never inside one: everything made before the loop is
         # frozen out of the collector (not collected first: a full collection of a process that has
@@ -170,20 +169,16 @@ class Daemon:
                 # Before the status line, which shows the link state as of this update.
                 for event in self.monitor.update(now, self.conn.transport.send_error):
                     self._on_link_event(event.kind, event.detail)
-                if cfg.logging.status_interval_s > 0 and now >= next_status:
-                    self._print_status()
-                    next_status = now + cfg.logging.status_interval_s
+                rate_hz = self._status_clock.due(now, self.summary.steps)
+                if rate_hz is not None:
+                    self._print_status(rate_hz)
                 if now >= next_save:
                     self._save_state()
                     next_save = now + cfg.persistence.save_interval_s
                 self._check_quality()
                 self._check_logs()
                 self._retry_mode_switch(now)
-                wait = max(
-                    0.0,
-                    min(next_heartbeat, next_status if cfg.logging.status_interval_s > 0 else now + 0.05)
-                    - now,
-                )
+                wait = max(0.0, min(next_heartbeat, self._status_clock.next_s) - now)
                 for msg in self.conn.poll(min(wait, 0.05)):
                     self._on_message(msg)
                 attitude = self._attitude
@@ -543,7 +538,6 @@ class Daemon:
         if self.config.logging.status_interval_s > 0:  # cleared by each status line
             self._interval_latency_us.append(latency_us)
         self.summary.steps += 1
-        self._interval_steps += 1
         if self.summary.steps % _GC_EVERY_STEPS == 0:
             gc.collect()
 
@@ -571,19 +565,18 @@ class Daemon:
             with contextlib.suppress(OSError):  # the link may be the very thing that is down
                 self.conn.send_text(_SEVERITY[severity], text)
 
-    def _print_status(self) -> None:
+    def _print_status(self, rate_hz: float) -> None:
         if self.out is not None:
-            print_or_silence(self._status_line(), self.out)
+            print_or_silence(self._status_line(rate_hz), self.out)
         self._interval_latency_us.clear()
-        self._interval_steps = 0
-        self._interval_start_s = self.clock()
 
-    def _status_line(self) -> str:
+    def _status_line(self, rate_hz: float) -> str:
+        """The status line, with ``rate_hz`` control steps per second over the interval."""
         return status_line(
             StatusFigures(
                 phase=self.phase.value,
                 link_state=self.monitor.state.value,
-                rate_hz=self._interval_steps / max(self.clock() - self._interval_start_s, 1e-9),
+                rate_hz=rate_hz,
                 latency_us=self._interval_latency_us,
                 dynamic_gains=self.controller.last_dynamic_gains,
                 steps=self.controller.steps,

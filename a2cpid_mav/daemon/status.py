@@ -1,14 +1,16 @@
-"""The daemon's one-line status, printed every ``logging.status_interval_s``."""
+"""The daemon's one-line status, printed every ``logging.status_interval_s``, and the clock of such lines
+(tune mode's too)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["StatusFigures", "status_line"]
+__all__ = ["StatusClock", "StatusFigures", "status_line"]
 
 
 @dataclass(frozen=True)
@@ -37,3 +39,25 @@ def status_line(f: StatusFigures) -> str:
         f"  control steps {f.steps}  bad frames {f.bad_frames}  rejected {f.rejected}"
         f"  late {f.late}  loss {f.loss_fraction:.0%}"
     )
+
+
+class StatusClock:
+    """When a status line is due, every ``interval_s`` [s] (0: never), and the step rate since the last."""
+
+    def __init__(self, interval_s: float, now_s: float, steps: int) -> None:
+        self.interval_s = interval_s
+        self._since = (now_s, steps)
+        self._next_s = now_s + interval_s if interval_s > 0.0 else math.inf
+
+    @property
+    def next_s(self) -> float:
+        """When the next line is due (inf: never)."""
+        return self._next_s
+
+    def due(self, now_s: float, steps: int) -> float | None:
+        """The steps per second over the interval that just ended, or None if no line is due yet."""
+        if self.interval_s <= 0.0 or now_s < self._next_s:
+            return None
+        then_s, then_steps = self._since
+        self._since, self._next_s = (now_s, steps), now_s + self.interval_s
+        return (steps - then_steps) / max(now_s - then_s, 1e-9)

@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import vehicle_setup
+from a2cpid_mav.daemon.status import StatusClock
 from a2cpid_mav.errors import A2cpidError
 from a2cpid_mav.fileio import make_output_dir, newly_stopped_logs
 from a2cpid_mav.gains.backup import (
@@ -69,7 +70,7 @@ from a2cpid_mav.tune_mode.safety import (
     pilot_abort,
     rc_switch_abort,
 )
-from a2cpid_mav.tune_mode.status import StatusClock, tune_status_line
+from a2cpid_mav.tune_mode.status import tune_status_line
 from a2cpid_mav.tune_mode.tuner import RateLoopTuner
 from a2cpid_mav.tune_mode.writer import GainWriter
 

@@ -6,24 +6,7 @@ from __future__ import annotations
 from a2cpid_mav.tune_mode.guard import PerformanceGuard
 from a2cpid_mav.tune_mode.rate_model import RATE_AXES
 
-__all__ = ["StatusClock", "tune_status_line"]
-
-
-class StatusClock:
-    """When a status line is due, every ``interval_s`` [s] (0: never), and the step rate since the last."""
-
-    def __init__(self, interval_s: float, now_s: float, steps: int) -> None:
-        self.interval_s = interval_s
-        self._since = (now_s, steps)
-        self._next_s = now_s + interval_s
-
-    def due(self, now_s: float, steps: int) -> float | None:
-        """The steps per second over the interval that just ended, or None if no line is due yet."""
-        if self.interval_s <= 0.0 or now_s < self._next_s:
-            return None
-        then_s, then_steps = self._since
-        self._since, self._next_s = (now_s, steps), now_s + self.interval_s
-        return (steps - then_steps) / max(now_s - then_s, 1e-9)
+__all__ = ["tune_status_line"]
 
 
 def tune_status_line(rate_hz: float, steps: int, writes: int, guard: PerformanceGuard) -> str:

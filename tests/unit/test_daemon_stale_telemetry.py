@@ -7,6 +7,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import Daemon, Phase, RunOptions, vehicle_setup
+from a2cpid_mav.daemon.status import StatusClock
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.messages import companion_heartbeat
@@ -113,7 +114,7 @@ def test_a_position_too_old_for_the_attitude_holds_the_last_command() -> None:
     assert daemon.summary.stale_position == 1 and daemon.summary.steps == 0
     assert daemon.conn.messages_out == 1, "the last command is held, as for a late attitude"
     assert vehicle.recv(0.1) is not None
-    assert "late 1" in daemon._status_line()
+    assert "late 1" in daemon._status_line(0.0)
 
 
 @pytest.mark.parametrize(("late_s", "acted_on"), [(0.05, True), (0.15, False)])
@@ -152,10 +153,12 @@ def test_the_status_rate_is_over_the_time_the_interval_really_took() -> None:
     now = [100.0]
     a, _ = memory_pair()
     daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None, clock=lambda: now[0])
-    daemon._interval_start_s, daemon._interval_steps = 100.0, 77
+    daemon._status_clock = StatusClock(1.0, 100.0, 0)
     now[0] = 105.8
-    assert "  13.3 Hz" in daemon._status_line()
-    assert "control steps 0" in daemon._status_line()
+    rate_hz = daemon._status_clock.due(now[0], 77)
+    assert rate_hz is not None
+    assert "  13.3 Hz" in daemon._status_line(rate_hz)
+    assert "control steps 0" in daemon._status_line(rate_hz)
 
 
 def _position(time_boot_ms: int) -> LocalPositionNed:
