@@ -7,6 +7,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -18,15 +20,27 @@ from .conftest import Gcs
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@contextmanager
+def _sitl_process(params: Path) -> Iterator[tuple[Gcs, subprocess.Popen[str]]]:
+    """``a2cpid-sitl`` as a process sending to a ground station, its stderr a pipe; killed at the end
+    if the test did not stop it, and the ground station closed."""
+    gcs = Gcs()
+    out = ["--out", f"udpout:127.0.0.1:{gcs.port}", "--params", str(params)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", *out], cwd=ROOT, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        yield gcs, proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        gcs.close()
+
+
 @pytest.mark.slow
 def test_process_runs_reports_and_stops_cleanly(tmp_path: Path) -> None:
-    gcs = Gcs()
     pfile = tmp_path / "eeprom.params"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "--out", f"udpout:127.0.0.1:{gcs.port}", "--params", str(pfile)],
-        cwd=ROOT, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
+    with _sitl_process(pfile) as (gcs, proc):
         gcs.wait_type("HEARTBEAT", 10.0)
         gcs.send(gcs.mav.param_set_encode(1, 1, b"ATC_ANG_RLL_P", 6.0, REAL32))
         gcs.wait_type("PARAM_VALUE", pred=lambda m: m.param_id == "ATC_ANG_RLL_P")
@@ -34,10 +48,6 @@ def test_process_runs_reports_and_stops_cleanly(tmp_path: Path) -> None:
         gcs.wait_type("HEARTBEAT", 3.0)  # 1 Hz: 2 s of wall time have passed, a status line is due
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(10) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        gcs.close()
     err = proc.stderr.read() if proc.stderr else ""
     assert "a2cpid-sitl: airframe paper" in err
     assert "mode=STABILIZE" in err and "bad=0" in err
@@ -47,12 +57,7 @@ def test_process_runs_reports_and_stops_cleanly(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_a_status_reader_that_goes_away_does_not_stop_the_vehicle(tmp_path: Path) -> None:
     # `a2cpid-sitl ... 2>&1 | head -2`: the next status line was a BrokenPipeError, and the vehicle stopped.
-    gcs = Gcs()
-    out = ["--out", f"udpout:127.0.0.1:{gcs.port}", "--params", str(tmp_path / "p")]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", *out], cwd=ROOT, stderr=subprocess.PIPE, text=True
-    )
-    try:
+    with _sitl_process(tmp_path / "p") as (gcs, proc):
         assert proc.stderr is not None and "a2cpid-sitl: airframe" in proc.stderr.readline()
         proc.stderr.close()  # the reader is gone before the first status line (1 s)
         for _ in range(3):  # 1 Hz: three status lines were due meanwhile
@@ -60,10 +65,6 @@ def test_a_status_reader_that_goes_away_does_not_stop_the_vehicle(tmp_path: Path
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(10) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        gcs.close()
 
 
 def _running(pid: int) -> bool:
