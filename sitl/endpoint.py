@@ -356,7 +356,6 @@ class Endpoint:
 
     def _command(self, link: Link, m: Any) -> None:
         cmd = int(m.command)
-        # NaN / inf mean "unset" or garbage: treat as 0 so no command path ever sees them.
         raw = [float(m.param1), float(m.param2), float(m.param3), float(m.param4)]
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:  # the altitude is param7 (COMMAND_INT: z)
             if m.get_type() == "COMMAND_INT" and m.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:

@@ -142,16 +142,20 @@ def local_position_ned(mav: Any, s: Snapshot) -> bytes:
     return pack_fields(mav, _LPOS, (s.time_us // 1000) & 0xFFFFFFFF, s.x, -s.y, -s.z, s.vx, -s.vy, -s.vz)
 
 
-def global_position_int(mav: Any, s: Snapshot) -> bytes:
+def _lat_lon_e7(s: Snapshot) -> tuple[int, int]:
+    """The vehicle's latitude and longitude [degE7] around home (x north, y west [m])."""
     lat = HOME_LAT_DEG + math.degrees(s.x / _EARTH_R_M)
     lon = HOME_LON_DEG + math.degrees(-s.y / (_EARTH_R_M * math.cos(math.radians(HOME_LAT_DEG))))
+    return round(lat * 1e7), round(lon * 1e7)
+
+
+def global_position_int(mav: Any, s: Snapshot) -> bytes:
     _, _, yaw = attitude_rpy(s.phi, s.theta, s.psi)
     return pack_fields(
         mav,
         _GPI,
         (s.time_us // 1000) & 0xFFFFFFFF,
-        round(lat * 1e7),
-        round(lon * 1e7),
+        *_lat_lon_e7(s),
         round((HOME_ALT_M + s.z) * 1000.0),
         round(s.z * 1000.0),
         _i16(s.vx * 100.0),
@@ -164,12 +168,10 @@ def global_position_int(mav: Any, s: Snapshot) -> bytes:
 def gps_raw_int(mav: Any, s: Snapshot) -> bytes:
     """GPS_RAW_INT (24): a 3D fix of 10 satellites at the vehicle's position (what ground stations and
     MAVSDK's gps_info show as GPS lock), ground speed and course over ground."""
-    lat = HOME_LAT_DEG + math.degrees(s.x / _EARTH_R_M)
-    lon = HOME_LON_DEG + math.degrees(-s.y / (_EARTH_R_M * math.cos(math.radians(HOME_LAT_DEG))))
     north, east = s.vx, -s.vy
     course = _heading_cdeg(math.atan2(east, north)) if math.hypot(north, east) > 0.2 else 65535  # unknown
     return pack(mav, mav.gps_raw_int_encode(
-        s.time_us, mavlink.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
+        s.time_us, mavlink.GPS_FIX_TYPE_3D_FIX, *_lat_lon_e7(s),
         round((HOME_ALT_M + s.z) * 1000.0), 80, 120, min(round(math.hypot(north, east) * 100.0), 65534),
         course, 10,
     ))  # fmt: skip
@@ -192,12 +194,11 @@ def home_position(mav: Any, time_us: int) -> bytes:
 
 
 def sys_status(mav: Any, v: Vehicle) -> bytes:
-    healthy = _SENSORS_HEALTHY if not v.autopilot.prearm_failure() else _SENSORS_HEALTHY & ~_PREARM
+    healthy = _SENSORS_HEALTHY
+    if v.autopilot.prearm_failure():
+        healthy &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
     sensors = (_SENSORS, _SENSORS, healthy)  # present, enabled, healthy
     return pack(mav, mav.sys_status_encode(*sensors, 0, 12600, -1, 100, 0, 0, 0, 0, 0, 0))
-
-
-_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 def extended_sys_state(mav: Any, v: Vehicle) -> bytes:
