@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from a2cpid_mav.config import AXIS_NAMES
-from a2cpid_mav.daemon.steplog import read_step_log, step_log_columns
+from a2cpid_mav.daemon.steplog import read_step_log, step_log_columns, telling_read_errors
 from a2cpid_mav.errors import ConfigError
 from a2cpid_mav.experiments.figures import plot_dynamic_gains, plot_tracking
 from a2cpid_mav.experiments.metrics import run_metrics
@@ -87,12 +87,8 @@ def plot_flight(step_log: Path, out: Path | None = None, from_s: float = 0.0) ->
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
-    try:
+    with telling_read_errors(path):
         log = read_step_log(path)
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
-    except ValueError as err:
-        raise ConfigError(f"cannot read step log: {err}") from None
     missing = [c for c in step_log_columns() if c not in log]
     if missing:
         raise ConfigError(f"{path}: not a step log of a2cpid-mav run (no column {missing[0]!r})")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TextIO
 
@@ -20,8 +21,15 @@ import numpy as np
 from a2cpid_mav.config import AXIS_NAMES
 from a2cpid_mav.control.controller import ControlStep
 from a2cpid_mav.control.learner import LearnStats
+from a2cpid_mav.errors import ConfigError
 
-__all__ = ["StepLog", "read_step_log", "read_step_log_static_gains", "step_log_columns"]
+__all__ = [
+    "StepLog",
+    "read_step_log",
+    "read_step_log_static_gains",
+    "step_log_columns",
+    "telling_read_errors",
+]
 
 _HEADER = "# a2cpid_mav step log; static gains: "  # then per axis "roll kp=%g ki=%g kd=%g", "; " apart
 _NUMBER = r"([-+]?(?:\d+(?:\.\d*)?(?:e[-+]?\d+)?|inf|nan))"  # as %g writes one
@@ -164,3 +172,15 @@ def _text(path: Path, *, first_line: bool = False) -> str:
             f"{path}: not a step log (binary data at byte {err.start}; a step log is the CSV "
             "steps-*.csv that a run writes in its --log-dir)"
         ) from None
+
+
+@contextlib.contextmanager
+def telling_read_errors(path: Path) -> Iterator[None]:
+    """A step log given on a command line (plot, gains dump --log) that cannot be read is one ConfigError
+    line: the system's reason, or what the reader found wrong (which names the file)."""
+    try:
+        yield
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
+    except ValueError as err:
+        raise ConfigError(f"cannot read step log: {err}") from None

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from a2cpid_mav.config import AXIS_NAMES
-from a2cpid_mav.daemon.steplog import read_step_log, read_step_log_static_gains
+from a2cpid_mav.daemon.steplog import read_step_log, read_step_log_static_gains, telling_read_errors
 from a2cpid_mav.errors import ConfigError, StateFileError
 from a2cpid_mav.gains.conversion import ATTITUDE_AXES, Gains
 from a2cpid_mav.state_file import LearnerState
@@ -155,12 +155,8 @@ def _effective(static: Gains, increments: np.ndarray) -> Gains:
 
 def _log_static_gains(path: Path) -> dict[str, Gains]:
     """The static gains a step log's first line records, per axis (as written, ``%g``)."""
-    try:
+    with telling_read_errors(path):
         parsed = read_step_log_static_gains(path)
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
-    except ValueError as err:
-        raise ConfigError(f"cannot read step log: {err}") from None
     if parsed is None:
         raise ConfigError(
             f"{path}: its first line is not a step log's header (static gains kp, ki, kd for "
@@ -185,12 +181,8 @@ def _check_log_static_gains(path: Path, static: Mapping[str, Gains], source: str
 def _log_windows(path: Path, window_s: float) -> tuple[dict[str, np.ndarray | None], int, float]:
     """Per axis the finite increment rows (n, 3) of the last ``window_s`` [s] (None if none), the
     number of rows in the window and its length [s]: the log's span if ``window_s`` is longer."""
-    try:
+    with telling_read_errors(path):
         log = read_step_log(path)
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read step log: {err.strerror or err}") from None
-    except ValueError as err:  # it names the file
-        raise ConfigError(f"cannot read step log: {err}") from None
     t = log.get("t_s")
     if t is None or t.size == 0 or not np.isfinite(t).any():
         raise ConfigError(f"{path}: step log has no rows with a time t_s")
