@@ -431,7 +431,9 @@ class Daemon:
         if mode == "none" or system is None or component is None:
             return
         switch = do_set_mode(system, component, vehicle_setup.ARDUCOPTER_MODES[mode])
-        reached = max(self.conn.send_to_vehicles_in_mode(switch, self.mode_state.our_mode) for _ in range(3))
+        reached = 0
+        for _ in range(3):  # no acknowledgement is awaited: each is sent thrice
+            reached = self.conn.send_to_vehicles_in_mode(switch, self.mode_state.our_mode)
         if reached:
             self._event(
                 f"a2cpid: {mode} sent to the {reached} vehicle address(es) whose heartbeat shows our mode"
