@@ -227,9 +227,8 @@ class TuneSession:
                 self.conn.send(companion_heartbeat())
                 next_heartbeat = now + 1.0
             rate_hz = status.due(now, self.summary.steps)
-            if rate_hz is not None and self.out is not None:
-                line = tune_status_line(rate_hz, self.summary.steps, self.summary.writes, self.guard)
-                print_or_silence(f"[{time.strftime('%H:%M:%S')}] {line}", self.out)
+            if rate_hz is not None:
+                self._print(tune_status_line(rate_hz, self.summary.steps, self.summary.writes, self.guard))
             for event in self.monitor.update(now, self.conn.transport.send_error):
                 if event.kind is LinkEventKind.LOST:
                     self._abort(TuneExit.LINK_LOST, event.detail)
@@ -461,10 +460,14 @@ class TuneSession:
         with contextlib.suppress(OSError):
             self.conn.send(ack)
 
-    def _event(self, text: str, severity: str = "info") -> None:
-        self.summary.events.append(text)
+    def _print(self, text: str) -> None:
+        """One line on ``out`` (if any), stamped with the wall-clock time."""
         if self.out is not None:
             print_or_silence(f"[{time.strftime('%H:%M:%S')}] {text}", self.out)
+
+    def _event(self, text: str, severity: str = "info") -> None:
+        self.summary.events.append(text)
+        self._print(text)
         if self.conn.target_system is not None:
             with contextlib.suppress(OSError):  # the link may be the very thing that is down
                 self.conn.send_text(_SEVERITY[severity], text)
