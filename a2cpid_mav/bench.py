@@ -78,7 +78,7 @@ def bench_learner(
         "steps_per_s": 1e6 / summary["mean"],
         "steps": steps,
         "axes": 4,
-        "implementation": "numpy, hand-derived backward",
+        "implementation": "C kernel (control/_kernel.c), hand-derived backward",
         "learning": controller.learning,
         "health_ok": bool(
             controller.health.skipped_updates.sum() == 0 and np.all(np.isfinite(controller.learner.params))

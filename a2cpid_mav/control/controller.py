@@ -176,7 +176,7 @@ class A2CPIDController:
             dynamic, trace = self.learner.dynamic_gains(tuner_input)
         else:
             dynamic = np.zeros_like(self.static_gains)
-            trace = TunerTrace([], dynamic)
+            trace = TunerTrace(np.zeros((self._n_axes, self.learner.trace_width)))
         command, _, gain_slope = self.pid.output(errors, dynamic)
         if not all_valid:
             command = np.where(valid, command, last_command)

@@ -47,6 +47,11 @@ in one block-diagonal "identifier" network (columns mu, sigma, v) so that both r
 
 Non-finite inputs, losses, gradients or weights never propagate: that axis' update is skipped and
 counted, and a non-finite tuner output gives K_d = 0 on that axis (static gains only).
+
+The per-step arithmetic (the tuner's forward pass, the identifier's, the loss, the backward pass and
+Adam) runs in ``_kernel.c``, one loop over the axes; this module owns every array and the kernel
+writes only the ones it is given. In numpy the same step was about 130 calls on arrays of four rows,
+about 120 us of a 267 us control period (docs/experiments.md, "Speed").
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from a2cpid_mav.config import Config
+from a2cpid_mav.control import _kernel
 from a2cpid_mav.control.networks import MlpSpec, ParamLayout
 
 __all__ = ["A2CPIDLearner", "LearnStats", "LearnerSettings", "Transition", "TunerTrace"]
@@ -139,10 +145,20 @@ class LearnerSettings:
 
 
 class TunerTrace(NamedTuple):
-    """What the backward pass needs from the forward pass that produced K_d (shapes (axes, .))."""
+    """What the backward pass needs from the forward pass that produced K_d: one row per axis,
+    [x (7), h1, h2, tanh output (3)] (``values``, (axes, 7 + 2 tuner_hidden + 3))."""
 
-    activations: list[FloatArray]  # each (axes, 1, units)
-    squashed: FloatArray  # tanh output (axes, 3)
+    values: FloatArray
+
+    @property
+    def tuner_input(self) -> FloatArray:
+        """x, the scaled tuner input (axes, 7)."""
+        return self.values[:, :TUNER_INPUTS]
+
+    @property
+    def squashed(self) -> FloatArray:
+        """tanh of the tuner's output (axes, 3): K_d / K_dom."""
+        return self.values[:, -3:]
 
 
 class Transition(NamedTuple):
@@ -179,7 +195,11 @@ class LearnStats(NamedTuple):
 
 
 class A2CPIDLearner:
-    """Weights, Adam moments and the A2CPID forward / backward pass for a batch of axes."""
+    """Weights, Adam moments and the A2CPID forward / backward pass for a batch of axes.
+
+    The per-step arithmetic runs in C (``_kernel.c``, which follows this module's maths line by
+    line); this class owns every array it reads and writes, and the kernel keeps nothing between calls.
+    """
 
     def __init__(self, settings: LearnerSettings, rng: np.random.Generator) -> None:
         self.settings = settings
@@ -196,6 +216,7 @@ class A2CPIDLearner:
         # zero gradient, so Adam never moves them.
         self._param_mask = self.identifier_spec.parameter_mask(layout.size)
         self.params: FloatArray = rng.uniform(-r, r, size=(n, layout.size)) * self._param_mask
+        # The kernel writes into these arrays in place: they are never replaced, only overwritten.
         self.adam_m: FloatArray = np.zeros((n, layout.size))
         self.adam_v: FloatArray = np.zeros((n, layout.size))
         self.adam_v_max: FloatArray = np.zeros((n, layout.size))  # AMSGrad's running maximum of adam_v
@@ -203,30 +224,31 @@ class A2CPIDLearner:
         self.skipped_updates = np.zeros(n, dtype=np.int64)
         self.zeroed_gains = np.zeros(n, dtype=np.int64)
         self._grads = np.zeros_like(self.params)
-        # Adam's next m, v, v_max, the new weights and a temporary, written in place every step.
-        self._adam_scratch = tuple(np.zeros_like(self.params) for _ in range(5))
-        self._tuner = self.tuner_spec.bind(self.params, self._grads)
-        self._identifier = self.identifier_spec.bind(self.params, self._grads)
-        self._sigma_domain_scaled = settings.sigma_domain / settings.state_scale
+        self._adam_scratch = np.zeros(3 * layout.size)  # an axis' new weights, m and v before they commit
+        if settings.actor_loss not in ("paper", "reference_code"):
+            raise ValueError(f"unknown actor_loss {settings.actor_loss!r}")
+        self._reference_actor_loss = settings.actor_loss == "reference_code"
+        self._layout = _kernel_layout(n, layout.size, settings, self.tuner_spec, self.identifier_spec)
+        self._constants = _kernel_constants(settings)
+        self._optimiser = (
+            self.params,
+            self.adam_m,
+            self.adam_v,
+            self.adam_v_max,
+            self.adam_steps,
+            self.skipped_updates,
+            settings.adam_beta1,
+            settings.adam_beta2,
+            settings.adam_epsilon,
+            settings.adam_amsgrad,
+        )
+        self.trace_width = TUNER_INPUTS + 2 * h_st + 3  # columns of a TunerTrace
         # Per-column divisors of the scaled inputs: commands by command_scale, the rest by state_scale.
         command_scale, state_scale = settings.command_scale[:, None], settings.state_scale[:, None]
         self._tuner_input_scale = np.hstack(
             [np.repeat(command_scale, 2, axis=1), np.repeat(state_scale, TUNER_INPUTS - 2, axis=1)]
         )
         self._identifier_input_scale = np.hstack([command_scale, state_scale, state_scale])
-        if settings.actor_loss not in ("paper", "reference_code"):
-            raise ValueError(f"unknown actor_loss {settings.actor_loss!r}")
-        self._reference_actor_loss = settings.actor_loss == "reference_code"
-        self._constants = _LossConstants(
-            two_w_estimate=2.0 * settings.w_estimate,
-            minus_two_w_critic=-2.0 * settings.w_critic,
-            spread_weight=settings.w_spread * _SQRT_2_PI_E,
-            two_match_sq=2.0 * settings.sigma_match_weight**2,
-        )
-        self._all_axes = np.ones(n, dtype=bool)
-        # Buffers of :meth:`gradients`, overwritten every call: z(k) and z(k+1), dL/d(identifier out).
-        self._identifier_batch = np.empty((2, n, 1, IDENTIFIER_INPUTS))
-        self._identifier_output_grad = np.empty((n, 1, 3))
 
     def load_arrays(
         self,
@@ -236,7 +258,7 @@ class A2CPIDLearner:
         adam_steps: NDArray[np.int64],
         adam_v_max: FloatArray,
     ) -> None:
-        """Replace weights and optimiser state in place (the bound network views stay valid)."""
+        """Replace weights and optimiser state in place (the arrays themselves are kept)."""
         for name, current, new in (
             ("params", self.params, params),
             ("adam_m", self.adam_m, adam_m),
@@ -268,14 +290,17 @@ class A2CPIDLearner:
 
     def dynamic_gains(self, tuner_input: FloatArray) -> tuple[FloatArray, TunerTrace]:
         """K_d (axes, 3), bounded by K_dom by construction; zero on axes where it is not finite."""
-        acts = self._tuner.forward(tuner_input[:, None, :])
-        squashed = np.tanh(acts[-1][:, 0, :])
-        gains = self.settings.dynamic_domain * squashed
+        n = self.settings.n_axes
+        trace = np.empty((n, self.trace_width))
+        gains = np.empty((n, 3))
+        _kernel.tuner_forward(
+            self._layout, self._constants, self.params, _float_buffer(tuner_input), trace, gains
+        )
         if not math.isfinite(gains.sum()):
             bad = ~np.isfinite(gains.sum(axis=1))
             self.zeroed_gains += bad
-            gains = np.where(bad[:, None], 0.0, gains)
-        return gains, TunerTrace(acts, squashed)
+            gains[bad] = 0.0
+        return gains, TunerTrace(trace)
 
     def identifier_input(
         self, command: FloatArray, state: FloatArray, previous_state: FloatArray
@@ -291,7 +316,8 @@ class A2CPIDLearner:
     # -- learning ------------------------------------------------------------------------------
 
     def learn(self, transition: Transition, active: BoolArray) -> LearnStats:
-        """One Adam step of L_t = L_a + L_c on every ``active`` axis (see :meth:`gradients`)."""
+        """One Adam step of L_t = L_a + L_c on every ``active`` axis whose loss and gradient are
+        finite (see :meth:`gradients`); ``updated`` says which axes stepped."""
         noise = self.rng.standard_normal(self.settings.n_axes)
         stats, grads = self.gradients(transition, noise)
         finite = np.isfinite(stats.loss + grads.sum(axis=1))
@@ -305,134 +331,73 @@ class A2CPIDLearner:
         array is the learner's own buffer, overwritten by the next call.
         """
         tr = transition
-        st = self.settings
-        c = self._constants
-        scale = st.state_scale
-
-        # z(k) and z(k+1) in one pass, (2, axes, 1, 3): [0] is the transition, [1] only gives v(k+1).
-        z = self._identifier_batch
-        z[0, :, 0, :] = tr.identifier_input
-        z[1, :, 0, :] = tr.next_identifier_input
-        acts = self._identifier.forward(z)
-        out = acts[-1][0, :, 0, :]  # (axes, 3): mu, sigma pre-activation, v
-        mean = out[:, 0]
-        spread_tanh = np.tanh(out[:, 1])
-        value = out[:, 2]
-        sigma = self._sigma_domain_scaled * (1.0 + spread_tanh)
-        estimate = mean + sigma * noise
-
-        est_error = estimate - tr.measured / scale
-        track_error = estimate - tr.reference / scale
-        effort = tr.identifier_input[:, 0]
-        est_change = est_error - tr.previous_estimate_error
-        est_error_sq = est_error**2
-        reward = -(
-            st.r_estimate * est_error_sq
-            + st.r_estimate_rate * est_change**2
-            + st.r_effort * effort**2
-            + st.r_tracking * track_error**2
+        stats = np.empty((7, self.settings.n_axes))  # the rows of LearnStats but updated
+        _kernel.gradients(
+            self._layout,
+            self._constants,
+            self.params,
+            self._param_mask,
+            self._reference_actor_loss,
+            tr.trace.values,
+            _float_buffer(tr.gain_slope),
+            _float_buffer(tr.identifier_input),
+            _float_buffer(tr.next_identifier_input),
+            _float_buffer(tr.measured),
+            _float_buffer(tr.reference),
+            _float_buffer(tr.previous_estimate_error),
+            _float_buffer(noise),
+            self._grads,
+            stats,
         )
-        td_error = reward + st.gamma * acts[-1][1, :, 0, 2] - value
-        weight = st.eta + np.abs(td_error)
-
-        # dL/d(identifier outputs) of sample 0 only; v(k+1) is a constant target. Per actor loss:
-        # dL/dmu into column 0 and dL/dsigma, then through sigma's tanh into column 1.
-        d_out = self._identifier_output_grad
-        if self._reference_actor_loss:
-            mean_error = mean - tr.measured / scale
-            mismatch = sigma - np.abs(mean_error)
-            loss = (
-                st.w_estimate * mean_error**2 * weight
-                + (st.sigma_match_weight * mismatch) ** 2
-                + c.spread_weight * sigma
-                + st.w_critic * td_error**2
-            )
-            d_mismatch = c.two_match_sq * mismatch
-            d_out[:, 0, 0] = c.two_w_estimate * weight * mean_error - d_mismatch * np.sign(mean_error)
-            d_sigma = d_mismatch + c.spread_weight
-        else:
-            loss = st.w_estimate * est_error_sq * weight + c.spread_weight * sigma + st.w_critic * td_error**2
-            d_estimate = c.two_w_estimate * weight * est_error
-            d_out[:, 0, 0] = d_estimate
-            d_sigma = d_estimate * noise + c.spread_weight
-        d_out[:, 0, 1] = d_sigma * self._sigma_domain_scaled * (1.0 - spread_tanh**2)
-        d_out[:, 0, 2] = c.minus_two_w_critic * td_error
-        d_z = self._identifier.backward([a[0] for a in acts], d_out)
-        assert d_z is not None
-
-        # Through u only: du/dK_d is the error of each term (zero where the command saturates).
-        d_command = d_z[:, 0, 0] / st.command_scale
-        d_tuner_out = (d_command[:, None] * tr.gain_slope) * st.dynamic_domain * (1.0 - tr.trace.squashed**2)
-        self._tuner.backward(tr.trace.activations, d_tuner_out[:, None, :], input_grad=False)
-        self._grads *= self._param_mask
-
-        stats = LearnStats(
-            estimate=estimate * scale,
-            mean=mean * scale,
-            sigma=sigma * scale,
-            value=value,
-            reward=reward,
-            td_error=td_error,
-            loss=loss,
-            updated=self._all_axes,
-        )
-        return stats, self._grads
+        estimate, mean, sigma, value, reward, td_error, loss = stats
+        updated = np.ones(self.settings.n_axes, dtype=np.bool_)
+        return LearnStats(estimate, mean, sigma, value, reward, td_error, loss, updated), self._grads
 
     def _adam(self, grads: FloatArray, ok: BoolArray) -> BoolArray:
-        st = self.settings
-        b1, b2 = st.adam_beta1, st.adam_beta2
-        m, v, v_max, new_params, scratch = self._adam_scratch
-        # m = b1 m + (1 - b1) g and v = b2 v + (1 - b2) g^2, into scratch buffers (no allocation).
-        np.multiply(self.adam_m, b1, out=m)
-        np.multiply(grads, 1.0 - b1, out=scratch)
-        m += scratch
-        np.multiply(grads, grads, out=scratch)
-        scratch *= 1.0 - b2
-        np.multiply(self.adam_v, b2, out=v)
-        v += scratch
-        t = (self.adam_steps + 1).astype(np.float64)
-        root_c2 = np.sqrt(1.0 - b2**t)
-        step_size = st.learning_rate * root_c2 / (1.0 - b1**t)
-        # Standard Adam, lr * m_hat / (sqrt(v_hat) + eps), with both bias corrections folded in;
-        # AMSGrad puts the largest v so far in the denominator (as torch's amsgrad=True does).
-        if st.adam_amsgrad:
-            np.maximum(self.adam_v_max, v, out=v_max)
-            np.sqrt(v_max, out=scratch)
-        else:
-            np.sqrt(v, out=scratch)
-        scratch += (st.adam_epsilon * root_c2)[:, None]
-        np.multiply(m, step_size[:, None], out=new_params)
-        new_params /= scratch
-        np.subtract(self.params, new_params, out=new_params)
-        ok = ok & np.isfinite(new_params.sum(axis=1))
-        if ok.all():
-            self.params[...] = new_params
-            # The moments' buffers trade places with the scratch ones (nothing else holds them).
-            if st.adam_amsgrad:
-                v_max, self.adam_v_max = self.adam_v_max, v_max
-            self._adam_scratch = (self.adam_m, self.adam_v, v_max, new_params, scratch)
-            self.adam_m, self.adam_v = m, v
-            self.adam_steps += 1
-        else:
-            self.skipped_updates += ~ok
-            rows = ok[:, None]
-            np.copyto(self.params, new_params, where=rows)
-            np.copyto(self.adam_m, m, where=rows)
-            np.copyto(self.adam_v, v, where=rows)
-            if st.adam_amsgrad:
-                np.copyto(self.adam_v_max, v_max, where=rows)
-            self.adam_steps[ok] += 1
-        return ok
+        """One Adam step with ``grads`` on the ``ok`` axes; the axes that stepped (an axis whose new
+        weights would not be finite keeps its weights and moments, and is counted as skipped)."""
+        stepped = np.array(ok, dtype=np.bool_)
+        _kernel.adam(
+            self._layout, self._constants, *self._optimiser, _float_buffer(grads), stepped, self._adam_scratch
+        )
+        return stepped
 
 
-@dataclass(frozen=True)
-class _LossConstants:
-    """Per-axis products of hyper-parameters that the loss and its gradient use every step."""
+def _float_buffer(values: FloatArray) -> FloatArray:
+    """``values`` as the C-contiguous float64 array the kernel reads (itself when it already is one)."""
+    if values.dtype == np.float64 and values.flags.c_contiguous:
+        return values
+    return np.ascontiguousarray(values, dtype=np.float64)
 
-    two_w_estimate: FloatArray
-    minus_two_w_critic: FloatArray
-    spread_weight: FloatArray
-    two_match_sq: float  # 2 c^2 of the reference_code actor loss
+
+def _kernel_layout(
+    n_axes: int, n_params: int, settings: LearnerSettings, tuner: MlpSpec, identifier: MlpSpec
+) -> NDArray[np.int64]:
+    """The network sizes and layer offsets, in the order ``_kernel.c``'s LAYOUT_* gives them."""
+    offsets = [(layer.weight_offset, layer.bias_offset) for layer in (*tuner.layers, *identifier.layers)]
+    values = [n_axes, n_params, settings.tuner_hidden, settings.identifier_hidden]
+    return np.array(values + [o for pair in offsets for o in pair], dtype=np.int64)
+
+
+def _kernel_constants(st: LearnerSettings) -> FloatArray:
+    """Per-axis hyper-parameters (axes, 17), in the order ``_kernel.c``'s CONST_* gives them."""
+    columns = [
+        st.state_scale,
+        st.command_scale,
+        st.sigma_domain / st.state_scale,
+        st.gamma,
+        st.eta,
+        st.w_estimate,
+        st.w_critic,
+        st.w_spread * _SQRT_2_PI_E,
+        st.r_estimate,
+        st.r_estimate_rate,
+        st.r_effort,
+        st.r_tracking,
+        np.full(st.n_axes, st.sigma_match_weight),
+        st.learning_rate,
+    ]
+    return np.ascontiguousarray(np.column_stack([*columns, st.dynamic_domain]), dtype=np.float64)
 
 
 def _identifier_masks(hidden: int) -> list[FloatArray | None]:

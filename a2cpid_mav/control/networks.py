@@ -1,10 +1,9 @@
-"""Small batched MLPs with hand-derived backward passes, all weights of an axis in one flat vector.
+"""Where the learner's small MLPs live in the flat parameter row of an axis.
 
-Every axis has its own networks; the axes are batched, so one weight matrix has shape (axes, in, out)
-and one activation (axes, samples, units). All the weights of all networks of an axis live in one row
-of an (axes, n_params) array, so Adam is one vectorised update and the state file is one array.
-Layers are bound once to the parameter and gradient arrays (views), which are then only ever updated
-in place.
+Every axis has its own networks; all the weights of all networks of an axis live in one row of an
+(axes, n_params) array, so Adam is one update and the state file is one array. A layer's weight is
+stored (in, out) row-major, then its bias; the hidden layers are sigmoid and the last is linear
+(``_kernel.c`` computes them; this module only places them and gives numpy views of them).
 """
 
 from __future__ import annotations
@@ -15,17 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import expit
 
-__all__ = ["BoundMlp", "DenseLayer", "MlpSpec", "ParamLayout", "sigmoid"]
+__all__ = ["DenseLayer", "MlpSpec", "ParamLayout"]
 
 FloatArray = NDArray[np.float64]
-
-
-def sigmoid(x: FloatArray) -> FloatArray:
-    """Logistic function, one ufunc call (stable for large |x|)."""
-    out: FloatArray = expit(x)
-    return out
 
 
 @dataclass(frozen=True)
@@ -59,9 +51,6 @@ class MlpSpec:
 
     layers: tuple[DenseLayer, ...]
 
-    def bind(self, params: FloatArray, grads: FloatArray) -> BoundMlp:
-        return BoundMlp(self, params, grads)
-
     def parameter_mask(self, n_params: int) -> FloatArray:
         """(n_params,) 1 for every parameter that exists, 0 for the masked-out weights of this network."""
         mask = np.ones(n_params)
@@ -74,49 +63,6 @@ class MlpSpec:
     def span(self) -> slice:
         """The slice of the parameter row this network occupies."""
         return slice(self.layers[0].weight_offset, self.layers[-1].bias_offset + self.layers[-1].n_out)
-
-
-class BoundMlp:
-    """An :class:`MlpSpec` bound to a parameter array and a gradient array of the same shape."""
-
-    def __init__(self, spec: MlpSpec, params: FloatArray, grads: FloatArray) -> None:
-        self.spec = spec
-        self._weights = [layer.weight(params) for layer in spec.layers]
-        self._weights_t = [w.transpose(0, 2, 1) for w in self._weights]
-        self._biases = [layer.bias(params) for layer in spec.layers]
-        self._weight_grads = [layer.weight(grads) for layer in spec.layers]
-        self._bias_grads = [layer.bias(grads) for layer in spec.layers]
-
-    def forward(self, x: FloatArray) -> list[FloatArray]:
-        """x (..., axes, samples, in) -> [x, h1, ..., output pre-activation], each (..., axes, samples, .)."""
-        acts = [x]
-        last = len(self._weights) - 1
-        for i, (w, b) in enumerate(zip(self._weights, self._biases, strict=True)):
-            pre = np.matmul(acts[-1], w)
-            pre += b
-            acts.append(pre if i == last else sigmoid(pre))
-        return acts
-
-    def backward(
-        self, acts: Sequence[FloatArray], d_out: FloatArray, *, input_grad: bool = True
-    ) -> FloatArray | None:
-        """Write dL/dW, dL/db into the gradient array; return dL/dx (or None without ``input_grad``).
-
-        One sample per axis: ``acts`` are the forward activations, each (axes, 1, units), and
-        ``d_out`` is dL/d(output pre-activation), (axes, 1, out). Each call overwrites the gradients
-        of this network's layers; masked-out weights get gradients too, the caller zeroes them.
-        """
-        delta = d_out
-        last = len(self._weights) - 1
-        for i in range(last, -1, -1):
-            if i < last:
-                h = acts[i + 1]
-                delta = delta * h * (1.0 - h)
-            np.matmul(acts[i].swapaxes(-1, -2), delta, out=self._weight_grads[i])
-            self._bias_grads[i][...] = delta
-            if i > 0 or input_grad:
-                delta = np.matmul(delta, self._weights_t[i])
-        return delta if input_grad else None
 
 
 class ParamLayout:

@@ -1,6 +1,6 @@
 """The A2CPID loss written plainly in torch, so torch.autograd can check the hand-derived gradients.
 
-This is the definition the numpy backward pass must match: the same forward math, with the paper's
+This is the definition the kernel's backward pass must match: the same forward math, with the paper's
 constants (errors, delta inside L_a, R and v(k+1) inside L_c) marked by ``detach``. The actor loss is
 the one ``learner.settings.actor_loss`` names: the paper's, or the authors' code's (on the mean, with
 the sigma-matching term differentiated through both sigma and mu).
@@ -59,10 +59,10 @@ def oracle_loss_and_grad(
     params = t(learner.params).clone().requires_grad_(True)
     scale, cscale = t(st.state_scale), t(st.command_scale)
 
-    tuner_in = t(transition.trace.activations[0])
+    tuner_in = t(transition.trace.tuner_input)
     tuner = _layers(learner.tuner_spec, params)
     actor_net, critic_net = _actor_and_critic(learner.identifier_spec, params, st.identifier_hidden)
-    gains = t(static_gains) + t(st.dynamic_domain) * torch.tanh(_mlp(tuner, tuner_in[:, 0, :]))
+    gains = t(static_gains) + t(st.dynamic_domain) * torch.tanh(_mlp(tuner, tuner_in))
     # Effective gains are never negative; the slope passes straight through the cut.
     gains = gains + (torch.clamp(gains, min=0.0) - gains).detach()
     errors = t(transition.errors)  # constants: not differentiated

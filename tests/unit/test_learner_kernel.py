@@ -1,0 +1,107 @@
+"""The learner's C kernel at its edges: what it refuses, what it accepts, and networks of every width."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from a2cpid_mav.config import Config
+from a2cpid_mav.control import _kernel
+from a2cpid_mav.control.controller import A2CPIDController
+from a2cpid_mav.control.learner import A2CPIDLearner, LearnerSettings, Transition
+
+
+def _learner_and_transition(config: Config | None = None) -> tuple[A2CPIDLearner, Transition]:
+    controller = A2CPIDController(config or Config())
+    captured: list[Transition] = []
+    learn = controller.learner.learn
+
+    def recording_learn(transition: Transition, active: np.ndarray):  # type: ignore[no-untyped-def]
+        captured.append(transition)
+        return learn(transition, active)
+
+    controller.learner.learn = recording_learn  # type: ignore[method-assign]
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        controller.step(rng.normal(0.0, 0.1, 4), rng.normal(0.0, 0.1, 4), 0.01, rng.normal(0.0, 0.5, 4))
+        controller.learn_pending()
+    return controller.learner, captured[-1]
+
+
+def test_a_buffer_of_the_wrong_size_or_type_is_refused_by_name() -> None:
+    learner, transition = _learner_and_transition()
+    noise = np.zeros(4)
+    with pytest.raises(ValueError, match=r"noise: 3 items, expected 4"):
+        learner.gradients(transition, np.zeros(3))
+    with pytest.raises(ValueError, match=r"trace: 4 items, expected \d+"):
+        short_trace = transition.trace._replace(values=np.zeros((4, 1)))
+        learner.gradients(transition._replace(trace=short_trace), noise)
+    gains = np.empty((4, 3), dtype=np.float32)
+    with pytest.raises(TypeError, match=r"gains: buffer of format 'f', expected 'd'"):
+        _kernel.tuner_forward(
+            learner._layout, learner._constants, learner.params, np.zeros((4, 7)), np.empty((4, 20)), gains
+        )
+    with pytest.raises(TypeError, match=r"takes 15 arguments \(2 given\)"):
+        _kernel.gradients(learner._layout, learner._constants)  # type: ignore[call-arg]
+    read_only = learner.params.copy()
+    read_only.flags.writeable = False
+    with pytest.raises((BufferError, ValueError)):
+        _kernel.adam(
+            learner._layout, learner._constants, read_only, *learner._optimiser[1:],
+            learner._grads, np.ones(4, dtype=bool), learner._adam_scratch,
+        )  # fmt: skip
+
+
+def test_a_layout_whose_offsets_do_not_fit_the_parameters_is_refused() -> None:
+    learner, _ = _learner_and_transition()
+    layout = learner._layout.copy()
+    layout[1] = 10  # fewer parameters than the layers need
+    with pytest.raises(ValueError, match="layout: inconsistent"):
+        _kernel.tuner_forward(
+            layout, learner._constants, learner.params, np.zeros((4, 7)), np.empty((4, 20)), np.empty((4, 3))
+        )
+
+
+def test_inputs_that_are_not_contiguous_float64_give_the_same_result() -> None:
+    learner, transition = _learner_and_transition()
+    noise = np.random.default_rng(0).standard_normal(4)
+    stats, grads = learner.gradients(transition, noise)
+    expected_stats, expected_grads = np.array(stats[:7]), grads.copy()
+
+    strided = np.zeros((4, 2))
+    strided[:, 0] = transition.measured
+    fortran = np.asfortranarray(transition.gain_slope)
+    assert not strided[:, 0].flags.c_contiguous and not fortran.flags.c_contiguous
+    odd = transition._replace(measured=strided[:, 0], gain_slope=fortran)
+    stats, grads = learner.gradients(odd, np.repeat(noise, 2)[::2])
+    np.testing.assert_array_equal(np.array(stats[:7]), expected_stats)
+    np.testing.assert_array_equal(grads, expected_grads)
+    gains, _ = learner.dynamic_gains(np.asfortranarray(transition.trace.tuner_input))
+    reference_gains, _ = learner.dynamic_gains(np.ascontiguousarray(transition.trace.tuner_input))
+    np.testing.assert_array_equal(gains, reference_gains)
+
+
+@pytest.mark.parametrize("hidden", [1, 256])
+def test_the_narrowest_and_widest_networks_learn(hidden: int) -> None:
+    config = Config()
+    config = dataclasses.replace(
+        config, learner=dataclasses.replace(config.learner, tuner_hidden=hidden, identifier_hidden=hidden)
+    )
+    learner = A2CPIDLearner(LearnerSettings.from_config(config), np.random.default_rng(0))
+    assert learner.trace_width == 7 + 2 * hidden + 3
+    learner_after, transition = _learner_and_transition(config)
+    before = learner_after.params.copy()
+    stats = learner_after.learn(transition, np.ones(4, dtype=bool))
+    assert stats.updated.all() and np.all(np.isfinite(stats.loss))
+    assert np.all(np.abs(learner_after.params - before).max(axis=1) > 0.0)
+    assert np.all(learner_after.adam_steps == learner_after.adam_steps[0])
+
+
+def test_the_kernel_reports_the_sizes_the_learner_fills() -> None:
+    learner, _ = _learner_and_transition()
+    sizes = _kernel.sizes()
+    assert learner._layout.shape == (sizes["layout"],)
+    assert learner._constants.shape == (4, sizes["constants"])
+    assert sizes["max_hidden"] >= 2 * 256  # LearnerConfig allows 256 units per identifier half
