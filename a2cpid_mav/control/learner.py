@@ -58,14 +58,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from a2cpid_mav.config import Config
-from a2cpid_mav.control import _kernel
 from a2cpid_mav.control.networks import MlpSpec, ParamLayout
+
+_REBUILD = "install the package again (pip install -e . in a checkout; a C compiler and the Python headers)"
+try:
+    from a2cpid_mav.control import _kernel
+except ImportError as exc:  # a checkout that was never installed, or whose build failed
+    raise ImportError(f"the learner's C kernel (control/_kernel.c) is not built: {_REBUILD}") from exc
+
+
+def _refuse_a_stale_kernel(source: Path, built: Path) -> None:
+    """In a checkout, a _kernel.c edited or pulled after the build would otherwise run its old code."""
+    if source.is_file() and built.is_file() and source.stat().st_mtime > built.stat().st_mtime:
+        raise ImportError(f"{source} is newer than its build {built.name}: {_REBUILD}")
+
+
+_refuse_a_stale_kernel(Path(__file__).with_name("_kernel.c"), Path(_kernel.__file__ or ""))
 
 __all__ = ["A2CPIDLearner", "LearnStats", "LearnerSettings", "Transition", "TunerTrace"]
 

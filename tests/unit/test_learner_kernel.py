@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ import pytest
 from a2cpid_mav.config import Config
 from a2cpid_mav.control import _kernel
 from a2cpid_mav.control.controller import A2CPIDController
-from a2cpid_mav.control.learner import A2CPIDLearner, LearnerSettings, Transition
+from a2cpid_mav.control.learner import A2CPIDLearner, LearnerSettings, Transition, _refuse_a_stale_kernel
 
 
 def _learner_and_transition(config: Config | None = None) -> tuple[A2CPIDLearner, Transition]:
@@ -105,3 +107,16 @@ def test_the_kernel_reports_the_sizes_the_learner_fills() -> None:
     assert learner._layout.shape == (sizes["layout"],)
     assert learner._constants.shape == (4, sizes["constants"])
     assert sizes["max_hidden"] >= 2 * 256  # LearnerConfig allows 256 units per identifier half
+
+
+def test_a_kernel_source_newer_than_its_build_is_refused_at_import(tmp_path: Path) -> None:
+    source, built = tmp_path / "_kernel.c", tmp_path / "_kernel.so"
+    source.write_text("/* edited */\n")
+    built.write_bytes(b"")
+    os.utime(source, (1_000_000, 2_000_000))
+    os.utime(built, (1_000_000, 1_000_000))
+    with pytest.raises(ImportError, match=r"_kernel.c is newer than its build _kernel.so: install the"):
+        _refuse_a_stale_kernel(source, built)
+    os.utime(built, (1_000_000, 3_000_000))
+    _refuse_a_stale_kernel(source, built)  # rebuilt: accepted
+    _refuse_a_stale_kernel(tmp_path / "absent.c", built)  # an installed wheel need not carry its source
