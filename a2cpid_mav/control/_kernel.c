@@ -52,8 +52,11 @@ enum {
 
 enum { TUNER_INPUTS = 7, GAINS = 3, IDENTIFIER_INPUTS = 3, IDENTIFIER_OUTPUTS = 3, STATS = 7 };
 
-/* Largest hidden width (LearnerConfig allows 256 per half; the identifier holds two halves). */
+/* Largest hidden width (LearnerConfig allows 256 per half; the identifier holds two halves), and
+ * bounds on the axes and the parameters per axis that keep every size product far from overflow. */
 #define MAX_HIDDEN 512
+#define MAX_AXES 1024
+#define MAX_PARAMS (1 << 22)
 
 typedef struct {
     Py_ssize_t n_in, n_out, weight, bias;
@@ -70,6 +73,8 @@ typedef struct {
 typedef struct {
     Py_buffer view;
     bool held;
+    const char *name; /* the argument's name, for errors */
+    bool written;     /* an output */
 } Buffer;
 
 static int take_buffer(PyObject *obj, Buffer *buffer, const char *name, char format, Py_ssize_t count,
@@ -79,6 +84,8 @@ static int take_buffer(PyObject *obj, Buffer *buffer, const char *name, char for
         return -1;
     }
     buffer->held = true;
+    buffer->name = name;
+    buffer->written = writable;
     const char *f = buffer->view.format;
     if (f[0] == '<' || f[0] == '=' || f[0] == '@') {
         f++;
@@ -107,6 +114,28 @@ static void release_buffers(Buffer *buffers, size_t count) {
     }
 }
 
+/* An output that shares memory with another argument would be read after it is written (or two
+ * outputs would overwrite each other): refused, naming both. */
+static int refuse_overlaps(const Buffer *buffers, size_t count) {
+    for (size_t i = 0; i < count; i++) {
+        if (!buffers[i].written || !buffers[i].held) {
+            continue;
+        }
+        const char *a = buffers[i].view.buf;
+        for (size_t j = 0; j < count; j++) {
+            if (j == i || !buffers[j].held || buffers[j].view.len == 0 || buffers[i].view.len == 0) {
+                continue;
+            }
+            const char *b = buffers[j].view.buf;
+            if (a < b + buffers[j].view.len && b < a + buffers[i].view.len) {
+                PyErr_Format(PyExc_ValueError, "%s shares memory with %s", buffers[i].name, buffers[j].name);
+                return -1;
+            }
+        }
+    }
+    return 0;
+}
+
 static int read_shape(PyObject *obj, Shape *shape) {
     Buffer layout;
     memset(&layout, 0, sizeof layout);
@@ -115,6 +144,13 @@ static int read_shape(PyObject *obj, Shape *shape) {
         return -1;
     }
     const int64_t *l = layout.view.buf;
+    for (int i = 0; i < LAYOUT_SIZE; i++) {
+        if (l[i] < 0 || l[i] > MAX_PARAMS) { /* every entry is a count or an offset into a row */
+            release_buffers(&layout, 1);
+            PyErr_Format(PyExc_ValueError, "layout: entry %d is %lld, outside 0..%d", i, (long long)l[i], MAX_PARAMS);
+            return -1;
+        }
+    }
     shape->axes = (Py_ssize_t)l[LAYOUT_AXES];
     shape->params = (Py_ssize_t)l[LAYOUT_PARAMS];
     Py_ssize_t h = (Py_ssize_t)l[LAYOUT_TUNER_HIDDEN];
@@ -132,7 +168,7 @@ static int read_shape(PyObject *obj, Shape *shape) {
                     (Py_ssize_t)l[LAYOUT_IDENTIFIER_LAYERS + 2 * i + 1]};
     }
     release_buffers(&layout, 1);
-    bool ok = shape->axes > 0 && h > 0 && g > 0 && h <= MAX_HIDDEN && g <= MAX_HIDDEN;
+    bool ok = shape->axes > 0 && shape->axes <= MAX_AXES && h > 0 && g > 0 && h <= MAX_HIDDEN && g <= MAX_HIDDEN;
     for (int i = 0; ok && i < 3; i++) {
         const Layer *layers[2] = {&shape->tuner[i], &shape->identifier[i]};
         for (int k = 0; k < 2; k++) {
@@ -259,7 +295,7 @@ static PyObject *tuner_forward(PyObject *self, PyObject *const *args, Py_ssize_t
         take_buffer(args[2], &b[1], "params", 'd', n * s.params, false) < 0 ||
         take_buffer(args[3], &b[2], "tuner_input", 'd', n * TUNER_INPUTS, false) < 0 ||
         take_buffer(args[4], &b[3], "trace", 'd', n * s.trace_width, true) < 0 ||
-        take_buffer(args[5], &b[4], "gains", 'd', n * GAINS, true) < 0) {
+        take_buffer(args[5], &b[4], "gains", 'd', n * GAINS, true) < 0 || refuse_overlaps(b, 5) < 0) {
         goto done;
     }
     const double *constants = b[0].view.buf, *params = b[1].view.buf, *x = b[2].view.buf;
@@ -458,7 +494,8 @@ static PyObject *adam(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
         take_optimiser(args + 2, b, &s, &o) < 0 ||
         take_buffer(args[2 + OPTIMISER_ARGS], &extra[1], "grads", 'd', n * s.params, false) < 0 ||
         take_buffer(args[3 + OPTIMISER_ARGS], &extra[2], "ok", '?', n, true) < 0 ||
-        take_buffer(args[4 + OPTIMISER_ARGS], &extra[3], "scratch", 'd', 3 * s.params, true) < 0) {
+        take_buffer(args[4 + OPTIMISER_ARGS], &extra[3], "scratch", 'd', 3 * s.params, true) < 0 ||
+        refuse_overlaps(b, OPTIMISER_BUFFERS + 4) < 0) {
         goto done;
     }
     const double *constants = extra[0].view.buf, *grads = extra[1].view.buf;
@@ -506,7 +543,7 @@ static PyObject *gradients(PyObject *self, PyObject *const *args, Py_ssize_t nar
         take_buffer(args[11], &b[PREVIOUS], "previous_estimate_error", 'd', n, false) < 0 ||
         take_buffer(args[12], &b[NOISE], "noise", 'd', n, false) < 0 ||
         take_buffer(args[13], &b[GRADS], "grads", 'd', n * s.params, true) < 0 ||
-        take_buffer(args[14], &b[OUT], "stats", 'd', STATS * n, true) < 0) {
+        take_buffer(args[14], &b[OUT], "stats", 'd', STATS * n, true) < 0 || refuse_overlaps(b, COUNT) < 0) {
         goto done;
     }
 #define AT(index, width) ((const double *)b[index].view.buf + a * (width))

@@ -75,12 +75,15 @@ except ImportError as exc:  # a checkout that was never installed, or whose buil
 
 
 def _refuse_a_stale_kernel(source: Path, built: Path) -> None:
-    """In a checkout, a _kernel.c edited or pulled after the build would otherwise run its old code."""
+    """A _kernel.c edited or pulled after the build would otherwise run its old code (checked in a
+    checkout only: an installed copy carries no source, and its files' times are the copy's)."""
     if source.is_file() and built.is_file() and source.stat().st_mtime > built.stat().st_mtime:
         raise ImportError(f"{source} is newer than its build {built.name}: {_REBUILD}")
 
 
-_refuse_a_stale_kernel(Path(__file__).with_name("_kernel.c"), Path(_kernel.__file__ or ""))
+_PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+if (_PACKAGE_ROOT / "pyproject.toml").is_file():
+    _refuse_a_stale_kernel(Path(__file__).with_name("_kernel.c"), Path(_kernel.__file__ or ""))
 
 __all__ = ["A2CPIDLearner", "LearnStats", "LearnerSettings", "Transition", "TunerTrace"]
 
@@ -309,7 +312,12 @@ class A2CPIDLearner:
         trace = np.empty((n, self.trace_width))
         gains = np.empty((n, 3))
         _kernel.tuner_forward(
-            self._layout, self._constants, self.params, _float_buffer(tuner_input), trace, gains
+            self._layout,
+            self._constants,
+            self.params,
+            _float_buffer(tuner_input, (n, TUNER_INPUTS)),
+            trace,
+            gains,
         )
         if not math.isfinite(gains.sum()):
             bad = ~np.isfinite(gains.sum(axis=1))
@@ -346,26 +354,27 @@ class A2CPIDLearner:
         array is the learner's own buffer, overwritten by the next call.
         """
         tr = transition
-        stats = np.empty((7, self.settings.n_axes))  # the rows of LearnStats but updated
+        n = self.settings.n_axes
+        stats = np.empty((7, n))  # the rows of LearnStats but updated
         _kernel.gradients(
             self._layout,
             self._constants,
             self.params,
             self._param_mask,
             self._reference_actor_loss,
-            tr.trace.values,
-            _float_buffer(tr.gain_slope),
-            _float_buffer(tr.identifier_input),
-            _float_buffer(tr.next_identifier_input),
-            _float_buffer(tr.measured),
-            _float_buffer(tr.reference),
-            _float_buffer(tr.previous_estimate_error),
-            _float_buffer(noise),
+            _float_buffer(tr.trace.values, (n, self.trace_width)),
+            _float_buffer(tr.gain_slope, (n, 3)),
+            _float_buffer(tr.identifier_input, (n, IDENTIFIER_INPUTS)),
+            _float_buffer(tr.next_identifier_input, (n, IDENTIFIER_INPUTS)),
+            _float_buffer(tr.measured, (n,)),
+            _float_buffer(tr.reference, (n,)),
+            _float_buffer(tr.previous_estimate_error, (n,)),
+            _float_buffer(noise, (n,)),
             self._grads,
             stats,
         )
         estimate, mean, sigma, value, reward, td_error, loss = stats
-        updated = np.ones(self.settings.n_axes, dtype=np.bool_)
+        updated = np.ones(n, dtype=np.bool_)
         return LearnStats(estimate, mean, sigma, value, reward, td_error, loss, updated), self._grads
 
     def _adam(self, grads: FloatArray, ok: BoolArray) -> BoolArray:
@@ -373,13 +382,21 @@ class A2CPIDLearner:
         weights would not be finite keeps its weights and moments, and is counted as skipped)."""
         stepped = np.array(ok, dtype=np.bool_)
         _kernel.adam(
-            self._layout, self._constants, *self._optimiser, _float_buffer(grads), stepped, self._adam_scratch
+            self._layout,
+            self._constants,
+            *self._optimiser,
+            _float_buffer(grads, self.params.shape),
+            stepped,
+            self._adam_scratch,
         )
         return stepped
 
 
-def _float_buffer(values: FloatArray) -> FloatArray:
-    """``values`` as the C-contiguous float64 array the kernel reads (itself when it already is one)."""
+def _float_buffer(values: FloatArray, shape: tuple[int, ...]) -> FloatArray:
+    """``values`` as the C-contiguous float64 array of ``shape`` the kernel reads (itself when it
+    already is one); a ValueError for another shape (the kernel checks only the number of items)."""
+    if values.shape != shape:
+        raise ValueError(f"array of shape {values.shape}, expected {shape}")
     if values.dtype == np.float64 and values.flags.c_contiguous:
         return values
     return np.ascontiguousarray(values, dtype=np.float64)

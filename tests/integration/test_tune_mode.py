@@ -268,7 +268,9 @@ def test_rc_switch_from_mavproxy_aborts_and_restores(tmp_path: Path) -> None:
         try:
             mavproxy.expect("Detected vehicle 1:1", 20.0)
             run.pilot.fly(8.0)
-            assert run.thread.is_alive() and run.session.summary.writes > 0, "tuning was changing gains"
+            summary = run.session.summary
+            assert run.thread.is_alive(), f"the session ended early: {summary.reason} {summary.detail}"
+            assert summary.writes > 0, "tuning was changing gains"
             moved = {n: v for n, v in run.read_back().items() if not values_match(run.originals[n], v)}
             assert moved, "some gain on the vehicle differed from its original before the flip"
             mavproxy.cmd("rc 7 2000")

@@ -33,13 +33,10 @@ def _learner_and_transition(config: Config | None = None) -> tuple[A2CPIDLearner
 
 
 def test_a_buffer_of_the_wrong_size_or_type_is_refused_by_name() -> None:
-    learner, transition = _learner_and_transition()
-    noise = np.zeros(4)
-    with pytest.raises(ValueError, match=r"noise: 3 items, expected 4"):
-        learner.gradients(transition, np.zeros(3))
-    with pytest.raises(ValueError, match=r"trace: 4 items, expected \d+"):
-        short_trace = transition.trace._replace(values=np.zeros((4, 1)))
-        learner.gradients(transition._replace(trace=short_trace), noise)
+    learner, _ = _learner_and_transition()
+    with pytest.raises(ValueError, match=r"trace: 4 items, expected 80"):
+        x, short_trace, gains = np.zeros((4, 7)), np.empty((4, 1)), np.empty((4, 3))
+        _kernel.tuner_forward(learner._layout, learner._constants, learner.params, x, short_trace, gains)
     gains = np.empty((4, 3), dtype=np.float32)
     with pytest.raises(TypeError, match=r"gains: buffer of format 'f', expected 'd'"):
         _kernel.tuner_forward(
@@ -56,14 +53,57 @@ def test_a_buffer_of_the_wrong_size_or_type_is_refused_by_name() -> None:
         )  # fmt: skip
 
 
-def test_a_layout_whose_offsets_do_not_fit_the_parameters_is_refused() -> None:
+@pytest.mark.parametrize(
+    ("entry", "value", "message"),
+    [
+        (1, 10, "layout: inconsistent"),  # fewer parameters than the layers need
+        (0, 2**61, r"layout: entry 0 is 2305843009213693952, outside"),  # axes: sizes would wrap to 0
+        (1, 2**61, r"layout: entry 1 is"),  # parameters per axis, likewise
+        (4, 2**63 - 10, r"layout: entry 4 is"),  # a weight offset whose bias offset wraps negative
+        (0, 2000, "layout: inconsistent"),  # more axes than any learner has
+    ],
+)
+def test_a_layout_that_does_not_fit_is_refused_before_any_array_is_touched(
+    entry: int, value: int, message: str
+) -> None:
+    # Before the bounds, 2**61 axes made every size check pass on empty arrays and the kernel wrote
+    # past them (a segmentation fault; AddressSanitizer: heap-buffer-overflow).
     learner, _ = _learner_and_transition()
     layout = learner._layout.copy()
-    layout[1] = 10  # fewer parameters than the layers need
-    with pytest.raises(ValueError, match="layout: inconsistent"):
-        _kernel.tuner_forward(
-            layout, learner._constants, learner.params, np.zeros((4, 7)), np.empty((4, 20)), np.empty((4, 3))
+    layout[entry] = value
+    empty = np.empty(0)
+    with pytest.raises(ValueError, match=message):
+        _kernel.tuner_forward(layout, empty, empty, empty, empty, empty)
+
+
+def test_an_output_that_shares_memory_with_another_argument_is_refused() -> None:
+    learner, transition = _learner_and_transition()
+    args = learner._optimiser
+    with pytest.raises(ValueError, match="adam_m shares memory with adam_v"):
+        _kernel.adam(
+            learner._layout, learner._constants, args[0], args[1], args[1], *args[3:],
+            learner._grads, np.ones(4, dtype=bool), learner._adam_scratch,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="params shares memory with grads"):
+        _kernel.adam(
+            learner._layout, learner._constants, *args, args[0], np.ones(4, dtype=bool), learner._adam_scratch
         )
+    trace = transition.trace.values
+    inside_trace = trace.reshape(-1)[:28]  # 4 x 7 items of the trace's own memory
+    with pytest.raises(ValueError, match="trace shares memory with tuner_input"):
+        _kernel.tuner_forward(
+            learner._layout, learner._constants, learner.params, inside_trace, trace, np.empty((4, 3))
+        )
+
+
+def test_an_array_of_the_wrong_shape_is_refused_though_its_size_fits() -> None:
+    # The kernel counts items only: a transposed (7, 4) tuner input gave other gains, silently.
+    learner, transition = _learner_and_transition()
+    x = np.ascontiguousarray(transition.trace.tuner_input)
+    with pytest.raises(ValueError, match=r"array of shape \(7, 4\), expected \(4, 7\)"):
+        learner.dynamic_gains(np.ascontiguousarray(x.T))
+    with pytest.raises(ValueError, match=r"array of shape \(12,\), expected \(4, 3\)"):
+        learner.gradients(transition._replace(gain_slope=transition.gain_slope.ravel()), np.zeros(4))
 
 
 def test_inputs_that_are_not_contiguous_float64_give_the_same_result() -> None:
