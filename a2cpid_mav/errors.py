@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "A2cpidError",
     "CommandError",
+    "CommandRefusedError",
     "ConfigError",
     "GainsRefusedError",
     "LinkError",
@@ -66,6 +67,14 @@ class ParamError(ProtocolError):
 
 class CommandError(ProtocolError):
     """A COMMAND_LONG was refused (COMMAND_ACK result other than ACCEPTED) or never acknowledged."""
+
+
+class CommandRefusedError(CommandError):
+    """The vehicle answered a COMMAND_LONG with a COMMAND_ACK result other than ACCEPTED (``result``)."""
+
+    def __init__(self, message: str, result: int) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 class ParamRefusedError(ParamError):

@@ -44,6 +44,8 @@ GUIDED_MODES = (Mode.GUIDED, Mode.GUIDED_NOGPS)
 # Modes that hold a horizontal position (GPS modes; GUIDED while no offboard command steers it).
 POSITION_MODES = (Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE)
 _NOT_ARMABLE = (Mode.LAND, Mode.BRAKE)  # as ArduCopter's allows_arming()
+# Modes that need a position estimate (ArduCopter's requires_GPS()); LAND holds one only if it has it.
+_NEEDS_POSITION = (Mode.GUIDED, Mode.LOITER, Mode.BRAKE)
 _GRAVITY_M_S2 = 9.80665
 
 
@@ -195,9 +197,15 @@ class Autopilot:
         self.texts.append((severity, msg))
 
     def set_mode(self, mode: int) -> bool:
+        """Switch to ``mode``; False (and a STATUSTEXT) for an unknown mode, or, while armed, one that
+        needs a position estimate the vehicle does not have (as ArduCopter: disarmed, any mode goes, and
+        the pre-arm check refuses to arm in it)."""
         try:
             m = Mode(mode)
         except ValueError:
+            return False
+        if m in _NEEDS_POSITION and self.armed and not self.position_ok():
+            self.text(f"Mode change failed: {m.name} requires position", 4)
             return False
         if m != self.mode:
             self.mode = m
@@ -222,6 +230,10 @@ class Autopilot:
         self.takeoff_z = altitude_m
         self.off_kind = ""
         return True, ""
+
+    def position_ok(self) -> bool:
+        """A position estimate (GPS fix) exists: not while SIM_GPS_DISABLE is set."""
+        return self.params["SIM_GPS_DISABLE"] < 1
 
     def _capture_hold(self) -> None:
         s = self._last_sensed
@@ -252,6 +264,8 @@ class Autopilot:
         (ground stations show "ready to arm" from it)."""
         if self.armed or self.params["ARMING_CHECK"] < 1:
             return ""
+        if self.mode in _NEEDS_POSITION and not self.position_ok():
+            return "PreArm: Need Position Estimate"
         s = self._last_sensed
         if s is not None:
             roll, pitch = level_angles(s.phi, s.theta)
@@ -351,6 +365,10 @@ class Autopilot:
             self._landed_since = None
             return self.last
 
+        position_ok = P["SIM_GPS_DISABLE"] < 1
+        if self.mode in _NEEDS_POSITION and not position_ok:
+            self.set_mode(Mode.LAND)  # ArduCopter's EKF failsafe (FS_EKF_ACTION 1): no position, land
+            self.text("EKF failsafe: no position estimate, LAND", 2)
         angles: tuple[float, float, float] | None = (0.0, 0.0, self.psi_hold)
         rates = (0.0, 0.0, 0.0)
         raw_thrust: float | None = None
@@ -390,7 +408,7 @@ class Autopilot:
             raw_thrust = P["MOT_THST_HOVER"]  # RC-less: throttle stick at mid
         elif mode == Mode.LAND:
             climb = -P["LAND_SPEED"] / 100.0
-        if mode in POSITION_MODES and not self.off_kind:
+        if mode in POSITION_MODES and not self.off_kind and position_ok:
             angles = self._hold_position(s, landed, P)
 
         if angles is not None:

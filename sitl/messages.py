@@ -165,9 +165,14 @@ def global_position_int(mav: Any, s: Snapshot) -> bytes:
     )
 
 
-def gps_raw_int(mav: Any, s: Snapshot) -> bytes:
+def gps_raw_int(mav: Any, s: Snapshot, fix: bool = True) -> bytes:
     """GPS_RAW_INT (24): a 3D fix of 10 satellites at the vehicle's position (what ground stations and
-    MAVSDK's gps_info show as GPS lock), ground speed and course over ground."""
+    MAVSDK's gps_info show as GPS lock), ground speed and course over ground; without ``fix``
+    (SIM_GPS_DISABLE), no fix and no satellites."""
+    if not fix:
+        return pack(mav, mav.gps_raw_int_encode(
+            s.time_us, mavlink.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 0, 65535, 0,
+        ))  # fmt: skip
     north, east = s.vx, -s.vy
     course = _heading_cdeg(math.atan2(east, north)) if math.hypot(north, east) > 0.2 else 65535  # unknown
     return pack(mav, mav.gps_raw_int_encode(
@@ -197,6 +202,8 @@ def sys_status(mav: Any, v: Vehicle) -> bytes:
     healthy = _SENSORS_HEALTHY
     if v.autopilot.prearm_failure():
         healthy &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    if not v.autopilot.position_ok():
+        healthy &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
     sensors = (_SENSORS, _SENSORS, healthy)  # present, enabled, healthy
     return pack(mav, mav.sys_status_encode(*sensors, 0, 12600, -1, 100, 0, 0, 0, 0, 0, 0))
 

@@ -145,7 +145,7 @@ def build_message(mav: Any, v: Vehicle, params: ParamStore, msgid: int) -> Any:
     if msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
         return M.sys_status(mav, v)
     if msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
-        return M.gps_raw_int(mav, v.snapshot())
+        return M.gps_raw_int(mav, v.snapshot(), v.autopilot.position_ok())
     if msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
         return M.extended_sys_state(mav, v)
     if msgid == mavlink.MAVLINK_MSG_ID_RC_CHANNELS:

@@ -36,7 +36,7 @@ from a2cpid_mav.daemon.status import StatusClock, StatusFigures, status_line
 from a2cpid_mav.daemon.steplog import StepLog
 from a2cpid_mav.daemon.telemetry_age import TelemetryAge
 from a2cpid_mav.daemon.vehicle_mode import VehicleMode
-from a2cpid_mav.errors import A2cpidError, ConfigError
+from a2cpid_mav.errors import A2cpidError, CommandRefusedError, ConfigError
 from a2cpid_mav.fileio import make_output_dir, newly_stopped_logs
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.connection import Connection, StopRequestedError
@@ -52,6 +52,8 @@ __all__ = ["Daemon"]
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
 _MODE_RETRY_S = 1.0  # a failed hand-back mode switch is tried again this often while it still matters
+# A hand-back mode that needs a position estimate, and the one a vehicle that refuses it gets instead.
+_HANDBACK_FALLBACK = {"LOITER": "ALT_HOLD"}
 _MIN_REBOOT_S = 2.0  # two restarts closer than this are two vehicles, not a reboot
 
 
@@ -487,12 +489,21 @@ class Daemon:
             self._switch_to_handback_mode()
 
     def _switch_to_handback_mode(self) -> None:
-        """Set ``flight.handback_mode``; on failure (a bad link can lose a command and all its resends)
-        try again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
-        mode = self.config.flight.handback_mode
+        """Set ``flight.handback_mode``; LOITER, if the vehicle refuses it (no position estimate), gives
+        way to ALT_HOLD at once. On failure (a bad link can lose a command and all its resends) try
+        again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
+        mode: str = self.config.flight.handback_mode
         try:
             lost = self.monitor.state is LinkState.LOST
-            vehicle_setup.set_mode(self.conn, mode, self._on_message, quick=lost)
+            try:
+                vehicle_setup.set_mode(self.conn, mode, self._on_message, quick=lost)
+            except CommandRefusedError as err:
+                if mode not in _HANDBACK_FALLBACK:
+                    raise
+                fallback = _HANDBACK_FALLBACK[mode]
+                self._event(f"a2cpid: {mode} refused ({err}); switching to {fallback} instead", "warning")
+                mode = fallback
+                vehicle_setup.set_mode(self.conn, mode, self._on_message, quick=lost)
         except A2cpidError as err:
             self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
             # A heartbeat during the exchange may show the switch did happen (only its ACK was lost).

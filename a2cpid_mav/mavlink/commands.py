@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from a2cpid_mav.errors import A2cpidError, CommandError
+from a2cpid_mav.errors import A2cpidError, CommandError, CommandRefusedError
 from a2cpid_mav.mavlink.codec import MavMessage
 from a2cpid_mav.mavlink.exchange import RetryingExchange, RetryPolicy
 
@@ -127,9 +127,10 @@ class CommandTransaction(RetryingExchange[CommandAck]):
             self._finish(CommandAck(self.command, result, int(msg.progress), int(msg.result_param2)))
         else:
             self._fail(
-                CommandError(
+                CommandRefusedError(
                     f"{command_name(self.command)} ({self.command}) refused by "
-                    f"{self.target_system}/{msg.get_srcComponent()}: {result_name(result)} ({result})"
+                    f"{self.target_system}/{msg.get_srcComponent()}: {result_name(result)} ({result})",
+                    result,
                 )
             )
         return []

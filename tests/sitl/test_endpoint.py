@@ -269,6 +269,50 @@ def test_land_holds_its_position_and_guided_nogps_does_not() -> None:
     assert math.dist((ep.v.plant.s[0], ep.v.plant.s[1]), at_switch) > 8.0
 
 
+def test_without_gps_the_position_modes_are_refused_while_armed() -> None:
+    ep, peer = make()
+    ep.v.step()
+    assert ep.params.set("SIM_GPS_DISABLE", 1).ok
+
+    def set_mode(mode: Mode) -> tuple[int, list[str]]:
+        out = peer.send(peer.mav.command_long_encode(1, 1, 176, 0, 1, int(mode), 0, 0, 0, 0, 0))
+        return int(of_type(out, "COMMAND_ACK")[0].result), [m.text for m in of_type(out, "STATUSTEXT")]
+
+    # Disarmed any mode goes, as in ArduCopter, and the pre-arm check refuses to arm in it.
+    assert set_mode(Mode.LOITER)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert ep.ap.prearm_failure() == "PreArm: Need Position Estimate"
+    assert ep.ap.arm(force=False) == (False, "PreArm: Need Position Estimate")
+
+    def requested(msgid: int, mtype: str) -> Any:  # MAV_CMD_REQUEST_MESSAGE (512)
+        out = peer.send(peer.mav.command_long_encode(1, 1, 512, 0, msgid, 0, 0, 0, 0, 0, 0))
+        (message,) = of_type(out, mtype)
+        return message
+
+    gps = requested(24, "GPS_RAW_INT")
+    assert gps.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX and gps.satellites_visible == 0
+    status = requested(1, "SYS_STATUS")
+    assert status.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    assert not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_GPS
+
+    assert set_mode(Mode.ALT_HOLD)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert ep.ap.arm(force=False) == (True, "")
+    for mode in (Mode.GUIDED, Mode.LOITER, Mode.BRAKE):
+        result, texts = set_mode(mode)
+        assert result == mavlink.MAV_RESULT_FAILED and ep.ap.mode == Mode.ALT_HOLD
+        assert f"Mode change failed: {mode.name} requires position" in texts
+    assert set_mode(Mode.GUIDED_NOGPS)[0] == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_a_gps_lost_in_a_position_mode_lands_without_holding_a_position() -> None:
+    ep, at_switch = _drifting(Mode.LOITER)
+    assert ep.params.set("SIM_GPS_DISABLE", 1).ok
+    ep.v.advance(10_000)
+    assert ep.ap.mode == Mode.LAND  # ArduCopter's EKF failsafe
+    assert (2, "EKF failsafe: no position estimate, LAND") in ep.ap.texts
+    ep.v.advance(3_000_000)
+    assert math.dist((ep.v.plant.s[0], ep.v.plant.s[1]), at_switch) > 4.0  # nothing holds it: it drifts
+
+
 def test_brake_is_not_armable() -> None:
     ep, _ = make()
     ep.v.step()
