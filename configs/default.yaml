@@ -233,7 +233,7 @@ flight:  # taking and giving back control
   take_control: false  # [1] switch the vehicle to vehicle_mode at start-up (else wait for the pilot to)
   arm: false  # [1] arm the vehicle at start-up (else wait for the pilot to arm it)
   raw_thrust: true  # [1] set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate (rates mode; the old value is restored on exit)
-  handback_mode: "ALT_HOLD"  # [1] one of 'none', 'ALT_HOLD', 'LOITER', 'LAND' mode to switch to when the daemon gives control back on an abnormality or exit (LOITER holds the position; a vehicle that refuses it, having no position estimate, gets ALT_HOLD)
+  handback_mode: "ALT_HOLD"  # [1] one of 'none', 'ALT_HOLD', 'LOITER', 'RTL', 'LAND' mode to switch to when the daemon gives control back on an abnormality or exit (LOITER holds the position, RTL flies home and lands; a vehicle that refuses them, having no position estimate, gets ALT_HOLD for LOITER and LAND for RTL)
 safety:  # safety limits
   max_attitude_error_rad: 0.6  # [rad] (0.0, inf] roll or pitch error above this hands control back
   max_telemetry_age_s: 0.1  # [s] (0.0, inf] never act on attitude that arrived this much later than the fastest sample, nor on a position this much older (vehicle clock) than the attitude it goes with

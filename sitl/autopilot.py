@@ -35,6 +35,7 @@ class Mode(IntEnum):
     ALT_HOLD = 2
     GUIDED = 4
     LOITER = 5
+    RTL = 6
     LAND = 9
     BRAKE = 17
     GUIDED_NOGPS = 20
@@ -42,10 +43,22 @@ class Mode(IntEnum):
 
 GUIDED_MODES = (Mode.GUIDED, Mode.GUIDED_NOGPS)
 # Modes that hold a horizontal position (GPS modes; GUIDED while no offboard command steers it).
-POSITION_MODES = (Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE)
-_NOT_ARMABLE = (Mode.LAND, Mode.BRAKE)  # as ArduCopter's allows_arming()
+POSITION_MODES = (Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE)
+_NOT_ARMABLE = (Mode.LAND, Mode.BRAKE, Mode.RTL)  # as ArduCopter's allows_arming()
 # Modes that need a position estimate (ArduCopter's requires_GPS()); LAND holds one only if it has it.
-_NEEDS_POSITION = (Mode.GUIDED, Mode.LOITER, Mode.BRAKE)
+_NEEDS_POSITION = (Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.BRAKE)
+RTL_ARRIVED_M = 1.0  # [m] from home (and slower than 0.5 m/s): RTL has returned (WPNAV_RADIUS-like)
+
+
+class RtlStage(IntEnum):
+    """ArduCopter's RTL, simplified: climb to RTL_ALT, fly home, loiter RTL_LOIT_TIME, land."""
+
+    CLIMB = 0
+    RETURN = 1
+    LOITER = 2
+    LAND = 3
+
+
 _GRAVITY_M_S2 = 9.80665
 
 
@@ -180,6 +193,9 @@ class Autopilot:
         self.failsafe = False
         self.takeoff_z: float | None = None  # GUIDED takeoff (MAV_CMD_NAV_TAKEOFF) climbing to this z [m]
         self.xy_target: tuple[float, float] | None = None  # position held in POSITION_MODES [m]
+        self.rtl_stage = RtlStage.CLIMB  # where an RTL is (meaningful in RTL only)
+        self._rtl_z = 0.0  # the altitude RTL returns at [m]
+        self._rtl_loiter_since: int | None = None
         # Last targets, for ATTITUDE_TARGET.
         self.target_angles = (0.0, 0.0, 0.0)
         self.target_rates = (0.0, 0.0, 0.0)
@@ -212,7 +228,18 @@ class Autopilot:
             self.off_kind, self.off_t_us, self.failsafe = "", None, False
             self.takeoff_z = self.xy_target = None
             self._capture_hold()
+            if m == Mode.RTL:
+                self._start_rtl()
         return True
+
+    def _start_rtl(self) -> None:
+        """RTL climbs to RTL_ALT first (returning at the current altitude when above it); from the
+        ground it only lands (ArduCopter's RTL on the ground disarms)."""
+        s = self._last_sensed
+        z = s.z if s is not None else 0.0
+        self._rtl_z = max(z, self.params["RTL_ALT"] / 100.0)
+        self._rtl_loiter_since = None
+        self.rtl_stage = RtlStage.LAND if z <= 0.05 else RtlStage.CLIMB
 
     def takeoff(self, altitude_m: float, landed: bool) -> tuple[bool, str]:
         """MAV_CMD_NAV_TAKEOFF as ArduCopter's GUIDED takes it: armed, on the ground, to an altitude above
@@ -408,6 +435,8 @@ class Autopilot:
             raw_thrust = P["MOT_THST_HOVER"]  # RC-less: throttle stick at mid
         elif mode == Mode.LAND:
             climb = -P["LAND_SPEED"] / 100.0
+        elif mode == Mode.RTL:
+            climb = self._rtl(t_us, dt, s, P)
         if mode in POSITION_MODES and not self.off_kind and position_ok:
             angles = self._hold_position(s, landed, P)
 
@@ -454,7 +483,7 @@ class Autopilot:
                 pid.reset()
         self.last = Output(_clip(thrust, 0.0, 1.0), out[0], out[1], out[2])
 
-        if mode == Mode.LAND and landed:
+        if self.landing() and landed:
             if self._landed_since is None:
                 self._landed_since = t_us
             elif t_us - self._landed_since >= LAND_DISARM_DELAY_US:
@@ -481,10 +510,13 @@ class Autopilot:
         kp, kv = P["PSC_POSXY_P"], P["PSC_VELXY_P"]
         ex, ey = self.xy_target[0] - s.x, self.xy_target[1] - s.y
         error_m = math.hypot(ex, ey)
-        speed = _sqrt_controller(error_m, kp, accel) / error_m if error_m > 0.0 else 0.0
+        speed = _sqrt_controller(error_m, kp, accel)
+        if self.mode == Mode.RTL:  # on its way home, at most RTL_SPEED (0: WPNAV_SPEED)
+            speed = min(speed, (P["RTL_SPEED"] or P["WPNAV_SPEED"]) / 100.0)
+        speed = speed / error_m if error_m > 0.0 else 0.0
         ax = kv * (speed * ex - s.vx)
         ay = kv * (speed * ey - s.vy)
-        if self.mode == Mode.LAND:  # lean less near the ground: it touches down level (the plant freezes it)
+        if self.landing():  # lean less near the ground: it touches down level (the plant freezes it)
             accel *= min(max(s.z, 0.0), 1.0)
         norm = math.hypot(ax, ay)
         if norm > accel:
@@ -493,6 +525,34 @@ class Autopilot:
         theta = math.atan2(ax * c + ay * sn, _GRAVITY_M_S2)
         phi = math.atan2(ax * sn - ay * c, _GRAVITY_M_S2)
         return (phi, theta, self.psi_hold)
+
+    def landing(self) -> bool:
+        """Descending to land: LAND, or RTL's last stage (both disarm a second after touch-down)."""
+        return self.mode == Mode.LAND or (self.mode == Mode.RTL and self.rtl_stage == RtlStage.LAND)
+
+    def _rtl(self, t_us: int, dt: float, s: Sensed, P: dict[str, float]) -> float:
+        """Advance RTL's stages; the climb rate demand [m/s] (the horizontal target is set here, the
+        position hold flies to it)."""
+        if self.rtl_stage == RtlStage.CLIMB:
+            remaining_m = max(self._rtl_z - self.z_target, 0.0)  # as NAV_TAKEOFF's climb
+            stopping = math.sqrt(2.0 * P["WPNAV_ACCEL_Z"] / 100.0 * remaining_m)
+            climb = min(P["WPNAV_SPEED_UP"] / 100.0, stopping, remaining_m / dt) if dt > 0.0 else 0.0
+            if remaining_m <= climb * dt:
+                self.rtl_stage = RtlStage.RETURN
+                self.xy_target = (0.0, 0.0)  # home
+            return climb
+        if self.rtl_stage == RtlStage.RETURN:
+            self.xy_target = (0.0, 0.0)
+            if math.hypot(s.x, s.y) < RTL_ARRIVED_M and math.hypot(s.vx, s.vy) < 0.5:
+                self.rtl_stage = RtlStage.LOITER
+                self._rtl_loiter_since = t_us
+            return 0.0
+        if self.rtl_stage == RtlStage.LOITER:
+            since = self._rtl_loiter_since if self._rtl_loiter_since is not None else t_us
+            if t_us - since >= P["RTL_LOIT_TIME"] * 1000.0:
+                self.rtl_stage = RtlStage.LAND
+            return 0.0
+        return -P["LAND_SPEED"] / 100.0
 
     def _rate_gains(self, dt: float) -> tuple[tuple[float, float, float, float, float], ...]:
         """(P, I, D, IMAX, D filter factor) per axis, recomputed only when a parameter or dt changed."""

@@ -378,6 +378,8 @@ class Endpoint:
         p = [v if math.isfinite(v) else 0.0 for v in raw]
         if cmd == mavlink.MAV_CMD_NAV_LAND:  # as ArduCopter: a switch to LAND, wherever it is
             return _ACCEPTED if self.ap.set_mode(Mode.LAND) else _FAILED
+        if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:  # likewise a switch to RTL
+            return _ACCEPTED if self.ap.set_mode(Mode.RTL) else _FAILED
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             ok, why = self.ap.takeoff(raw[4], self.v.landed)
             if not ok:

@@ -15,7 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .autopilot import Autopilot, Mode
+from .autopilot import Autopilot
 from .vehicle import Snapshot, Vehicle
 from .wire import pack, pack_fields
 
@@ -213,7 +213,7 @@ def extended_sys_state(mav: Any, v: Vehicle) -> bytes:
         landed = mavlink.MAV_LANDED_STATE_TAKEOFF  # climbing to a NAV_TAKEOFF altitude
     elif v.landed:
         landed = mavlink.MAV_LANDED_STATE_ON_GROUND
-    elif v.autopilot.mode == Mode.LAND:
+    elif v.autopilot.landing():
         landed = mavlink.MAV_LANDED_STATE_LANDING
     else:
         landed = mavlink.MAV_LANDED_STATE_IN_AIR

@@ -74,6 +74,10 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, unit="1/s", doc="horizontal position error (m) -> speed (m/s)"),
     ParamSpec("PSC_VELXY_P", 2.0, 1.0, 6.0, unit="1/s", doc="horizontal speed error (m/s) -> accel (m/s^2)"),
     ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, unit="cm/s/s", doc="horizontal acceleration limit (hold)"),
+    ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, unit="cm/s", doc="horizontal speed of RTL's return"),
+    ParamSpec("RTL_ALT", 1500.0, 30.0, 300000.0, unit="cm", doc="RTL climbs to this altitude first"),
+    ParamSpec("RTL_SPEED", 0.0, 0.0, 2000.0, unit="cm/s", doc="RTL's return speed (0: WPNAV_SPEED)"),
+    ParamSpec("RTL_LOIT_TIME", 5000.0, 0.0, 60000.0, INT32, "ms", "RTL waits this long above home"),
     ParamSpec(
         "GUID_OPTIONS", 0.0, 0.0, 255.0, INT32, "bitmask", "bit 3 (8): SET_ATTITUDE_TARGET thrust is raw"
     ),
@@ -125,7 +129,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
         1.0,
         INT32,
         "1",
-        "1: no GPS fix; armed, GUIDED, LOITER and BRAKE are refused (in one already: LAND)",
+        "1: no GPS fix; armed, GUIDED, LOITER, RTL and BRAKE are refused (in one already: LAND)",
     ),
     ParamSpec("SIM_NOISE_ATT", 0.0, 0.0, 1.0, unit="rad", doc="attitude sensor noise std"),
     ParamSpec("SIM_NOISE_RATE", 0.0, 0.0, 10.0, unit="rad/s", doc="rate sensor noise std"),

@@ -454,11 +454,12 @@ class FlightConfig:
         doc="set GUID_OPTIONS bit 3 so SET_ATTITUDE_TARGET thrust is raw thrust, not climb rate "
         "(rates mode; the old value is restored on exit)",
     )
-    handback_mode: Literal["none", "ALT_HOLD", "LOITER", "LAND"] = setting(
+    handback_mode: Literal["none", "ALT_HOLD", "LOITER", "RTL", "LAND"] = setting(
         "ALT_HOLD",
         unit="1",
         doc="mode to switch to when the daemon gives control back on an abnormality or exit (LOITER "
-        "holds the position; a vehicle that refuses it, having no position estimate, gets ALT_HOLD)",
+        "holds the position, RTL flies home and lands; a vehicle that refuses them, having no position "
+        "estimate, gets ALT_HOLD for LOITER and LAND for RTL)",
     )
 
 

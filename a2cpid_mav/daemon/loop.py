@@ -52,8 +52,9 @@ __all__ = ["Daemon"]
 _SEVERITY = {"info": mavlink2.MAV_SEVERITY_INFO, "warning": mavlink2.MAV_SEVERITY_WARNING}
 _GC_EVERY_STEPS = 100  # garbage collection runs right after every 100th command went out
 _MODE_RETRY_S = 1.0  # a failed hand-back mode switch is tried again this often while it still matters
-# A hand-back mode that needs a position estimate, and the one a vehicle that refuses it gets instead.
-_HANDBACK_FALLBACK = {"LOITER": "ALT_HOLD"}
+# A hand-back mode that needs a position estimate, and the one a vehicle that refuses it gets instead
+# (for RTL, LAND, as ArduCopter's own failsafes fall back to).
+_HANDBACK_FALLBACK = {"LOITER": "ALT_HOLD", "RTL": "LAND"}
 _MIN_REBOOT_S = 2.0  # two restarts closer than this are two vehicles, not a reboot
 
 
@@ -489,9 +490,9 @@ class Daemon:
             self._switch_to_handback_mode()
 
     def _switch_to_handback_mode(self) -> None:
-        """Set ``flight.handback_mode``; LOITER, if the vehicle refuses it (no position estimate), gives
-        way to ALT_HOLD at once. On failure (a bad link can lose a command and all its resends) try
-        again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
+        """Set ``flight.handback_mode``; LOITER or RTL, if the vehicle refuses it (no position estimate),
+        gives way to ALT_HOLD or LAND at once. On failure (a bad link can lose a command and all its
+        resends) try again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
         mode: str = self.config.flight.handback_mode
         try:
             lost = self.monitor.state is LinkState.LOST

@@ -34,7 +34,15 @@ __all__ = [
     "undo_set_up",
 ]
 
-ARDUCOPTER_MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "LAND": 9, "GUIDED_NOGPS": 20}
+ARDUCOPTER_MODES = {
+    "STABILIZE": 0,
+    "ALT_HOLD": 2,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "LAND": 9,
+    "GUIDED_NOGPS": 20,
+}
 _GUID_OPTIONS = "GUID_OPTIONS"
 GUID_OPTIONS_RAW_THRUST = 8  # bit 3: SET_ATTITUDE_TARGET thrust is raw thrust, not a climb rate
 _STREAMED = (mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED)

@@ -153,7 +153,7 @@ def test_commands_ack_to_sender() -> None:
     assert of_type(cmd(512, 242)[1], "HOME_POSITION")
     assert of_type(cmd(410)[1], "HOME_POSITION")
     assert of_type(cmd(520, 1)[1], "AUTOPILOT_VERSION")
-    assert cmd(20)[0] == mavlink.MAV_RESULT_UNSUPPORTED  # NAV_RETURN_TO_LAUNCH: no RTL mode
+    assert cmd(20)[0] == mavlink.MAV_RESULT_ACCEPTED and ep.ap.mode == Mode.RTL  # NAV_RETURN_TO_LAUNCH
 
 
 def test_takeoff_climbs_in_guided_to_its_altitude_and_holds_and_nav_land_lands() -> None:
@@ -311,6 +311,46 @@ def test_a_gps_lost_in_a_position_mode_lands_without_holding_a_position() -> Non
     assert (2, "EKF failsafe: no position estimate, LAND") in ep.ap.texts
     ep.v.advance(3_000_000)
     assert math.dist((ep.v.plant.s[0], ep.v.plant.s[1]), at_switch) > 4.0  # nothing holds it: it drifts
+
+
+def test_rtl_climbs_returns_home_waits_and_lands_there() -> None:
+    # Before: no RTL (a switch to it FAILED, NAV_RETURN_TO_LAUNCH UNSUPPORTED).
+    params = (("RTL_ALT", 500.0), ("RTL_LOIT_TIME", 2000.0), ("RTL_SPEED", 300.0))
+    ep, _ = _drifting(Mode.GUIDED_NOGPS, math.radians(60.0), params=params)  # nothing holds it there
+    ep.v.advance(3_000_000)
+    at_switch = (float(ep.v.plant.s[0]), float(ep.v.plant.s[1]))
+    assert math.hypot(*at_switch) > 6.0 and math.hypot(ep.v.plant.s[6], ep.v.plant.s[7]) > 1.5
+    assert ep.ap.set_mode(Mode.RTL)
+    track = []
+    for _ in range(400):  # 40 s
+        ep.v.advance(100_000)
+        s = ep.v.plant.s
+        track.append((float(s[0]), float(s[1]), float(s[2]), math.hypot(s[6], s[7]), ep.ap.armed))
+    heights = [z for _, _, z, _, _ in track]
+    assert 4.8 < max(heights) < 5.3, "climbed to RTL_ALT 5 m first"
+    assert max(v for *_, v, _ in track) < 3.3, "returned at RTL_SPEED 3 m/s at most"
+    top = next(i for i, z in enumerate(heights) if z > 4.8)
+    assert math.dist(track[top][:2], at_switch) < 3.0, "held its position while climbing"
+    assert ep.v.landed and not ep.ap.armed, "landed and disarmed"
+    assert math.hypot(ep.v.plant.s[0], ep.v.plant.s[1]) < 1.0, "at home"
+    assert any(t == "Land complete, disarming" for _, t in ep.ap.texts)
+
+
+def test_rtl_from_above_its_altitude_returns_at_the_current_one() -> None:
+    ep, _ = _drifting(Mode.RTL, params=(("RTL_ALT", 200.0), ("RTL_LOIT_TIME", 60000.0)))
+    ep.v.advance(15_000_000)
+    s = ep.v.plant.s
+    assert abs(s[2] - 3.0) < 0.2 and math.hypot(s[0], s[1]) < 1.0 and ep.ap.armed  # waiting over home
+
+
+def test_rtl_is_not_armable_and_needs_a_position_in_flight() -> None:
+    ep, _ = make()
+    ep.v.step()
+    assert ep.ap.set_mode(Mode.RTL)
+    assert ep.ap.arm(force=False) == (False, "Arm: Mode not armable")
+    ep, _ = _drifting(Mode.ALT_HOLD)
+    assert ep.params.set("SIM_GPS_DISABLE", 1).ok
+    assert not ep.ap.set_mode(Mode.RTL) and ep.ap.mode == Mode.ALT_HOLD
 
 
 def test_brake_is_not_armable() -> None:
