@@ -193,7 +193,9 @@ class Autopilot:
         self.failsafe = False
         self.takeoff_z: float | None = None  # GUIDED takeoff (MAV_CMD_NAV_TAKEOFF) climbing to this z [m]
         self.xy_target: tuple[float, float] | None = None  # position held in POSITION_MODES [m]
-        self.rtl_stage = RtlStage.CLIMB  # where an RTL is (meaningful in RTL only)
+        # Where an RTL is (meaningful in RTL only); None: decided at the next update, which knows
+        # whether the vehicle is on the ground (a noisy height does not).
+        self.rtl_stage: RtlStage | None = None
         self._rtl_z = 0.0  # the altitude RTL returns at [m]
         self._rtl_loiter_since: int | None = None
         # Last targets, for ATTITUDE_TARGET.
@@ -233,13 +235,9 @@ class Autopilot:
         return True
 
     def _start_rtl(self) -> None:
-        """RTL climbs to RTL_ALT first (returning at the current altitude when above it); from the
-        ground it only lands (ArduCopter's RTL on the ground disarms)."""
-        s = self._last_sensed
-        z = s.z if s is not None else 0.0
-        self._rtl_z = max(z, self.params["RTL_ALT"] / 100.0)
+        """RTL starts again: its first stage is chosen by the next update (see :meth:`_rtl`)."""
+        self.rtl_stage = None
         self._rtl_loiter_since = None
-        self.rtl_stage = RtlStage.LAND if z <= 0.05 else RtlStage.CLIMB
 
     def takeoff(self, altitude_m: float, landed: bool) -> tuple[bool, str]:
         """MAV_CMD_NAV_TAKEOFF as ArduCopter's GUIDED takes it: armed, on the ground, to an altitude above
@@ -277,6 +275,7 @@ class Autopilot:
             return False, why
         self.armed = True
         self.takeoff_z = self.xy_target = None  # a takeoff is flown from its own arming, never resumed
+        self._start_rtl()  # likewise an RTL (a forced arm in it): from the ground it only lands
         for p in self.pids:
             p.reset()
         self.acc_i = 0.0
@@ -285,14 +284,17 @@ class Autopilot:
         return True, ""
 
     def prearm_failure(self) -> str:
-        """The first pre-arm check that fails ("" if all pass, ARMING_CHECK is 0, or the vehicle is armed:
-        ArduCopter checks only before arming): the vehicle tilted more than LEVEL_LIMIT_RAD, or a fresh
-        raw-thrust offboard demand above hover in GUIDED. What SYS_STATUS's pre-arm health bit says too
-        (ground stations show "ready to arm" from it)."""
-        if self.armed or self.params["ARMING_CHECK"] < 1:
+        """The first pre-arm check that fails ("" if all pass, or the vehicle is armed: ArduCopter checks
+        only before arming): a mode that needs a position without one (mandatory, as ArduCopter's: also
+        with ARMING_CHECK 0), or, unless ARMING_CHECK is 0, the vehicle tilted more than
+        LEVEL_LIMIT_RAD, or a fresh raw-thrust offboard demand above hover in GUIDED. What SYS_STATUS's
+        pre-arm health bit says too (ground stations show "ready to arm" from it)."""
+        if self.armed:
             return ""
         if self.mode in _NEEDS_POSITION and not self.position_ok():
             return "PreArm: Need Position Estimate"
+        if self.params["ARMING_CHECK"] < 1:
+            return ""
         s = self._last_sensed
         if s is not None:
             roll, pitch = level_angles(s.phi, s.theta)
@@ -393,9 +395,11 @@ class Autopilot:
             return self.last
 
         position_ok = P["SIM_GPS_DISABLE"] < 1
-        if self.mode in _NEEDS_POSITION and not position_ok:
-            self.set_mode(Mode.LAND)  # ArduCopter's EKF failsafe (FS_EKF_ACTION 1): no position, land
-            self.text("EKF failsafe: no position estimate, LAND", 2)
+        if not position_ok:
+            self.xy_target = None  # a position held from before is stale when the GPS comes back
+            if self.mode in _NEEDS_POSITION:
+                self.set_mode(Mode.LAND)  # ArduCopter's EKF failsafe (FS_EKF_ACTION 1): no position, land
+                self.text("EKF failsafe: no position estimate, LAND", 2)
         angles: tuple[float, float, float] | None = (0.0, 0.0, self.psi_hold)
         rates = (0.0, 0.0, 0.0)
         raw_thrust: float | None = None
@@ -434,9 +438,9 @@ class Autopilot:
         elif mode == Mode.STABILIZE:
             raw_thrust = P["MOT_THST_HOVER"]  # RC-less: throttle stick at mid
         elif mode == Mode.LAND:
-            climb = -P["LAND_SPEED"] / 100.0
+            climb = self._descent(s, P)
         elif mode == Mode.RTL:
-            climb = self._rtl(t_us, dt, s, P)
+            climb = self._rtl(t_us, dt, s, landed, P)
         if mode in POSITION_MODES and not self.off_kind and position_ok:
             angles = self._hold_position(s, landed, P)
 
@@ -495,7 +499,8 @@ class Autopilot:
 
     def _hold_position(self, s: Sensed, landed: bool, P: dict[str, float]) -> tuple[float, float, float]:
         """Roll and pitch that hold the horizontal position (ArduPilot AC_PosControl xy, simplified):
-        position error -> speed demand (PSC_POSXY_P, square-root shaped to stop at WPNAV_ACCEL); speed
+        position error -> speed demand (PSC_POSXY_P, square-root shaped to stop at half of WPNAV_ACCEL:
+        the other half is the speed loop's room to follow it, or it passes the target); speed
         error x PSC_VELXY_P -> acceleration, at most WPNAV_ACCEL (in LAND less over the last metre);
         tilted for it through the plant's x'' = g (theta cos psi + phi sin psi), y'' = g (theta sin psi
         - phi cos psi). The position held is where the vehicle stops when the hold begins (its stopping
@@ -510,7 +515,7 @@ class Autopilot:
         kp, kv = P["PSC_POSXY_P"], P["PSC_VELXY_P"]
         ex, ey = self.xy_target[0] - s.x, self.xy_target[1] - s.y
         error_m = math.hypot(ex, ey)
-        speed = _sqrt_controller(error_m, kp, accel)
+        speed = _sqrt_controller(error_m, kp, 0.5 * accel)
         if self.mode == Mode.RTL:  # on its way home, at most RTL_SPEED (0: WPNAV_SPEED)
             speed = min(speed, (P["RTL_SPEED"] or P["WPNAV_SPEED"]) / 100.0)
         speed = speed / error_m if error_m > 0.0 else 0.0
@@ -530,9 +535,21 @@ class Autopilot:
         """Descending to land: LAND, or RTL's last stage (both disarm a second after touch-down)."""
         return self.mode == Mode.LAND or (self.mode == Mode.RTL and self.rtl_stage == RtlStage.LAND)
 
-    def _rtl(self, t_us: int, dt: float, s: Sensed, P: dict[str, float]) -> float:
+    @staticmethod
+    def _descent(s: Sensed, P: dict[str, float]) -> float:
+        """LAND's climb rate [m/s]: WPNAV_SPEED_DN down to LAND_ALT_LOW, then LAND_SPEED (ArduCopter's
+        LAND_SPEED_HIGH 0)."""
+        if s.z > P["LAND_ALT_LOW"] / 100.0:
+            return -max(P["WPNAV_SPEED_DN"], P["LAND_SPEED"]) / 100.0
+        return -P["LAND_SPEED"] / 100.0
+
+    def _rtl(self, t_us: int, dt: float, s: Sensed, landed: bool, P: dict[str, float]) -> float:
         """Advance RTL's stages; the climb rate demand [m/s] (the horizontal target is set here, the
-        position hold flies to it)."""
+        position hold flies to it). It starts with the climb to RTL_ALT (or, above it, at the current
+        altitude); on the ground it only lands (ArduCopter's RTL there disarms)."""
+        if self.rtl_stage is None:
+            self._rtl_z = max(s.z, P["RTL_ALT"] / 100.0)
+            self.rtl_stage = RtlStage.LAND if landed else RtlStage.CLIMB
         if self.rtl_stage == RtlStage.CLIMB:
             remaining_m = max(self._rtl_z - self.z_target, 0.0)  # as NAV_TAKEOFF's climb
             stopping = math.sqrt(2.0 * P["WPNAV_ACCEL_Z"] / 100.0 * remaining_m)
@@ -552,7 +569,7 @@ class Autopilot:
             if t_us - since >= P["RTL_LOIT_TIME"] * 1000.0:
                 self.rtl_stage = RtlStage.LAND
             return 0.0
-        return -P["LAND_SPEED"] / 100.0
+        return self._descent(s, P)
 
     def _rate_gains(self, dt: float) -> tuple[tuple[float, float, float, float, float], ...]:
         """(P, I, D, IMAX, D filter factor) per axis, recomputed only when a parameter or dt changed."""

@@ -68,7 +68,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "PILOT_SPEED_DN", 150.0, 10.0, 1000.0, unit="cm/s", doc="descent rate at thrust 0 (climb mode)"
     ),
-    ParamSpec("LAND_SPEED", 50.0, 10.0, 200.0, unit="cm/s", doc="LAND mode descent rate"),
+    ParamSpec("LAND_SPEED", 50.0, 10.0, 200.0, unit="cm/s", doc="LAND's descent rate below LAND_ALT_LOW"),
+    ParamSpec("LAND_ALT_LOW", 1000.0, 100.0, 10000.0, unit="cm", doc="LAND slows to LAND_SPEED below this"),
+    ParamSpec("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, unit="cm/s", doc="LAND's descent above LAND_ALT_LOW"),
     ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, unit="cm/s", doc="GUIDED takeoff climb rate"),
     ParamSpec("WPNAV_ACCEL_Z", 100.0, 10.0, 500.0, unit="cm/s/s", doc="GUIDED takeoff's deceleration"),
     ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, unit="1/s", doc="horizontal position error (m) -> speed (m/s)"),

@@ -491,8 +491,10 @@ class Daemon:
 
     def _switch_to_handback_mode(self) -> None:
         """Set ``flight.handback_mode``; LOITER or RTL, if the vehicle refuses it (no position estimate),
-        gives way to ALT_HOLD or LAND at once. On failure (a bad link can lose a command and all its
-        resends) try again every second until a heartbeat shows the vehicle out of our mode or disarmed."""
+        gives way to ALT_HOLD or LAND at once. Unanswered (a bad link can lose a command and all its
+        resends), try again every second until a heartbeat shows the vehicle out of our mode or
+        disarmed; refused, not again: the same answer would come, each time with a warning that also
+        goes to the ground stations."""
         mode: str = self.config.flight.handback_mode
         try:
             lost = self.monitor.state is LinkState.LOST
@@ -505,6 +507,10 @@ class Daemon:
                 self._event(f"a2cpid: {mode} refused ({err}); switching to {fallback} instead", "warning")
                 mode = fallback
                 vehicle_setup.set_mode(self.conn, mode, self._on_message, quick=lost)
+        except CommandRefusedError as err:
+            stays = self.config.flight.vehicle_mode
+            self._event(f"a2cpid: could not switch to {mode}: {err}; not tried again (in {stays})", "warning")
+            self._mode_retry_at_s = None
         except A2cpidError as err:
             self._event(f"a2cpid: could not switch to {mode}: {err}", "warning")
             # A heartbeat during the exchange may show the switch did happen (only its ACK was lost).

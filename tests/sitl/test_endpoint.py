@@ -16,6 +16,7 @@ from sitl.airframe import load_airframe
 from sitl.autopilot import Mode, quat_to_euler_frd
 from sitl.endpoint import Endpoint, _new_parser, _parse_datagram
 from sitl.params import INT32, REAL32, ParamStore
+from sitl.scenario import Scenario
 from sitl.vehicle import Vehicle
 from sitl.wire import pack_fields
 
@@ -341,6 +342,95 @@ def test_rtl_from_above_its_altitude_returns_at_the_current_one() -> None:
     ep.v.advance(15_000_000)
     s = ep.v.plant.s
     assert abs(s[2] - 3.0) < 0.2 and math.hypot(s[0], s[1]) < 1.0 and ep.ap.armed  # waiting over home
+
+
+def test_rtl_from_60_m_stops_at_home_without_passing_it() -> None:
+    # Before: the position hold's speed demand used all of WPNAV_ACCEL, leaving the speed loop no room:
+    # RTL passed home by 3.6 m at 10 m/s before it came back.
+    ep, _ = make()
+    ep.v.step()
+    assert ep.ap.set_mode(Mode.GUIDED) and ep.ap.arm(force=False)[0]
+    assert ep.ap.takeoff(12.0, ep.v.landed)[0]
+    ep.v.advance(8_000_000)
+    ep.v.plant.s[0] = 60.0  # 60 m north of home, hovering
+    assert ep.params.set("RTL_ALT", 1000.0).ok  # below it: it returns at 12 m
+    assert ep.ap.set_mode(Mode.RTL)
+    north = []
+    for _ in range(300):
+        ep.v.advance(100_000)
+        north.append(float(ep.v.plant.s[0]))
+    assert math.hypot(ep.v.plant.s[6], ep.v.plant.s[7]) < 0.1
+    assert min(north) > -0.5 and abs(north[-1]) < 0.1, min(north)
+
+
+def test_rtl_on_the_ground_only_lands_whatever_the_height_reads() -> None:
+    # Before: "on the ground" came from the measured height, so with position noise RTL selected on the
+    # ground started its climb on 5 of 20 seeds (to RTL_ALT, 15 m).
+    for seed in range(20):
+        ep = Endpoint(Vehicle(load_airframe("paper"), ParamStore(None), Scenario(seed=seed)), ["test"])
+        assert ep.params.set("SIM_NOISE_POS", 0.1).ok
+        ep.v.step()
+        assert ep.ap.set_mode(Mode.GUIDED) and ep.ap.arm(force=False)[0]
+        assert ep.ap.set_mode(Mode.RTL)
+        ep.v.advance(3_000_000)
+        assert ep.v.plant.s[2] < 0.05 and not ep.ap.armed, seed
+
+
+def test_a_forced_arm_in_rtl_after_a_disarm_mid_climb_does_not_climb_again() -> None:
+    # Before: RTL's stage survived the disarm, and the forced arm resumed the climb to RTL_ALT.
+    ep, _ = _drifting(Mode.RTL, altitude_m=1.0)
+    ep.v.advance(500_000)  # climbing to RTL_ALT
+    assert ep.ap.disarm(force=True, landed=False)[0]
+    ep.v.advance(3_000_000)
+    assert ep.v.landed
+    assert ep.ap.arm(force=True)[0]
+    ep.v.advance(3_000_000)
+    assert ep.v.plant.s[2] < 0.05 and not ep.ap.armed, "it only landed (and disarmed) again"
+
+
+def test_land_does_not_fly_back_to_a_position_held_before_the_gps_went_away() -> None:
+    # Before: LAND kept the position it held; after 4 s without GPS, drifting 12 m, it flew back there.
+    ep, _ = _drifting(Mode.LAND, altitude_m=8.0)
+    ep.v.advance(2_000_000)  # holding where it stopped
+    held = (float(ep.v.plant.s[0]), float(ep.v.plant.s[1]))
+    assert ep.params.set("SIM_GPS_DISABLE", 1).ok
+    ep.v.plant.s[6] = 3.0  # a push north: nothing holds it now
+    ep.v.advance(4_000_000)
+    drifted = (float(ep.v.plant.s[0]), float(ep.v.plant.s[1]))
+    assert math.dist(drifted, held) > 10.0
+    assert ep.params.set("SIM_GPS_DISABLE", 0).ok
+    ep.v.advance(4_000_000)
+    here = (float(ep.v.plant.s[0]), float(ep.v.plant.s[1]))
+    assert math.dist(here, drifted) < 4.0, "it stops where it is (its stopping point), not back there"
+
+
+def test_land_descends_fast_down_to_land_alt_low_then_at_land_speed() -> None:
+    ep, _ = make()
+    ep.v.step()
+    assert ep.ap.set_mode(Mode.GUIDED) and ep.ap.arm(force=False)[0]
+    assert ep.ap.takeoff(13.0, ep.v.landed)[0]
+    ep.v.advance(9_000_000)
+    assert abs(ep.v.plant.s[2] - 13.0) < 0.1
+    assert ep.ap.set_mode(Mode.LAND)
+    rates = []
+    for _ in range(40):
+        z0 = float(ep.v.plant.s[2])
+        ep.v.advance(250_000)
+        rates.append((z0, (z0 - float(ep.v.plant.s[2])) / 0.25))
+    assert max(rate for z, rate in rates if z > 10.5) > 1.4, "WPNAV_SPEED_DN (1.5 m/s) above 10 m"
+    assert all(abs(rate - 0.5) < 0.05 for z, rate in rates[-8:]), "then LAND_SPEED (0.5 m/s)"
+    assert rates[-1][0] < 9.0
+
+
+def test_no_arming_in_a_position_mode_without_a_position_even_with_the_checks_off() -> None:
+    # Before: ARMING_CHECK 0 skipped it, and NAV_TAKEOFF was accepted (the failsafe then landed at once).
+    ep, _ = make()
+    ep.v.step()
+    for name, value in (("SIM_GPS_DISABLE", 1), ("ARMING_CHECK", 0)):
+        assert ep.params.set(name, value).ok
+    assert ep.ap.set_mode(Mode.GUIDED)
+    assert ep.ap.arm(force=False) == (False, "PreArm: Need Position Estimate")
+    assert ep.ap.arm(force=True) == (True, "")  # a forced arm skips every check, as ArduPilot's
 
 
 def test_rtl_is_not_armable_and_needs_a_position_in_flight() -> None:

@@ -3,12 +3,14 @@ the companion's mode; a fake clock drives the daemon and the switch itself is re
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from a2cpid_mav.config import Config
 from a2cpid_mav.daemon import Daemon, DaemonExit, Phase, RunOptions, vehicle_setup
-from a2cpid_mav.errors import LinkError
+from a2cpid_mav.errors import CommandRefusedError, LinkError
 from a2cpid_mav.mavlink.codec import Codec
 from a2cpid_mav.mavlink.connection import Connection
 from a2cpid_mav.mavlink.link import LinkEventKind
@@ -19,7 +21,7 @@ MODES = vehicle_setup.ARDUCOPTER_MODES
 GUIDED_NOGPS, ALT_HOLD = MODES["GUIDED_NOGPS"], MODES["ALT_HOLD"]
 
 
-Flying = tuple[Daemon, list[float], list[str], list[bool]]
+Flying = tuple[Daemon, list[float], list[str], list[bool | str]]
 
 
 def _heartbeat(custom_mode: int, armed: bool = True) -> Heartbeat:
@@ -29,16 +31,19 @@ def _heartbeat(custom_mode: int, armed: bool = True) -> Heartbeat:
 @pytest.fixture
 def flying(monkeypatch: pytest.MonkeyPatch) -> Flying:
     """An active daemon whose vehicle is armed in GUIDED_NOGPS; ``answers`` says whether each next
-    set_mode gets through (True) or times out (False)."""
+    set_mode gets through (True), times out (False) or is refused ("refused")."""
     now = [100.0]
     a, _ = memory_pair()
     daemon = Daemon(Config(), Connection(a, Codec(1, 191)), RunOptions(), out=None, clock=lambda: now[0])
     calls: list[str] = []
-    answers: list[bool] = []
+    answers: list[bool | str] = []
 
     def set_mode(conn: Connection, mode: str, observer: object, *, quick: bool = False) -> None:
         calls.append(mode)
-        if not answers.pop(0):
+        answer = answers.pop(0)
+        if answer == "refused":
+            raise CommandRefusedError(f"{mode} refused: MAV_RESULT_FAILED (4)", 4)
+        if not answer:
             raise LinkError("COMMAND_ACK for 176 not received after 4 tries")
 
     monkeypatch.setattr(vehicle_setup, "set_mode", set_mode)
@@ -63,6 +68,28 @@ def test_a_failed_switch_is_retried_every_second_until_it_gets_through(flying: F
     daemon._retry_mode_switch(now[0])
     assert len(calls) == 3, "it got through: no more tries"
     assert sum("could not switch to ALT_HOLD" in e.text for e in daemon.summary.events) == 2
+
+
+@pytest.mark.parametrize(("mode", "fallback"), [("RTL", "LAND"), ("LOITER", "ALT_HOLD"), ("ALT_HOLD", None)])
+def test_a_refused_switch_falls_back_once_and_is_not_tried_again(
+    flying: Flying, mode: str, fallback: str | None
+) -> None:
+    # Before: a vehicle that refused both RTL and LAND got both again every second, with two warnings
+    # each time (sent as STATUSTEXT to the ground stations too), for as long as it stayed in our mode.
+    daemon, now, calls, answers = flying
+    daemon.config = dataclasses.replace(
+        daemon.config, flight=dataclasses.replace(daemon.config.flight, handback_mode=mode)
+    )
+    answers.extend(["refused", "refused"] if fallback else ["refused"])
+    daemon._hand_back("attitude error", switch_mode=True)
+    assert calls == ([mode, fallback] if fallback else [mode])
+    for _ in range(3):
+        now[0] += 1.0
+        daemon._retry_mode_switch(now[0])
+    assert len(calls) == (2 if fallback else 1), "a refusal is final"
+    warnings = [e.text for e in daemon.summary.events if "refused" in e.text]
+    assert len(warnings) == (2 if fallback else 1), warnings
+    assert warnings[-1].endswith("not tried again (in GUIDED_NOGPS)")
 
 
 @pytest.mark.parametrize("heartbeat", [_heartbeat(ALT_HOLD), _heartbeat(GUIDED_NOGPS, armed=False)])
