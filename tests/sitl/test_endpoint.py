@@ -344,14 +344,21 @@ def test_rtl_from_above_its_altitude_returns_at_the_current_one() -> None:
     assert abs(s[2] - 3.0) < 0.2 and math.hypot(s[0], s[1]) < 1.0 and ep.ap.armed  # waiting over home
 
 
-def test_rtl_from_60_m_stops_at_home_without_passing_it() -> None:
-    # Before: the position hold's speed demand used all of WPNAV_ACCEL, leaving the speed loop no room:
-    # RTL passed home by 3.6 m at 10 m/s before it came back.
+def _hovering(altitude_m: float) -> Endpoint:
+    """Taken off in GUIDED (NAV_TAKEOFF) and holding ``altitude_m`` over home."""
     ep, _ = make()
     ep.v.step()
     assert ep.ap.set_mode(Mode.GUIDED) and ep.ap.arm(force=False)[0]
-    assert ep.ap.takeoff(12.0, ep.v.landed)[0]
-    ep.v.advance(8_000_000)
+    assert ep.ap.takeoff(altitude_m, ep.v.landed)[0]
+    ep.v.advance(int(altitude_m / 2.5 * 1e6) + 4_000_000)  # WPNAV_SPEED_UP 2.5 m/s, and the slow-down
+    assert abs(ep.v.plant.s[2] - altitude_m) < 0.1
+    return ep
+
+
+def test_rtl_from_60_m_stops_at_home_without_passing_it() -> None:
+    # Before: the position hold's speed demand used all of WPNAV_ACCEL, leaving the speed loop no room:
+    # RTL passed home by 3.6 m at 10 m/s before it came back.
+    ep = _hovering(12.0)
     ep.v.plant.s[0] = 60.0  # 60 m north of home, hovering
     assert ep.params.set("RTL_ALT", 1000.0).ok  # below it: it returns at 12 m
     assert ep.ap.set_mode(Mode.RTL)
@@ -405,12 +412,7 @@ def test_land_does_not_fly_back_to_a_position_held_before_the_gps_went_away() ->
 
 
 def test_land_descends_fast_down_to_land_alt_low_then_at_land_speed() -> None:
-    ep, _ = make()
-    ep.v.step()
-    assert ep.ap.set_mode(Mode.GUIDED) and ep.ap.arm(force=False)[0]
-    assert ep.ap.takeoff(13.0, ep.v.landed)[0]
-    ep.v.advance(9_000_000)
-    assert abs(ep.v.plant.s[2] - 13.0) < 0.1
+    ep = _hovering(13.0)
     assert ep.ap.set_mode(Mode.LAND)
     rates = []
     for _ in range(40):
