@@ -47,7 +47,7 @@ POSITION_MODES = (Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.LAND, Mode.BRAKE)
 _NOT_ARMABLE = (Mode.LAND, Mode.BRAKE, Mode.RTL)  # as ArduCopter's allows_arming()
 # Modes that need a position estimate (ArduCopter's requires_GPS()); LAND holds one only if it has it.
 _NEEDS_POSITION = (Mode.GUIDED, Mode.LOITER, Mode.RTL, Mode.BRAKE)
-RTL_ARRIVED_M = 1.0  # [m] from home (and slower than 0.5 m/s): RTL has returned (WPNAV_RADIUS-like)
+_RTL_ARRIVED_M = 1.0  # [m] from home (and slower than 0.5 m/s): RTL has returned (WPNAV_RADIUS-like)
 
 
 class RtlStage(IntEnum):
@@ -429,12 +429,9 @@ class Autopilot:
                 self.z_target = s.z
                 self.text("Guided: offboard timeout, levelling", 4)
         elif self.takeoff_z is not None:
-            # The target climbs at WPNAV_SPEED_UP and slows at WPNAV_ACCEL_Z to stop on the altitude.
-            remaining_m = max(self.takeoff_z - self.z_target, 0.0)
-            stopping = math.sqrt(2.0 * P["WPNAV_ACCEL_Z"] / 100.0 * remaining_m)
-            climb = min(P["WPNAV_SPEED_UP"] / 100.0, stopping, remaining_m / dt) if dt > 0.0 else 0.0
-            if remaining_m <= climb * dt:
-                self.takeoff_z = None  # the target is reached: hold it
+            climb, reached = self._climb_to(self.takeoff_z, dt, P)
+            if reached:
+                self.takeoff_z = None  # hold it
         elif mode == Mode.STABILIZE:
             raw_thrust = P["MOT_THST_HOVER"]  # RC-less: throttle stick at mid
         elif mode == Mode.LAND:
@@ -535,6 +532,14 @@ class Autopilot:
         """Descending to land: LAND, or RTL's last stage (both disarm a second after touch-down)."""
         return self.mode == Mode.LAND or (self.mode == Mode.RTL and self.rtl_stage == RtlStage.LAND)
 
+    def _climb_to(self, z_m: float, dt: float, P: dict[str, float]) -> tuple[float, bool]:
+        """The climb rate [m/s] that takes the altitude target up to ``z_m`` at WPNAV_SPEED_UP, slowing
+        at WPNAV_ACCEL_Z to stop there (NAV_TAKEOFF's and RTL's climb), and whether it is there."""
+        remaining_m = max(z_m - self.z_target, 0.0)
+        stopping = math.sqrt(2.0 * P["WPNAV_ACCEL_Z"] / 100.0 * remaining_m)
+        climb = min(P["WPNAV_SPEED_UP"] / 100.0, stopping, remaining_m / dt) if dt > 0.0 else 0.0
+        return climb, remaining_m <= climb * dt
+
     @staticmethod
     def _descent(s: Sensed, P: dict[str, float]) -> float:
         """LAND's climb rate [m/s]: WPNAV_SPEED_DN down to LAND_ALT_LOW, then LAND_SPEED (ArduCopter's
@@ -551,16 +556,14 @@ class Autopilot:
             self._rtl_z = max(s.z, P["RTL_ALT"] / 100.0)
             self.rtl_stage = RtlStage.LAND if landed else RtlStage.CLIMB
         if self.rtl_stage == RtlStage.CLIMB:
-            remaining_m = max(self._rtl_z - self.z_target, 0.0)  # as NAV_TAKEOFF's climb
-            stopping = math.sqrt(2.0 * P["WPNAV_ACCEL_Z"] / 100.0 * remaining_m)
-            climb = min(P["WPNAV_SPEED_UP"] / 100.0, stopping, remaining_m / dt) if dt > 0.0 else 0.0
-            if remaining_m <= climb * dt:
+            climb, reached = self._climb_to(self._rtl_z, dt, P)
+            if reached:
                 self.rtl_stage = RtlStage.RETURN
                 self.xy_target = (0.0, 0.0)  # home
             return climb
         if self.rtl_stage == RtlStage.RETURN:
             self.xy_target = (0.0, 0.0)
-            if math.hypot(s.x, s.y) < RTL_ARRIVED_M and math.hypot(s.vx, s.vy) < 0.5:
+            if math.hypot(s.x, s.y) < _RTL_ARRIVED_M and math.hypot(s.vx, s.vy) < 0.5:
                 self.rtl_stage = RtlStage.LOITER
                 self._rtl_loiter_since = t_us
             return 0.0
