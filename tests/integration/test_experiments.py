@@ -85,7 +85,7 @@ def test_scenario_errors_name_file_and_key(tmp_path: Path) -> None:
     bad.write_text("name: bad\ncontroller:\n  axes:\n    roll:\n      learning_rate: 7\n")
     with pytest.raises(ConfigError, match=r"axes.roll.learning_rate: 7 is out of range"):
         load_scenario(bad)
-    with pytest.raises(ConfigError, match="not one of: gusts, helix, mass"):
+    with pytest.raises(ConfigError, match="not one of: gusts, gusts_fast, helix, mass"):
         resolve_scenario("nonexistent")
 
 
