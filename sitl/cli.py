@@ -32,11 +32,11 @@ _EPILOG = """\
 The vehicle is the paper's quadrotor with an ArduCopter-like flight controller (sysid 1, compid 1, MAVLink
 2): modes STABILIZE 0, ALT_HOLD 2, GUIDED 4, LOITER 5, RTL 6, LAND 9, BRAKE 17, GUIDED_NOGPS 20 (GUIDED
 without offboard commands, LOITER, RTL, LAND and BRAKE hold a horizontal position; RTL climbs to RTL_ALT,
-flies home and lands). Offboard control in GUIDED and
-GUIDED_NOGPS: SET_ATTITUDE_TARGET (type_mask 128: body rates + thrust; else quaternion + thrust; thrust is a
-climb rate request, 0.5 = hold, unless GUID_OPTIONS bit 3 (8) makes it raw thrust) and
-SET_ACTUATOR_CONTROL_TARGET group 0 (normalised roll, pitch, yaw torque -1..1 and thrust 0..1; full scales
-in the read-only params SIM_ACT_THR_N, SIM_ACT_RLL_N, SIM_ACT_PIT_N, SIM_ACT_YAW_NM).
+flies home and lands). Offboard control in GUIDED and GUIDED_NOGPS: SET_ATTITUDE_TARGET (type_mask 128:
+body rates + thrust; else quaternion + thrust; thrust is a climb rate request, 0.5 = hold, unless
+GUID_OPTIONS bit 3 (8) makes it raw thrust) and SET_ACTUATOR_CONTROL_TARGET group 0 (normalised roll,
+pitch, yaw torque -1..1 and thrust 0..1; full scales in the read-only params SIM_ACT_THR_N, SIM_ACT_RLL_N,
+SIM_ACT_PIT_N, SIM_ACT_YAW_NM).
 
 Clock: real time by default; --speedup N runs N times faster; --lockstep advances the simulation by one
 control period (--lockstep-period-ms) per control message received, sends the telemetry due, and resends
