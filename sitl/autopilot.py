@@ -258,7 +258,7 @@ class Autopilot:
 
     def position_ok(self) -> bool:
         """A position estimate (GPS fix) exists: not while SIM_GPS_DISABLE is set."""
-        return self.params["SIM_GPS_DISABLE"] < 1
+        return self._view()["SIM_GPS_DISABLE"] < 1
 
     def _capture_hold(self) -> None:
         s = self._last_sensed
@@ -394,7 +394,7 @@ class Autopilot:
             self._landed_since = None
             return self.last
 
-        position_ok = P["SIM_GPS_DISABLE"] < 1
+        position_ok = self.position_ok()
         if not position_ok:
             self.xy_target = None  # a position held from before is stale when the GPS comes back
             if self.mode in _NEEDS_POSITION:
@@ -559,10 +559,9 @@ class Autopilot:
             climb, reached = self._climb_to(self._rtl_z, dt, P)
             if reached:
                 self.rtl_stage = RtlStage.RETURN
-                self.xy_target = (0.0, 0.0)  # home
+                self.xy_target = (0.0, 0.0)  # home, held through the return, the wait and the landing
             return climb
         if self.rtl_stage == RtlStage.RETURN:
-            self.xy_target = (0.0, 0.0)
             if math.hypot(s.x, s.y) < _RTL_ARRIVED_M and math.hypot(s.vx, s.vy) < 0.5:
                 self.rtl_stage = RtlStage.LOITER
                 self._rtl_loiter_since = t_us

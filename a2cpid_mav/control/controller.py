@@ -97,6 +97,7 @@ class A2CPIDController:
         self.last_dynamic_gains = np.zeros((n, 3))
         self.last_sigma = np.full(n, np.nan)  # identifier spread of the last learning step, axis units
         self._n_axes = n
+        self._idle_trace = TunerTrace(np.zeros((n, self.learner.trace_width)))  # no dynamic gains: unused
         self._queued: _QueuedLearning | None = None
         self.reset_loop()
 
@@ -176,7 +177,7 @@ class A2CPIDController:
             dynamic, trace = self.learner.dynamic_gains(tuner_input)
         else:
             dynamic = np.zeros_like(self.static_gains)
-            trace = TunerTrace(np.zeros((self._n_axes, self.learner.trace_width)))
+            trace = self._idle_trace
         command, _, gain_slope = self.pid.output(errors, dynamic)
         if not all_valid:
             command = np.where(valid, command, last_command)
